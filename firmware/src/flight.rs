@@ -1,0 +1,473 @@
+//! The 100 Hz step: sensors in, motor commands out, time passed in.
+//!
+//! [`FlightCore::step`] composes the pure laws in the order of sheet §2.0:
+//!
+//! 1. read the navigation sample; derive `a₀ = R f_B + g e3` and `ω̇₀` (backward difference of
+//!    the gyro over the last period);
+//! 2. propagate the motor model with the commands sent ([`crate::actuator`]) to get the achieved
+//!    thrust `T̂₀`, torque `τ̂₀` and specific thrust `a_T,0 = −(T̂₀/m̂) R e3`;
+//! 3. the position law (PID | IBS | IBKS) with the SOGP observer when configured gives `f_d`;
+//! 4. [`crate::thrust_att`] turns `f_d` into thrust and an attitude command;
+//! 5. the attitude IBKS gives the torque; the mixer gives the four motor commands.
+//!
+//! Synchronisation (sheet §2.0): `ω̇₀ = (ω_k − ω_{k−1})/dt` is the mean angular acceleration
+//! over the last period, so it is paired with the mean achieved torque over the same period,
+//! `½(τ̂_{k−1} + τ̂_k)`, and with the body rate at the middle of the period. `a₀` and `a_T,0` are
+//! both taken at sample k.
+//!
+//! Nothing here reads a clock: `now` is an argument, and `dt` is [`DT_S`]. The same inputs give
+//! bit-identical outputs. Bad input never panics: a non-finite or stale sample is refused and
+//! counted, and the previous motor commands are held for that step.
+
+use nalgebra::Vector3;
+use plumb_hal::{Instant, MotorCommands, NavSample};
+
+use crate::actuator::MotorModel;
+use crate::att_ibks::{AttEstimate, AttOutput, AttitudeIbks};
+use crate::gains::{Controller, Gains, PositionLaw};
+use crate::gp_obs::{GP_INPUTS, GpConfig, GpFeatures, GpObserver, GpStats, GpTarget};
+use crate::ibs::ibs_accel;
+use crate::math::{GRAVITY_M_S2, clamp, e3, euler_zyx, finite3};
+use crate::mixer::{Wrench, mix};
+use crate::params::{ParamError, ParamId, Params};
+use crate::pid::Pid;
+use crate::pos_ibks::{PosEstimate, PosRef, PositionIbks};
+use crate::thrust_att::thrust_attitude;
+use crate::timing::{DT_S, PERIOD_US};
+
+/// Default SOGP budget per axis. N = 50: three GPs of 2·50²·8 B (C and Q in f64) ≈ 120 KB of
+/// state and O(N²) ≈ 15 kflop per axis and update; see [`crate::sogp`].
+pub const DEFAULT_GP_BUDGET: usize = 50;
+
+/// A sample older than this is stale and refused \[µs\] (three periods).
+pub const NAV_TIMEOUT_US: u64 = 3 * PERIOD_US;
+
+/// Train the GP only with at least this fraction of hover thrust (airborne, not idling on the ground).
+const GP_TRAIN_MIN_THRUST_FRACTION: f32 = 0.5;
+
+/// What the core receives each period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Inputs {
+    /// The navigation/IMU sample.
+    pub nav: NavSample,
+}
+
+/// The position setpoint (the offboard/guided path; missions feed it too).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Setpoint {
+    /// Position and its feed-forward derivatives \[NED\].
+    pub pos: PosRef,
+    /// Yaw \[rad\].
+    pub yaw_rad: f32,
+}
+
+/// A refused setpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SetpointError {
+    /// A component was NaN or infinite.
+    NotFinite,
+}
+
+/// Signals of one step, for logs and telemetry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Telemetry {
+    /// Configuration that flew this step.
+    pub controller: Controller,
+    /// Armed.
+    pub armed: bool,
+    /// The sample was refused (non-finite or stale) and the previous commands held.
+    pub nav_refused: bool,
+    /// Specific-thrust command f_d \[m/s², NED\] (after the GP).
+    pub spec_thrust_cmd_ned_m_s2: Vector3<f32>,
+    /// Total thrust command \[N\].
+    pub thrust_cmd_n: f32,
+    /// Raw attitude command \[φ, θ, ψ\] \[rad\].
+    pub euler_cmd_raw_rad: Vector3<f32>,
+    /// Attitude loop signals.
+    pub att: AttOutput,
+    /// Achieved thrust estimate T̂₀ \[N\].
+    pub thrust_0_n: f32,
+    /// Measured acceleration a₀ \[m/s², NED\].
+    pub acc_ned_m_s2: Vector3<f32>,
+    /// GP residual correction subtracted from f_d \[m/s², NED\] (zero if off).
+    pub gp_correction_m_s2: Vector3<f32>,
+    /// GP effectiveness Ĝ per axis (ones if off).
+    pub gp_effectiveness: Vector3<f32>,
+    /// GP counters.
+    pub gp: GpStats,
+    /// The tilt limit cut the attitude command.
+    pub tilt_limited: bool,
+    /// The thrust limits cut the thrust command.
+    pub thrust_limited: bool,
+    /// The mixer gave up thrust, roll/pitch or yaw.
+    pub mixer_saturated: bool,
+}
+
+/// What the core returns each period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outputs {
+    /// Motor commands to apply until the next step.
+    pub motors: MotorCommands,
+    /// Signals of this step.
+    pub telemetry: Telemetry,
+}
+
+/// Counters of refused input, for telemetry and STATUSTEXT.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CoreStats {
+    /// Steps run.
+    pub steps: u64,
+    /// Navigation samples refused because a value was not finite.
+    pub nav_non_finite: u32,
+    /// Navigation samples refused because they were stale or from the future.
+    pub nav_stale: u32,
+    /// Setpoints refused.
+    pub setpoint_refused: u32,
+}
+
+/// State carried from one step to the next for the increments.
+#[derive(Debug, Clone, Copy)]
+struct Previous {
+    omega_frd_rad_s: Vector3<f32>,
+    torque_0_frd_nm: Vector3<f32>,
+    spec_thrust_cmd_ned_m_s2: Vector3<f32>,
+}
+
+/// The flight core, with SOGP budget `N` per axis.
+#[derive(Debug, Clone)]
+pub struct FlightCore<const N: usize = DEFAULT_GP_BUDGET> {
+    params: Params,
+    gains: Gains,
+    gains_generation: u32,
+    armed: bool,
+    engaged: bool,
+    setpoint: Setpoint,
+    att: AttitudeIbks,
+    ibks: PositionIbks,
+    pid: Pid,
+    gp: Option<GpObserver<N>>,
+    motors: MotorModel,
+    prev: Option<Previous>,
+    limited: bool,
+    last: Outputs,
+    stats: CoreStats,
+}
+
+impl<const N: usize> Default for FlightCore<N> {
+    fn default() -> Self {
+        Self::new(Params::new())
+    }
+}
+
+fn idle_telemetry(controller: Controller) -> Telemetry {
+    Telemetry {
+        controller,
+        armed: false,
+        nav_refused: false,
+        spec_thrust_cmd_ned_m_s2: -GRAVITY_M_S2 * e3(),
+        thrust_cmd_n: 0.0,
+        euler_cmd_raw_rad: Vector3::zeros(),
+        att: AttOutput {
+            torque_frd_nm: Vector3::zeros(),
+            euler_cmd_rad: Vector3::zeros(),
+            rate_cmd_rad_s: Vector3::zeros(),
+            nu_rad_s2: Vector3::zeros(),
+        },
+        thrust_0_n: 0.0,
+        acc_ned_m_s2: Vector3::zeros(),
+        gp_correction_m_s2: Vector3::zeros(),
+        gp_effectiveness: Vector3::repeat(1.0),
+        gp: GpStats::default(),
+        tilt_limited: false,
+        thrust_limited: false,
+        mixer_saturated: false,
+    }
+}
+
+impl<const N: usize> FlightCore<N> {
+    /// A disarmed core with these parameters.
+    pub fn new(params: Params) -> Self {
+        let gains = Gains::from_params(&params);
+        let gp = GpObserver::new(&gains.gp).ok();
+        Self {
+            gains_generation: params.generation(),
+            params,
+            gains,
+            armed: false,
+            engaged: false,
+            setpoint: Setpoint::default(),
+            att: AttitudeIbks::new(&Vector3::zeros()),
+            ibks: PositionIbks::new(&Vector3::zeros()),
+            pid: Pid::new(),
+            gp,
+            motors: MotorModel::new(),
+            prev: None,
+            limited: false,
+            last: Outputs { motors: MotorCommands::OFF, telemetry: idle_telemetry(gains.controller) },
+            stats: CoreStats::default(),
+        }
+    }
+
+    /// The parameter values.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// Set one parameter; refused values leave the old one in place.
+    pub fn set_param(&mut self, id: ParamId, value: f32) -> Result<(), ParamError> {
+        self.params.set(id, value)
+    }
+
+    /// The gains in force.
+    pub fn gains(&self) -> &Gains {
+        &self.gains
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> CoreStats {
+        self.stats
+    }
+
+    /// Armed.
+    pub fn is_armed(&self) -> bool {
+        self.armed
+    }
+
+    /// Arm: the next step engages the cascade at the measured state.
+    pub fn arm(&mut self) {
+        if !self.armed {
+            self.armed = true;
+            self.engaged = false;
+        }
+    }
+
+    /// Disarm: motors off from the next step.
+    pub fn disarm(&mut self) {
+        self.armed = false;
+        self.engaged = false;
+    }
+
+    /// Arm in flight, as when a simulation starts in hover: the motor model starts at the hover
+    /// speed for m̂ (the "no-payload trim" of sheet §4.2), integrators at zero.
+    pub fn arm_in_hover(&mut self) {
+        let a = self.gains.airframe;
+        let hover_f = self.gains.mass_kg * GRAVITY_M_S2 / 4.0;
+        let speed = clamp(libm::sqrtf(hover_f / a.k_f) / a.omega_max_rad_s(), 0.0, 1.0);
+        self.motors.set_all(speed, &a);
+        self.armed = true;
+        self.engaged = false;
+    }
+
+    /// The setpoint in force.
+    pub fn setpoint(&self) -> &Setpoint {
+        &self.setpoint
+    }
+
+    /// Replace the setpoint; a non-finite one is refused and the old one kept.
+    pub fn set_setpoint(&mut self, sp: Setpoint) -> Result<(), SetpointError> {
+        let ok = finite3(&sp.pos.pos_ned_m)
+            && finite3(&sp.pos.vel_ned_m_s)
+            && finite3(&sp.pos.acc_ned_m_s2)
+            && sp.yaw_rad.is_finite();
+        if ok {
+            self.setpoint = sp;
+            Ok(())
+        } else {
+            self.stats.setpoint_refused = self.stats.setpoint_refused.wrapping_add(1);
+            Err(SetpointError::NotFinite)
+        }
+    }
+
+    /// Rebuild the gains after a parameter change; reset what a change invalidates.
+    fn refresh_gains(&mut self) {
+        if self.params.generation() == self.gains_generation {
+            return;
+        }
+        let old = self.gains;
+        self.gains = Gains::from_params(&self.params);
+        self.gains_generation = self.params.generation();
+        if old.controller.law() != self.gains.controller.law() {
+            // A different law takes over: it starts from the measured state.
+            self.engaged = false;
+        }
+        if old.gp != self.gains.gp || self.gp.is_none() {
+            self.gp = GpObserver::new(&self.gains.gp).ok();
+        }
+    }
+
+    fn gp_config(&self) -> Option<GpConfig> {
+        self.gp.as_ref().map(|g| *g.config())
+    }
+
+    /// One control period at time `now`.
+    pub fn step(&mut self, inputs: &Inputs, now: Instant) -> Outputs {
+        self.stats.steps = self.stats.steps.wrapping_add(1);
+        self.refresh_gains();
+        let nav = &inputs.nav;
+        let g = self.gains;
+
+        if !nav.is_finite() {
+            self.stats.nav_non_finite = self.stats.nav_non_finite.wrapping_add(1);
+            return self.hold();
+        }
+        if nav.t_valid > now || now.micros_since(nav.t_valid) > NAV_TIMEOUT_US {
+            self.stats.nav_stale = self.stats.nav_stale.wrapping_add(1);
+            return self.hold();
+        }
+
+        // 2. achieved actuator state.
+        self.motors.propagate(&g.airframe, g.motor_tau_s, g.motor_delay, DT_S);
+        let w0 = self.motors.wrench(&g.airframe);
+
+        if !self.armed {
+            self.prev = None;
+            self.motors.sent(&MotorCommands::OFF.speed);
+            self.last = Outputs { motors: MotorCommands::OFF, telemetry: idle_telemetry(g.controller) };
+            return self.last;
+        }
+
+        // 1. measurements.
+        let eta = euler_zyx(&nav.q_frd_to_ned);
+        let rot = nav.q_frd_to_ned.to_rotation_matrix();
+        let r_e3 = rot * e3();
+        let a0 = rot * nav.accel_frd_m_s2 + GRAVITY_M_S2 * e3();
+        let at0 = -(w0.thrust_n / g.mass_kg) * r_e3;
+        let omega = nav.gyro_frd_rad_s;
+
+        if !self.engaged {
+            self.engage(nav, &eta, &w0.torque_frd_nm);
+        }
+        let (omega_dot, torque_0, omega_0, f_d_prev) = match self.prev {
+            Some(p) => (
+                (omega - p.omega_frd_rad_s) / DT_S,
+                0.5 * (p.torque_0_frd_nm + w0.torque_frd_nm),
+                0.5 * (p.omega_frd_rad_s + omega),
+                p.spec_thrust_cmd_ned_m_s2,
+            ),
+            None => (Vector3::zeros(), w0.torque_frd_nm, omega, at0),
+        };
+
+        // 3. position law and GP.
+        let est = PosEstimate {
+            pos_ned_m: nav.pos_ned_m,
+            vel_ned_m_s: nav.vel_ned_m_s,
+            acc_ned_m_s2: a0,
+            spec_thrust_0_ned_m_s2: at0,
+        };
+        let r = self.setpoint.pos;
+        let features = gp_features(&est, &r, &eta, r_e3.z, &f_d_prev);
+        let hover_n = g.mass_kg * GRAVITY_M_S2;
+        let train = w0.thrust_n >= GP_TRAIN_MIN_THRUST_FRACTION * hover_n && !self.limited;
+        let mut gp_corr = Vector3::zeros();
+        let mut gp_eff = Vector3::repeat(1.0);
+        let gp_target = self.gp_config().map(|c| c.target);
+        if let (true, Some(gp)) = (g.controller.sogp(), self.gp.as_mut()) {
+            match gp_target {
+                Some(GpTarget::Residual) => gp_corr = gp.residual_step(&features, &a0, &at0, train),
+                Some(GpTarget::Effectiveness) => gp_eff = gp.effectiveness_step(&features, &a0, &at0, train),
+                None => {}
+            }
+        }
+        let gp_stats = self.gp.as_ref().map(|gp| gp.stats()).unwrap_or_default();
+        let eff_inv = Vector3::repeat(1.0).component_div(&gp_eff);
+        let f_d = match g.controller.law() {
+            PositionLaw::Ibks => self.ibks.step(&est, &r, &g.ibks, &eff_inv, DT_S).spec_thrust_cmd_ned_m_s2,
+            PositionLaw::Pid => {
+                let a_d = self.pid.step(&est, &r, &g.pid, self.limited, DT_S);
+                (a_d - GRAVITY_M_S2 * e3()).component_mul(&eff_inv)
+            }
+            PositionLaw::Ibs => (ibs_accel(&est, &r, &g.ibs) - GRAVITY_M_S2 * e3()).component_mul(&eff_inv),
+        } - gp_corr;
+
+        // 4. thrust and attitude command.
+        let cmd = thrust_attitude(&f_d, self.setpoint.yaw_rad, r_e3.z, &g.thrust);
+
+        // 5. attitude loop and mixer.
+        let att_est = AttEstimate {
+            euler_rad: eta,
+            omega_frd_rad_s: omega,
+            omega_dot_frd_rad_s2: omega_dot,
+            torque_0_frd_nm: torque_0,
+            omega_0_frd_rad_s: omega_0,
+        };
+        let att = self.att.step(&att_est, &cmd.euler_rad, &g.att, DT_S);
+        let mixed = mix(&Wrench { thrust_n: cmd.thrust_n, torque_frd_nm: att.torque_frd_nm }, &g.airframe);
+        let sat = mixed.saturated;
+        let mixer_saturated = sat.thrust || sat.roll_pitch || sat.yaw;
+        self.limited = cmd.tilt_limited || cmd.thrust_limited || sat.thrust || sat.roll_pitch;
+
+        self.motors.sent(&mixed.speed_cmd);
+        self.prev = Some(Previous {
+            omega_frd_rad_s: omega,
+            torque_0_frd_nm: w0.torque_frd_nm,
+            spec_thrust_cmd_ned_m_s2: f_d,
+        });
+        self.last = Outputs {
+            motors: MotorCommands { speed: mixed.speed_cmd },
+            telemetry: Telemetry {
+                controller: g.controller,
+                armed: true,
+                nav_refused: false,
+                spec_thrust_cmd_ned_m_s2: f_d,
+                thrust_cmd_n: cmd.thrust_n,
+                euler_cmd_raw_rad: cmd.euler_rad,
+                att,
+                thrust_0_n: w0.thrust_n,
+                acc_ned_m_s2: a0,
+                gp_correction_m_s2: gp_corr,
+                gp_effectiveness: gp_eff,
+                gp: gp_stats,
+                tilt_limited: cmd.tilt_limited,
+                thrust_limited: cmd.thrust_limited,
+                mixer_saturated,
+            },
+        };
+        self.last
+    }
+
+    /// Start the cascade at the measured state (bumpless: no filter starts with an error).
+    fn engage(&mut self, nav: &NavSample, eta: &Vector3<f32>, torque_0: &Vector3<f32>) {
+        self.att.reset(&AttEstimate {
+            euler_rad: *eta,
+            omega_frd_rad_s: nav.gyro_frd_rad_s,
+            omega_dot_frd_rad_s2: Vector3::zeros(),
+            torque_0_frd_nm: *torque_0,
+            omega_0_frd_rad_s: nav.gyro_frd_rad_s,
+        });
+        self.ibks.reset(&nav.vel_ned_m_s);
+        self.pid.reset();
+        self.prev = None;
+        self.limited = false;
+        self.engaged = true;
+    }
+
+    /// Refuse this step's input: hold the previous commands, flag it.
+    fn hold(&mut self) -> Outputs {
+        let motors = if self.armed { self.last.motors } else { MotorCommands::OFF };
+        self.motors.sent(&motors.speed);
+        self.last.motors = motors;
+        self.last.telemetry.nav_refused = true;
+        self.last
+    }
+}
+
+/// The eq. 56 inputs of the three GPs (see [`crate::gp_obs`] for the table).
+fn gp_features(
+    est: &PosEstimate,
+    r: &PosRef,
+    eta: &Vector3<f32>,
+    r33: f32,
+    f_d_prev: &Vector3<f32>,
+) -> GpFeatures {
+    let e_p = est.pos_ned_m - r.pos_ned_m;
+    let e_a = f_d_prev + GRAVITY_M_S2 * e3() - est.acc_ned_m_s2;
+    let u0 = est.spec_thrust_0_ned_m_s2;
+    let v = est.vel_ned_m_s;
+    let tilt = libm::acosf(clamp(r33, -1.0, 1.0));
+    let att = [eta.y, eta.x, tilt];
+    let mut x = [[0.0; GP_INPUTS]; 3];
+    for (axis, row) in x.iter_mut().enumerate() {
+        *row = [u0[axis], e_p[axis], e_a[axis], v[axis], att[axis]];
+    }
+    x
+}

@@ -1,0 +1,226 @@
+//! Plain gain structs, built from the parameter table once per parameter change.
+//!
+//! The control laws never read parameters: the core rebuilds [`Gains`] when the table's
+//! generation moves and hands each law its struct. Units are converted here (deg → rad).
+
+use nalgebra::Vector3;
+
+use crate::att_ibks::AttGains;
+use crate::cmd_filter::FilterConfig;
+use crate::gp_obs::{GpConfig, GpTarget};
+use crate::ibs::IbsGains;
+use crate::mixer::Airframe;
+use crate::params::{ParamId as P, Params};
+use crate::pid::PidGains;
+use crate::pos_ibks::PosIbksGains;
+use crate::thrust_att::ThrustAttLimits;
+use crate::timing::DT_S;
+
+/// The six configurations of the paper (the attitude loop is IBKS in all of them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Controller {
+    /// PD on X/Y, P-PID on Z.
+    Pid,
+    /// PID with the SOGP disturbance observer.
+    PidSogp,
+    /// Integrator backstepping.
+    Ibs,
+    /// IBS with the SOGP.
+    IbsSogp,
+    /// Command-filtered incremental backstepping.
+    Ibks,
+    /// IBKS with the SOGP.
+    IbksSogp,
+}
+
+/// The base position law of a configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum PositionLaw {
+    /// (2.17)
+    Pid,
+    /// (2.19)
+    Ibs,
+    /// (2.10)–(2.15)
+    Ibks,
+}
+
+impl Controller {
+    /// All six, in `PLB_CTRL` order.
+    pub const ALL: [Controller; 6] = [
+        Controller::Pid,
+        Controller::PidSogp,
+        Controller::Ibs,
+        Controller::IbsSogp,
+        Controller::Ibks,
+        Controller::IbksSogp,
+    ];
+
+    /// The configuration with `PLB_CTRL` value `v` (an integer 0..=5).
+    pub fn from_param(v: f32) -> Option<Controller> {
+        if v.is_nan() || v < 0.0 {
+            return None;
+        }
+        Self::ALL.get(v as usize).copied()
+    }
+
+    /// Its `PLB_CTRL` value.
+    pub fn param_value(self) -> f32 {
+        Self::ALL.iter().position(|c| *c == self).unwrap_or(0) as f32
+    }
+
+    /// Short name, as on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Controller::Pid => "pid",
+            Controller::PidSogp => "pid-sogp",
+            Controller::Ibs => "ibs",
+            Controller::IbsSogp => "ibs-sogp",
+            Controller::Ibks => "ibks",
+            Controller::IbksSogp => "ibks-sogp",
+        }
+    }
+
+    /// The base position law.
+    pub fn law(self) -> PositionLaw {
+        match self {
+            Controller::Pid | Controller::PidSogp => PositionLaw::Pid,
+            Controller::Ibs | Controller::IbsSogp => PositionLaw::Ibs,
+            Controller::Ibks | Controller::IbksSogp => PositionLaw::Ibks,
+        }
+    }
+
+    /// True if the SOGP observer is on.
+    pub fn sogp(self) -> bool {
+        matches!(self, Controller::PidSogp | Controller::IbsSogp | Controller::IbksSogp)
+    }
+}
+
+/// Every gain and limit of the cascade.
+#[derive(Debug, Clone, Copy)]
+pub struct Gains {
+    /// Which configuration flies.
+    pub controller: Controller,
+    /// Rotor geometry and limits.
+    pub airframe: Airframe,
+    /// m̂ \[kg\].
+    pub mass_kg: f32,
+    /// Motor model time constant for the achieved-u0 estimate \[s\].
+    pub motor_tau_s: f32,
+    /// Motor command delay for the u0 estimate \[periods\].
+    pub motor_delay: usize,
+    /// Attitude loop.
+    pub att: AttGains,
+    /// Position IBKS.
+    pub ibks: PosIbksGains,
+    /// IBS.
+    pub ibs: IbsGains,
+    /// PID.
+    pub pid: PidGains,
+    /// Thrust/attitude conversion.
+    pub thrust: ThrustAttLimits,
+    /// SOGP observer.
+    pub gp: GpConfig,
+}
+
+/// Largest ω_n·h of one filter sub-step (sheet (2.1): keep ω_n h ≤ 0.1).
+const MAX_WN_H: f32 = 0.1;
+
+fn filter(wn_rad_s: f32, zeta: f32, mag_limit: f32, rate_limit: f32) -> FilterConfig {
+    let n = libm::ceilf(wn_rad_s * DT_S / MAX_WN_H).max(1.0).min(u8::MAX as f32);
+    FilterConfig { wn_rad_s, zeta, mag_limit, rate_limit, substeps: n as u8 }
+}
+
+impl Gains {
+    /// Build from the table. Every value is in range (the table enforces it), so this cannot fail.
+    pub fn from_params(p: &Params) -> Gains {
+        let deg = core::f32::consts::PI / 180.0;
+        let v = |id: P| p.get(id);
+        let controller = Controller::from_param(v(P::PLB_CTRL)).unwrap_or(Controller::IbksSogp);
+        let airframe = Airframe {
+            arm_d_m: v(P::PLB_ARM_D),
+            c_m_m: v(P::PLB_CM),
+            k_f: v(P::PLB_KF),
+            f_min_n: v(P::PLB_FMIN),
+            f_max_n: v(P::PLB_FMAX).max(v(P::PLB_FMIN)),
+        };
+        let mass_kg = v(P::PLB_MASS);
+        let tilt = v(P::MPC_TILTMAX_AIR) * deg;
+        let (att_wn, att_z) = (v(P::PLB_ATT_WN), v(P::PLB_ATT_ZETA));
+        let (rate_wn, rate_z) = (v(P::PLB_RATE_WN), v(P::PLB_RATE_ZETA));
+        let rp_rate = v(P::PLB_ATT_RATE_RP) * deg;
+        let rate_rp = filter(rate_wn, rate_z, v(P::PLB_RATE_MAX_RP), v(P::PLB_RACC_MAX_RP));
+        let att = AttGains {
+            k_eta: Vector3::new(v(P::PLB_ATT_KE_RP), v(P::PLB_ATT_KE_RP), v(P::PLB_ATT_KE_Y)),
+            k_omega: Vector3::new(v(P::PLB_ATT_KW_RP), v(P::PLB_ATT_KW_RP), v(P::PLB_ATT_KW_Y)),
+            inertia_kg_m2: Vector3::new(v(P::PLB_IXX), v(P::PLB_IYY), v(P::PLB_IZZ)),
+            angle_cf: [
+                filter(att_wn, att_z, tilt, rp_rate),
+                filter(att_wn, att_z, tilt, rp_rate),
+                filter(att_wn, att_z, f32::INFINITY, v(P::PLB_ATT_RATE_Y) * deg),
+            ],
+            rate_cf: [rate_rp, rate_rp, filter(rate_wn, rate_z, v(P::PLB_RATE_MAX_Y), v(P::PLB_RACC_MAX_Y))],
+        };
+        let (vel_wn, vel_z) = (v(P::PLB_VEL_WN), v(P::PLB_VEL_ZETA));
+        let vel_xy = filter(vel_wn, vel_z, v(P::MPC_XY_VEL_MAX), v(P::PLB_ACC_XY_MAX));
+        let ibks = PosIbksGains {
+            k_p: Vector3::new(v(P::PLB_IBKS_KP_XY), v(P::PLB_IBKS_KP_XY), v(P::PLB_IBKS_KP_Z)),
+            k_v: Vector3::new(v(P::PLB_IBKS_KV_XY), v(P::PLB_IBKS_KV_XY), v(P::PLB_IBKS_KV_Z)),
+            gamma: v(P::PLB_IBKS_GAMMA),
+            vel_cf: [vel_xy, vel_xy, filter(vel_wn, vel_z, v(P::PLB_VZ_MAX), v(P::PLB_ACC_Z_MAX))],
+        };
+        let ibs = IbsGains {
+            k_p: Vector3::new(v(P::PLB_IBS_KP_XY), v(P::PLB_IBS_KP_XY), v(P::PLB_IBS_KP_Z)),
+            k_s: Vector3::new(v(P::PLB_IBS_KS_XY), v(P::PLB_IBS_KS_XY), v(P::PLB_IBS_KS_Z)),
+        };
+        let pid = PidGains {
+            kp_xy: v(P::PLB_PID_P_XY),
+            ki_xy: v(P::PLB_PID_I_XY),
+            kd_xy: v(P::PLB_PID_D_XY),
+            kpo_z: v(P::PLB_PID_PO_Z),
+            kp_z: v(P::PLB_PID_P_Z),
+            ki_z: v(P::PLB_PID_I_Z),
+            kd_z: v(P::PLB_PID_D_Z),
+            i_max_xy_m_s2: v(P::PLB_PID_IMAX_XY),
+            i_max_z_m_s2: v(P::PLB_PID_IMAX_Z),
+        };
+        // (2.24): keep 10 % of the total thrust as attitude headroom.
+        const THRUST_HEADROOM: f32 = 0.9;
+        let thrust = ThrustAttLimits {
+            mass_kg,
+            tilt_max_rad: tilt,
+            thrust_min_n: 4.0 * airframe.f_min_n,
+            thrust_max_n: (THRUST_HEADROOM * 4.0 * airframe.f_max_n).max(4.0 * airframe.f_min_n),
+        };
+        let target = match v(P::PLB_GP_TARGET) as u8 {
+            1 => GpTarget::Residual,
+            2 => GpTarget::Effectiveness,
+            _ if controller.law() == PositionLaw::Ibks => GpTarget::Effectiveness,
+            _ => GpTarget::Residual,
+        };
+        let gp = GpConfig {
+            target,
+            length_scale: v(P::PLB_GP_LEN),
+            signal_var: v(P::PLB_GP_SF2),
+            noise_var: v(P::PLB_GP_SN2),
+            eff_signal_var: v(P::PLB_GP_ESF2),
+            eff_noise_var: v(P::PLB_GP_ESN2),
+            novelty_tol: v(P::PLB_GP_EPS),
+            k_xy: v(P::PLB_GP_KXY),
+            y_max_m_s2: Vector3::new(v(P::PLB_GP_YMAX_XY), v(P::PLB_GP_YMAX_XY), v(P::PLB_GP_YMAX_Z)),
+            eps_u_m_s2: v(P::PLB_GP_EPS_U),
+        };
+        Gains {
+            controller,
+            airframe,
+            mass_kg,
+            motor_tau_s: v(P::PLB_MOT_TAU),
+            motor_delay: v(P::PLB_MOT_DELAY) as usize,
+            att,
+            ibks,
+            ibs,
+            pid,
+            thrust,
+            gp,
+        }
+    }
+}

@@ -1,0 +1,293 @@
+//! The SOGP disturbance observer of the position loop: one GP per NED axis.
+//!
+//! Paper eq. 52–56 as resolved by the sheet, §3.5. Each axis has its own [`Sogp`] over the
+//! paper's five inputs (eq. 56), translated from the attitude loop to the position loop:
+//!
+//! | eq. 56 | here, for axis j | scale |
+//! |---|---|---|
+//! | u₀, actual input | achieved specific thrust a_T,0,j (z: offset by −g) | 5 m/s² |
+//! | e_angle, state error | position error p_j − p_c,j | 5 m |
+//! | e_drate, derivative of the rate error | acceleration error (f_d,prev + g e3 − a₀)_j | 5 m/s² |
+//! | x_ζ, actual state | velocity v_j | 5 m/s |
+//! | x_r, actual rate state | attitude: pitch θ (x), roll φ (y), tilt acos R33 (z) | 0.5 rad |
+//!
+//! Absolute position is deliberately not an input: it would not generalise along a spraying lane.
+//!
+//! Two targets, chosen by `PLB_GP_TARGET`:
+//! - **Residual** (sheet (3.9)–(3.12)): `y = a₀ − (g e3 + a_T,0)`, the acceleration the nominal
+//!   model does not explain (cable pull, mass mismatch, wind). The correction is subtracted from
+//!   the specific-thrust command, `f_d ← f_d − K_GP ŷ`, `K_GP = diag(k_xy, k_xy, 1)`: this is
+//!   eq. 54 (`u = u₀ + y_GP`) expressed before the thrust/attitude conversion.
+//! - **Effectiveness** (paper eq. 52–53, sheet (3.13)–(3.14)): `ζ = Δa₀/Δa_T,0`, accepted only
+//!   when `|Δa_T,0| > ε_u` (eq. 53 with the absolute value). The GP learns `ζ − 1` (so that its
+//!   zero prior is the nominal effectiveness) and `Ĝ = 1 + μ`, clamped to `\[0.3, 3\]`, divides the
+//!   increment of the IBKS law or the command of PID/IBS. For IBKS this is the GP's proper role:
+//!   the incremental law already cancels the residual through `a₀`, so a residual correction on
+//!   top of it would count the disturbance twice (sheet §2.3, §3.5).
+//!
+//! Each step predicts at `x_k` with the state of step k−1, then trains on `(x_k, y_k)`. Every
+//! output is bounded; a non-finite value gives a zero correction (nominal effectiveness) for that
+//! step, and a numerical failure resets the GP, so the cascade falls back to its base law at once.
+
+use nalgebra::Vector3;
+
+use crate::math::{GRAVITY_M_S2, clamp, sat};
+use crate::sogp::{Reject, Sogp, SogpConfig};
+
+/// Input dimension of each axis's GP (eq. 56).
+pub const GP_INPUTS: usize = 5;
+
+/// Inputs of the three GPs, one row per NED axis.
+pub type GpFeatures = [[f32; GP_INPUTS]; 3];
+
+/// What the GPs learn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GpTarget {
+    /// Acceleration residual (sheet (3.10)).
+    Residual,
+    /// Control effectiveness (paper eq. 52).
+    Effectiveness,
+}
+
+/// Configuration of the observer.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GpConfig {
+    /// Training target.
+    pub target: GpTarget,
+    /// RBF length scale ℓ in normalised units.
+    pub length_scale: f32,
+    /// σ_f² of the residual target \[(m/s²)²\].
+    pub signal_var: f32,
+    /// σ₀² of the residual target \[(m/s²)²\].
+    pub noise_var: f32,
+    /// σ_f² of the effectiveness target \[-\].
+    pub eff_signal_var: f32,
+    /// σ₀² of the effectiveness target \[-\].
+    pub eff_noise_var: f32,
+    /// Novelty tolerance ε_tol relative to σ_f².
+    pub novelty_tol: f32,
+    /// Horizontal gain k_xy of the residual correction.
+    pub k_xy: f32,
+    /// Bound of |ŷ| per axis \[m/s²\].
+    pub y_max_m_s2: Vector3<f32>,
+    /// Smallest |Δa_T,0| of an effectiveness sample \[m/s²\].
+    pub eps_u_m_s2: f32,
+}
+
+/// Counters of the observer, for telemetry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct GpStats {
+    /// Accepted training updates, all axes.
+    pub updates: u32,
+    /// Refused training samples (non-finite, outlier), all axes.
+    pub rejects: u32,
+    /// Numerical resets, all axes.
+    pub resets: u32,
+    /// Steps whose prediction was not usable (non-finite), all axes.
+    pub fallbacks: u32,
+    /// Basis vectors in use per axis.
+    pub basis: [u16; 3],
+}
+
+/// Smallest and largest learned effectiveness relative to nominal (sheet (3.14)).
+const EFF_MIN: f32 = 0.3;
+const EFF_MAX: f32 = 3.0;
+/// Reject an update whose innovation exceeds this many predictive standard deviations (§3.3 item 5).
+const OUTLIER_SIGMAS: f64 = 5.0;
+
+/// Input normalisation x̃ = (x − offset)/scale (fixed, never running statistics: sheet (3.1)).
+fn input_offset(axis: usize) -> [f32; GP_INPUTS] {
+    let u0 = if axis == 2 { -GRAVITY_M_S2 } else { 0.0 };
+    [u0, 0.0, 0.0, 0.0, 0.0]
+}
+const INPUT_SCALE: [f32; GP_INPUTS] = [5.0, 5.0, 5.0, 5.0, 0.5];
+
+/// The observer: three GPs of budget `N`.
+#[derive(Debug, Clone)]
+pub struct GpObserver<const N: usize> {
+    gps: [Sogp<N, GP_INPUTS>; 3],
+    cfg: GpConfig,
+    prev: Option<(Vector3<f32>, Vector3<f32>)>,
+    stats: GpStats,
+}
+
+/// The GP configuration could not be built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GpConfigError;
+
+impl<const N: usize> GpObserver<N> {
+    /// An empty observer.
+    pub fn new(cfg: &GpConfig) -> Result<Self, GpConfigError> {
+        let mk = |axis: usize| {
+            let (sf2, sn2) = match cfg.target {
+                GpTarget::Residual => (cfg.signal_var, cfg.noise_var),
+                GpTarget::Effectiveness => (cfg.eff_signal_var, cfg.eff_noise_var),
+            };
+            Sogp::new(SogpConfig {
+                length_scale: f64::from(cfg.length_scale),
+                signal_var: f64::from(sf2),
+                noise_var: f64::from(sn2),
+                novelty_tol: f64::from(cfg.novelty_tol),
+                outlier_sigmas: OUTLIER_SIGMAS,
+                offset: input_offset(axis),
+                scale: INPUT_SCALE,
+            })
+            .map_err(|_| GpConfigError)
+        };
+        Ok(Self { gps: [mk(0)?, mk(1)?, mk(2)?], cfg: *cfg, prev: None, stats: GpStats::default() })
+    }
+
+    /// The configuration it was built with.
+    pub fn config(&self) -> &GpConfig {
+        &self.cfg
+    }
+
+    /// Forget everything learned.
+    pub fn reset(&mut self) {
+        for gp in &mut self.gps {
+            gp.reset();
+        }
+        self.prev = None;
+        self.stats.basis = [0; 3];
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> GpStats {
+        self.stats
+    }
+
+    fn predict(&mut self, axis: usize, x: &[f32; GP_INPUTS]) -> Option<f32> {
+        let gp = self.gps.get(axis)?;
+        match gp.predict(x) {
+            Ok(p) if p.mean.is_finite() => Some(p.mean as f32),
+            _ => {
+                self.stats.fallbacks = self.stats.fallbacks.wrapping_add(1);
+                None
+            }
+        }
+    }
+
+    fn train(&mut self, axis: usize, x: &[f32; GP_INPUTS], y: f32) {
+        let Some(gp) = self.gps.get_mut(axis) else { return };
+        match gp.update(x, y) {
+            Ok(_) => self.stats.updates = self.stats.updates.wrapping_add(1),
+            Err(Reject::Numerical) => self.stats.resets = self.stats.resets.wrapping_add(1),
+            Err(_) => self.stats.rejects = self.stats.rejects.wrapping_add(1),
+        }
+        if let Some(b) = self.stats.basis.get_mut(axis) {
+            *b = gp.len() as u16;
+        }
+    }
+
+    /// Residual target: the correction `K_GP ŷ(x_k)` \[m/s², NED\] to subtract from `f_d`, then
+    /// train on `y_k = a₀ − (g e3 + a_T,0)` if `train`.
+    pub fn residual_step(
+        &mut self,
+        x: &GpFeatures,
+        a0: &Vector3<f32>,
+        at0: &Vector3<f32>,
+        train: bool,
+    ) -> Vector3<f32> {
+        let y = a0 - (at0 + Vector3::new(0.0, 0.0, GRAVITY_M_S2));
+        let k = Vector3::new(self.cfg.k_xy, self.cfg.k_xy, 1.0);
+        let mut corr = Vector3::zeros();
+        for (axis, xa) in x.iter().enumerate() {
+            let y_hat = self.predict(axis, xa).unwrap_or(0.0);
+            corr[axis] = k[axis] * sat(y_hat, self.cfg.y_max_m_s2[axis]);
+            if train {
+                self.train(axis, xa, y[axis]);
+            }
+        }
+        if corr.iter().all(|c| c.is_finite()) { corr } else { Vector3::zeros() }
+    }
+
+    /// Effectiveness target: `Ĝ(x_k)` per axis (1 = nominal), then train on
+    /// `ζ − 1 = Δa₀/Δa_T,0 − 1` for the axes where `|Δa_T,0| > ε_u`, if `train`.
+    pub fn effectiveness_step(
+        &mut self,
+        x: &GpFeatures,
+        a0: &Vector3<f32>,
+        at0: &Vector3<f32>,
+        train: bool,
+    ) -> Vector3<f32> {
+        let mut g = Vector3::repeat(1.0);
+        for (axis, xa) in x.iter().enumerate() {
+            let mu = self.predict(axis, xa).unwrap_or(0.0);
+            g[axis] = clamp(1.0 + mu, EFF_MIN, EFF_MAX);
+        }
+        if let (true, Some((a_prev, u_prev))) = (train, self.prev) {
+            let da = a0 - a_prev;
+            let du = at0 - u_prev;
+            for (axis, xa) in x.iter().enumerate() {
+                if du[axis].abs() > self.cfg.eps_u_m_s2 {
+                    let zeta = da[axis] / du[axis];
+                    // A bounded target: the ratio of two small increments can be wild.
+                    let target = clamp(zeta - 1.0, EFF_MIN - 1.0, EFF_MAX - 1.0);
+                    self.train(axis, xa, target);
+                }
+            }
+        }
+        self.prev = Some((*a0, *at0));
+        if g.iter().all(|v| v.is_finite()) { g } else { Vector3::repeat(1.0) }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gains::Gains;
+    use crate::params::{ParamId, Params};
+
+    fn config(target: f32) -> GpConfig {
+        let mut p = Params::new();
+        p.set(ParamId::PLB_GP_TARGET, target).unwrap();
+        Gains::from_params(&p).gp
+    }
+
+    #[test]
+    fn residual_observer_learns_a_constant_payload_pull_and_bounds_its_output() {
+        let mut obs = GpObserver::<16>::new(&config(1.0)).unwrap();
+        // Hover with a 10 kg payload under m_hat = 17 kg: a0 = 0, a_T0 = -g 27/17.
+        let at0 = Vector3::new(0.0, 0.0, -GRAVITY_M_S2 * 27.0 / 17.0);
+        let x: GpFeatures = [[0.0; GP_INPUTS], [0.0; GP_INPUTS], [at0.z, 0.0, 0.0, 0.0, 0.0]];
+        let mut corr = Vector3::zeros();
+        for _ in 0..200 {
+            corr = obs.residual_step(&x, &Vector3::zeros(), &at0, true);
+        }
+        // y_z = -g + 27/17 g = +(10/17) g: positive is an extra downward disturbance.
+        let expected = GRAVITY_M_S2 * 10.0 / 17.0;
+        assert!((corr.z - expected).abs() < 0.1, "{corr:?} vs {expected}");
+        // k_xy = 0 by default: no horizontal correction.
+        assert_eq!((corr.x, corr.y), (0.0, 0.0));
+        assert!(obs.stats().updates > 0 && obs.stats().basis[2] >= 1);
+    }
+
+    #[test]
+    fn effectiveness_observer_learns_a_heavier_vehicle() {
+        let mut obs = GpObserver::<16>::new(&config(2.0)).unwrap();
+        // True mass 27 kg, m_hat 17: an increment of a_T,0 gives 17/27 of it in a0.
+        let ratio = 17.0 / 27.0;
+        let mut g = Vector3::repeat(1.0);
+        for k in 0..400 {
+            let u = libm::sinf(k as f32 * 0.3) * 2.0;
+            let at0 = Vector3::new(u, -u, -GRAVITY_M_S2 / ratio + u);
+            let a0 = Vector3::new(u * ratio, -u * ratio, u * ratio);
+            let x: GpFeatures = [[0.0; GP_INPUTS]; 3];
+            g = obs.effectiveness_step(&x, &a0, &at0, true);
+        }
+        for axis in 0..3 {
+            assert!((g[axis] - ratio).abs() < 0.05, "axis {axis}: {}", g[axis]);
+        }
+    }
+
+    #[test]
+    fn non_finite_samples_give_the_nominal_law() {
+        let mut obs = GpObserver::<16>::new(&config(1.0)).unwrap();
+        let x: GpFeatures = [[f32::NAN; GP_INPUTS]; 3];
+        let corr = obs.residual_step(&x, &Vector3::zeros(), &Vector3::new(0.0, 0.0, -GRAVITY_M_S2), true);
+        assert_eq!(corr, Vector3::zeros());
+        assert!(obs.stats().rejects >= 3);
+        let g = obs.effectiveness_step(&x, &Vector3::repeat(f32::NAN), &Vector3::zeros(), true);
+        assert_eq!(g, Vector3::repeat(1.0));
+    }
+}

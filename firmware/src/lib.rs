@@ -1,0 +1,43 @@
+//! Plumb flight core: a command-filtered incremental backstepping (IBKS) cascade for a
+//! multirotor with a slung payload, the paper's PID and IBS position baselines, and a
+//! fixed-budget sparse online Gaussian process (SOGP) that learns the payload's disturbance.
+//!
+//! The paper is "Sparse Online Gaussian Process Adaptive Control of Unmanned Aerial Vehicle with
+//! Slung Payload"; equation numbers in the docs are the paper's ("eq. 41") and those of the
+//! project's corrected equation sheet ("(2.9)", `shared/notes/math.md`).
+//!
+//! `#!\[no_std\]`, no allocation, no panics on the loop path. The one entry point of a board is
+//! [`flight::FlightCore::step`]: a deterministic 100 Hz step, sensors in, motor commands out,
+//! time passed in. Each law is a pure module: state, command and gains in, output out.
+//!
+//! Frames: world NED, body FRD; SI units and radians inside.
+#![no_std]
+#![forbid(unsafe_code)]
+
+#[cfg(test)]
+extern crate std;
+
+pub mod actuator;
+pub mod att_ibks;
+pub mod cmd_filter;
+pub mod flight;
+pub mod gains;
+pub mod gp_obs;
+pub mod ibs;
+pub mod math;
+pub mod mixer;
+pub mod params;
+pub mod pid;
+pub mod pos_ibks;
+pub mod sogp;
+pub mod thrust_att;
+pub mod timing;
+
+#[cfg(test)]
+mod flight_tests;
+#[cfg(test)]
+mod position_tests;
+
+pub use flight::{FlightCore, Inputs, Outputs, Setpoint, Telemetry};
+pub use gains::Controller;
+pub use params::{PARAM_TABLE, ParamError, ParamId, Params};

@@ -1,0 +1,361 @@
+//! The one parameter table of the flight core.
+//!
+//! Every parameter is declared once, in the `params!` macro below: a PX4-style name of at most 16
+//! characters (checked at compile time), its kind, unit, range, default and description. The
+//! typed ids ([`ParamId`]), the table ([`PARAM_TABLE`]) that the MAVLink parameter service
+//! exposes, and the range checks all come from that one declaration.
+//!
+//! PX4 names are used where the meaning matches (`MPC_TILTMAX_AIR`, `MPC_XY_VEL_MAX`); Plumb's
+//! own start with `PLB_`. Starting values are the sheet's §2.7 gains for the 27 kg vehicle.
+
+use crate::math::GRAVITY_M_S2;
+
+/// How a parameter's value is interpreted (and sent over MAVLink).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ParamKind {
+    /// A real number.
+    Float,
+    /// An integer (an enumeration or a count); stored as an exact small integer in an `f32`.
+    Int,
+}
+
+/// One row of the parameter table.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParamInfo {
+    /// Name, at most 16 characters (the MAVLink `param_id` field).
+    pub name: &'static str,
+    /// Float or integer.
+    pub kind: ParamKind,
+    /// Unit, SI or the PX4 convention for that name (e.g. `deg`).
+    pub unit: &'static str,
+    /// Smallest accepted value.
+    pub min: f32,
+    /// Largest accepted value.
+    pub max: f32,
+    /// Value at boot.
+    pub default: f32,
+    /// One-line description.
+    pub description: &'static str,
+}
+
+/// Why a parameter could not be set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ParamError {
+    /// No parameter has this name.
+    UnknownName,
+    /// No parameter has this index.
+    UnknownIndex,
+    /// The value is NaN or infinite.
+    NotFinite,
+    /// The value is outside `\[min, max\]`.
+    OutOfRange,
+    /// An integer parameter was given a fractional value.
+    NotInteger,
+}
+
+/// Longest parameter name (MAVLink `param_id` is 16 bytes).
+pub const PARAM_NAME_MAX: usize = 16;
+
+macro_rules! params {
+    ($( $(#[doc = $doc:literal])+ $name:ident : $kind:ident = $default:expr, unit $unit:literal, min $min:expr, max $max:expr; )+) => {
+        /// Identifier of one parameter; its discriminant is its index in [`PARAM_TABLE`].
+        #[allow(non_camel_case_types)]
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        #[repr(u16)]
+        pub enum ParamId { $( $(#[doc = $doc])+ $name, )+ }
+
+        impl ParamId {
+            /// Every id, in table order.
+            pub const ALL: &'static [ParamId] = &[ $( ParamId::$name, )+ ];
+        }
+
+        /// The parameter table, in [`ParamId`] order.
+        pub const PARAM_TABLE: &[ParamInfo] = &[ $( ParamInfo {
+            name: stringify!($name),
+            kind: ParamKind::$kind,
+            unit: $unit,
+            min: $min,
+            max: $max,
+            default: $default,
+            description: concat!($($doc),+),
+        }, )+ ];
+
+        // Names fit MAVLink's 16-byte param_id, and every default lies in its range.
+        const _: () = { $(
+            assert!(stringify!($name).len() <= PARAM_NAME_MAX, concat!("name too long: ", stringify!($name)));
+            assert!($min <= $default && $default <= $max, concat!("default out of range: ", stringify!($name)));
+        )+ };
+    };
+}
+
+params! {
+    /// Controller configuration: 0 PID, 1 PID+SOGP, 2 IBS, 3 IBS+SOGP, 4 IBKS, 5 IBKS+SOGP.
+    PLB_CTRL: Int = 5.0, unit "", min 0.0, max 5.0;
+    /// Vehicle mass the controllers assume (m_hat; the paper tunes without the payload).
+    PLB_MASS: Float = 17.0, unit "kg", min 0.5, max 200.0;
+    /// Vehicle inertia about body x.
+    PLB_IXX: Float = 2.2, unit "kg m^2", min 0.001, max 100.0;
+    /// Vehicle inertia about body y.
+    PLB_IYY: Float = 2.2, unit "kg m^2", min 0.001, max 100.0;
+    /// Vehicle inertia about body z.
+    PLB_IZZ: Float = 4.0, unit "kg m^2", min 0.001, max 100.0;
+    /// Rotor offset from the body axes, d = L_arm / sqrt(2) (quad-X).
+    PLB_ARM_D: Float = 0.629, unit "m", min 0.05, max 5.0;
+    /// Rotor thrust coefficient k_f (f = k_f omega^2).
+    PLB_KF: Float = 1.046e-3, unit "N s^2/rad^2", min 1e-7, max 1.0;
+    /// Rotor torque-to-thrust ratio c_m = k_m / k_f.
+    PLB_CM: Float = 0.035, unit "m", min 0.001, max 0.5;
+    /// Smallest thrust of one rotor while armed (idle).
+    PLB_FMIN: Float = 6.6, unit "N", min 0.0, max 1000.0;
+    /// Largest thrust of one rotor.
+    PLB_FMAX: Float = 132.4, unit "N", min 0.1, max 2000.0;
+    /// Rotor speed time constant of the motor model used to estimate the achieved u0.
+    PLB_MOT_TAU: Float = 0.05, unit "s", min 0.0, max 1.0;
+    /// Delay between a motor command and its effect, in control periods, for the u0 estimate.
+    PLB_MOT_DELAY: Int = 0.0, unit "periods", min 0.0, max 4.0;
+
+    /// Attitude error gain K_eta, roll and pitch.
+    PLB_ATT_KE_RP: Float = 5.0, unit "1/s", min 0.1, max 50.0;
+    /// Attitude error gain K_eta, yaw.
+    PLB_ATT_KE_Y: Float = 2.0, unit "1/s", min 0.1, max 50.0;
+    /// Body-rate error gain K_omega, roll and pitch.
+    PLB_ATT_KW_RP: Float = 12.0, unit "1/s", min 0.1, max 200.0;
+    /// Body-rate error gain K_omega, yaw.
+    PLB_ATT_KW_Y: Float = 6.0, unit "1/s", min 0.1, max 200.0;
+    /// Angle command filter natural frequency.
+    PLB_ATT_WN: Float = 12.0, unit "rad/s", min 1.0, max 60.0;
+    /// Angle command filter damping ratio.
+    PLB_ATT_ZETA: Float = 0.9, unit "", min 0.3, max 2.0;
+    /// Maximum tilt per axis (roll, pitch): the angle command filter's magnitude limit.
+    MPC_TILTMAX_AIR: Float = 30.0, unit "deg", min 5.0, max 60.0;
+    /// Angle command filter rate limit, roll and pitch.
+    PLB_ATT_RATE_RP: Float = 60.0, unit "deg/s", min 5.0, max 720.0;
+    /// Angle command filter rate limit, yaw.
+    PLB_ATT_RATE_Y: Float = 45.0, unit "deg/s", min 5.0, max 720.0;
+    /// Body-rate command filter natural frequency.
+    PLB_RATE_WN: Float = 50.0, unit "rad/s", min 1.0, max 150.0;
+    /// Body-rate command filter damping ratio.
+    PLB_RATE_ZETA: Float = 0.9, unit "", min 0.3, max 2.0;
+    /// Body-rate command limit, roll and pitch.
+    PLB_RATE_MAX_RP: Float = 3.0, unit "rad/s", min 0.1, max 20.0;
+    /// Body-rate command limit, yaw.
+    PLB_RATE_MAX_Y: Float = 1.0, unit "rad/s", min 0.1, max 20.0;
+    /// Body angular acceleration limit of the rate command filter, roll and pitch.
+    PLB_RACC_MAX_RP: Float = 20.0, unit "rad/s^2", min 0.5, max 500.0;
+    /// Body angular acceleration limit of the rate command filter, yaw.
+    PLB_RACC_MAX_Y: Float = 5.0, unit "rad/s^2", min 0.5, max 500.0;
+
+    /// Position IBKS position gain K_p, horizontal.
+    PLB_IBKS_KP_XY: Float = 1.0, unit "1/s", min 0.05, max 20.0;
+    /// Position IBKS position gain K_p, vertical.
+    PLB_IBKS_KP_Z: Float = 1.5, unit "1/s", min 0.05, max 20.0;
+    /// Position IBKS velocity gain K_v, horizontal.
+    PLB_IBKS_KV_XY: Float = 2.5, unit "1/s", min 0.05, max 50.0;
+    /// Position IBKS velocity gain K_v, vertical.
+    PLB_IBKS_KV_Z: Float = 3.0, unit "1/s", min 0.05, max 50.0;
+    /// Position IBKS weight Gamma of the compensated position error in the velocity step.
+    PLB_IBKS_GAMMA: Float = 1.0, unit "1/s^2", min 0.0, max 20.0;
+    /// Velocity command filter natural frequency.
+    PLB_VEL_WN: Float = 8.0, unit "rad/s", min 0.5, max 60.0;
+    /// Velocity command filter damping ratio.
+    PLB_VEL_ZETA: Float = 1.0, unit "", min 0.3, max 2.0;
+    /// Horizontal velocity limit of the IBKS velocity command filter.
+    MPC_XY_VEL_MAX: Float = 2.5, unit "m/s", min 0.1, max 20.0;
+    /// Vertical velocity limit of the IBKS velocity command filter.
+    PLB_VZ_MAX: Float = 3.0, unit "m/s", min 0.1, max 10.0;
+    /// Horizontal acceleration limit of the IBKS velocity command filter.
+    PLB_ACC_XY_MAX: Float = 3.0, unit "m/s^2", min 0.1, max 20.0;
+    /// Vertical acceleration limit of the IBKS velocity command filter.
+    PLB_ACC_Z_MAX: Float = 5.0, unit "m/s^2", min 0.1, max 20.0;
+
+    /// IBS position gain k_p, horizontal.
+    PLB_IBS_KP_XY: Float = 1.0, unit "1/s", min 0.05, max 20.0;
+    /// IBS position gain k_p, vertical.
+    PLB_IBS_KP_Z: Float = 1.5, unit "1/s", min 0.05, max 20.0;
+    /// IBS velocity-error gain k_s, horizontal.
+    PLB_IBS_KS_XY: Float = 2.0, unit "1/s", min 0.05, max 50.0;
+    /// IBS velocity-error gain k_s, vertical.
+    PLB_IBS_KS_Z: Float = 3.0, unit "1/s", min 0.05, max 50.0;
+
+    /// PID proportional gain K_P, horizontal (acceleration per metre).
+    PLB_PID_P_XY: Float = 2.4, unit "1/s^2", min 0.0, max 50.0;
+    /// PID integral gain K_I, horizontal.
+    PLB_PID_I_XY: Float = 0.0, unit "1/s^3", min 0.0, max 20.0;
+    /// PID derivative gain K_D, horizontal (on the velocity error).
+    PLB_PID_D_XY: Float = 2.6, unit "1/s", min 0.0, max 50.0;
+    /// P-PID outer position gain K_Po, vertical (Table 1).
+    PLB_PID_PO_Z: Float = 1.61057, unit "1/s", min 0.0, max 20.0;
+    /// P-PID inner velocity proportional gain K_Pw, vertical (Table 1).
+    PLB_PID_P_Z: Float = 3.11757, unit "1/s", min 0.0, max 50.0;
+    /// P-PID inner velocity integral gain K_Iw, vertical (Table 1).
+    PLB_PID_I_Z: Float = 0.4174, unit "1/s^2", min 0.0, max 20.0;
+    /// P-PID inner velocity derivative gain K_Dw, vertical (Table 1: 0).
+    PLB_PID_D_Z: Float = 0.0, unit "", min 0.0, max 5.0;
+    /// Bound of the horizontal integral term |K_I int e| (anti-windup).
+    PLB_PID_IMAX_XY: Float = 2.0, unit "m/s^2", min 0.0, max 20.0;
+    /// Bound of the vertical integral term (anti-windup; 0.8 g covers a payload of 0.8 m_hat).
+    PLB_PID_IMAX_Z: Float = 0.8 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 30.0;
+
+    /// SOGP training target: 0 auto (effectiveness for IBKS, residual otherwise), 1 acceleration residual, 2 control effectiveness.
+    PLB_GP_TARGET: Int = 0.0, unit "", min 0.0, max 2.0;
+    /// SOGP RBF length scale, in normalised input units.
+    PLB_GP_LEN: Float = 1.0, unit "", min 0.05, max 20.0;
+    /// SOGP signal variance sigma_f^2 of the residual target.
+    PLB_GP_SF2: Float = 4.0, unit "m^2/s^4", min 1e-4, max 1000.0;
+    /// SOGP noise variance sigma_0^2 of the residual target.
+    PLB_GP_SN2: Float = 0.04, unit "m^2/s^4", min 1e-6, max 100.0;
+    /// SOGP signal variance of the effectiveness target (the deviation of zeta from nominal, eq. 52).
+    PLB_GP_ESF2: Float = 0.25, unit "", min 1e-4, max 100.0;
+    /// SOGP noise variance of the effectiveness target.
+    PLB_GP_ESN2: Float = 0.05, unit "", min 1e-6, max 100.0;
+    /// SOGP novelty tolerance epsilon_tol, relative to sigma_f^2.
+    PLB_GP_EPS: Float = 0.02, unit "", min 1e-6, max 0.9;
+    /// Horizontal gain k_xy of the residual correction (0: vertical only, see sheet 3.5).
+    PLB_GP_KXY: Float = 0.0, unit "", min 0.0, max 1.0;
+    /// Bound of the horizontal GP correction.
+    PLB_GP_YMAX_XY: Float = 0.3 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 20.0;
+    /// Bound of the vertical GP correction.
+    PLB_GP_YMAX_Z: Float = 0.8 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 30.0;
+    /// Smallest |delta u| accepted for an effectiveness sample (eq. 53 with the absolute value).
+    PLB_GP_EPS_U: Float = 0.05, unit "m/s^2", min 1e-4, max 10.0;
+}
+
+/// Number of parameters.
+pub const PARAM_COUNT: usize = PARAM_TABLE.len();
+
+impl ParamId {
+    /// The id at `index` in the table.
+    pub fn from_index(index: usize) -> Option<ParamId> {
+        ParamId::ALL.get(index).copied()
+    }
+
+    /// The id named `name` (exact match).
+    pub fn from_name(name: &str) -> Option<ParamId> {
+        ParamId::ALL.iter().copied().find(|id| id.info().name == name)
+    }
+
+    /// Index in the table.
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// The table row.
+    pub fn info(self) -> &'static ParamInfo {
+        // ALL and PARAM_TABLE are generated from the same list, so every id has a row.
+        &PARAM_TABLE[self as usize]
+    }
+}
+
+impl ParamInfo {
+    /// Check `value` against this row.
+    pub fn check(&self, value: f32) -> Result<(), ParamError> {
+        if !value.is_finite() {
+            return Err(ParamError::NotFinite);
+        }
+        if value < self.min || value > self.max {
+            return Err(ParamError::OutOfRange);
+        }
+        if self.kind == ParamKind::Int && libm::roundf(value) != value {
+            return Err(ParamError::NotInteger);
+        }
+        Ok(())
+    }
+}
+
+/// The current values of every parameter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Params {
+    values: [f32; PARAM_COUNT],
+    generation: u32,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Params {
+    /// Every parameter at its default.
+    pub fn new() -> Self {
+        let mut values = [0.0; PARAM_COUNT];
+        for (v, info) in values.iter_mut().zip(PARAM_TABLE) {
+            *v = info.default;
+        }
+        Self { values, generation: 0 }
+    }
+
+    /// The value of `id`.
+    pub fn get(&self, id: ParamId) -> f32 {
+        self.values.get(id.index()).copied().unwrap_or(id.info().default)
+    }
+
+    /// Set `id` to `value` if the table allows it; on error the old value stays.
+    pub fn set(&mut self, id: ParamId, value: f32) -> Result<(), ParamError> {
+        id.info().check(value)?;
+        let slot = self.values.get_mut(id.index()).ok_or(ParamError::UnknownIndex)?;
+        if *slot != value {
+            *slot = value;
+            self.generation = self.generation.wrapping_add(1);
+        }
+        Ok(())
+    }
+
+    /// Set the parameter named `name`.
+    pub fn set_by_name(&mut self, name: &str, value: f32) -> Result<ParamId, ParamError> {
+        let id = ParamId::from_name(name).ok_or(ParamError::UnknownName)?;
+        self.set(id, value).map(|()| id)
+    }
+
+    /// Counts every change; the core rebuilds its gain structs when it moves.
+    pub fn generation(&self) -> u32 {
+        self.generation
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_row_is_consistent() {
+        assert_eq!(PARAM_TABLE.len(), ParamId::ALL.len());
+        for (i, info) in PARAM_TABLE.iter().enumerate() {
+            assert!(info.name.len() <= PARAM_NAME_MAX, "{}", info.name);
+            assert!(info.name.is_ascii());
+            assert!(info.min <= info.default && info.default <= info.max, "{}", info.name);
+            assert!(!info.description.is_empty());
+            assert_eq!(ParamId::from_index(i).map(|id| id.info().name), Some(info.name));
+            assert_eq!(ParamId::from_name(info.name).map(ParamId::index), Some(i));
+        }
+        let mut names: [&str; PARAM_COUNT] = [""; PARAM_COUNT];
+        for (n, info) in names.iter_mut().zip(PARAM_TABLE) {
+            *n = info.name;
+        }
+        names.sort_unstable();
+        assert!(names.windows(2).all(|w| w[0] != w[1]), "duplicate names");
+    }
+
+    #[test]
+    fn out_of_range_and_non_finite_values_are_refused_and_keep_the_old_value() {
+        let mut p = Params::new();
+        let id = ParamId::MPC_TILTMAX_AIR;
+        assert_eq!(p.set(id, 90.0), Err(ParamError::OutOfRange));
+        assert_eq!(p.set(id, f32::NAN), Err(ParamError::NotFinite));
+        assert_eq!(p.set(id, f32::INFINITY), Err(ParamError::NotFinite));
+        assert_eq!(p.get(id), 30.0);
+        assert_eq!(p.generation(), 0);
+        assert_eq!(p.set(id, 25.0), Ok(()));
+        assert_eq!(p.get(id), 25.0);
+        assert_eq!(p.generation(), 1);
+    }
+
+    #[test]
+    fn integer_parameters_refuse_fractions_and_unknown_names_are_reported() {
+        let mut p = Params::new();
+        assert_eq!(p.set(ParamId::PLB_CTRL, 2.5), Err(ParamError::NotInteger));
+        assert_eq!(p.set(ParamId::PLB_CTRL, 6.0), Err(ParamError::OutOfRange));
+        assert_eq!(p.set_by_name("PLB_CTRL", 2.0), Ok(ParamId::PLB_CTRL));
+        assert_eq!(p.set_by_name("NO_SUCH_PARAM", 1.0), Err(ParamError::UnknownName));
+    }
+}

@@ -1,0 +1,144 @@
+//! Specific-thrust command to thrust, roll and pitch, with the tilt limit and yaw.
+//!
+//! Sheet (2.20)–(2.24), replacing the use of paper eq. 31–34. In: the specific-thrust command
+//! `f_d` (NED, m/s², the acceleration the rotors must produce: hover is `-g e3`), the yaw command
+//! ψ_d and the measured `R33 = cos φ cos θ`. Out: total thrust `T_d` \[N\] and Euler angles
+//! `\[φ_d, θ_d, ψ_d\]` \[rad\], with `R_d e3 = -f_d / |f_d|` before the tilt limit.
+
+use nalgebra::Vector3;
+
+use crate::math::{GRAVITY_M_S2, clamp, sat};
+
+/// Limits of the conversion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ThrustAttLimits {
+    /// Mass the controllers assume, m_hat \[kg\].
+    pub mass_kg: f32,
+    /// Per-axis tilt limit for roll and pitch \[rad\] (the paper's ±30°).
+    pub tilt_max_rad: f32,
+    /// Smallest total thrust \[N\] (4 f_min).
+    pub thrust_min_n: f32,
+    /// Largest total thrust \[N\] (0.9 · 4 f_max, keeping attitude headroom).
+    pub thrust_max_n: f32,
+}
+
+/// Result of the conversion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ThrustAttCmd {
+    /// Total thrust command \[N\].
+    pub thrust_n: f32,
+    /// Attitude command `\[φ_d, θ_d, ψ_d\]` \[rad\].
+    pub euler_rad: Vector3<f32>,
+    /// The tilt limit cut roll or pitch.
+    pub tilt_limited: bool,
+    /// The thrust limits cut the thrust.
+    pub thrust_limited: bool,
+}
+
+/// Smallest upward specific thrust (2.20): `f_d,z ≤ -0.2 g` keeps the thrust vector pointing up.
+const MIN_UP_SPECIFIC_THRUST_M_S2: f32 = 0.2 * GRAVITY_M_S2;
+/// Smallest `R33` used to tilt-compensate the thrust (2.24): `cos 45°`.
+const MIN_TILT_COMPENSATION: f32 = core::f32::consts::FRAC_1_SQRT_2;
+
+/// Convert `f_d` into thrust and attitude, (2.20)–(2.24).
+///
+/// Non-finite `f_d` or `yaw_rad` gives hover thrust, level attitude and both limit flags set.
+pub fn thrust_attitude(
+    f_d_ned_m_s2: &Vector3<f32>,
+    yaw_rad: f32,
+    r33_measured: f32,
+    lim: &ThrustAttLimits,
+) -> ThrustAttCmd {
+    if !(f_d_ned_m_s2.iter().all(|v| v.is_finite()) && yaw_rad.is_finite()) {
+        return ThrustAttCmd {
+            thrust_n: clamp(lim.mass_kg * GRAVITY_M_S2, lim.thrust_min_n, lim.thrust_max_n),
+            euler_rad: Vector3::zeros(),
+            tilt_limited: true,
+            thrust_limited: true,
+        };
+    }
+    // (2.20) force upward thrust.
+    let f = Vector3::new(f_d_ned_m_s2.x, f_d_ned_m_s2.y, f_d_ned_m_s2.z.min(-MIN_UP_SPECIFIC_THRUST_M_S2));
+    // (2.21) into the yaw frame.
+    let (s_psi, c_psi) = (libm::sinf(yaw_rad), libm::cosf(yaw_rad));
+    let fx = c_psi * f.x + s_psi * f.y;
+    let fy = -s_psi * f.x + c_psi * f.y;
+    let norm = f.norm();
+    // (2.22) |f| ≥ 0.2 g > 0 here, so the division is safe.
+    let phi = libm::asinf(clamp(fy / norm, -1.0, 1.0));
+    let theta = libm::atan2f(-fx, -f.z);
+    // (2.23) per-axis tilt limit (the paper's ±30°).
+    let phi_c = sat(phi, lim.tilt_max_rad);
+    let theta_c = sat(theta, lim.tilt_max_rad);
+    let tilt_limited = phi_c != phi || theta_c != theta;
+    // (2.24) altitude priority: compensate the measured tilt, bounded at 45°.
+    let r33 = if r33_measured.is_finite() { r33_measured } else { 1.0 };
+    let thrust = lim.mass_kg * (-f.z) / r33.max(MIN_TILT_COMPENSATION);
+    let thrust_c = clamp(thrust, lim.thrust_min_n, lim.thrust_max_n);
+    ThrustAttCmd {
+        thrust_n: thrust_c,
+        euler_rad: Vector3::new(phi_c, theta_c, yaw_rad),
+        tilt_limited,
+        thrust_limited: thrust_c != thrust,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{e3, quat_from_euler};
+
+    const LIM: ThrustAttLimits = ThrustAttLimits {
+        mass_kg: 17.0,
+        tilt_max_rad: 30.0 * core::f32::consts::PI / 180.0,
+        thrust_min_n: 4.0 * 6.6,
+        thrust_max_n: 0.9 * 4.0 * 132.4,
+    };
+
+    #[test]
+    fn hover_gives_level_attitude_and_weight_thrust() {
+        let c = thrust_attitude(&(-GRAVITY_M_S2 * e3()), 0.0, 1.0, &LIM);
+        assert!(c.euler_rad.norm() < 1e-6);
+        assert!((c.thrust_n - 17.0 * GRAVITY_M_S2).abs() < 1e-3);
+        assert!(!c.tilt_limited && !c.thrust_limited);
+    }
+
+    #[test]
+    fn forward_acceleration_pitches_nose_down_and_right_acceleration_rolls_right() {
+        let fwd = thrust_attitude(&Vector3::new(2.0, 0.0, -GRAVITY_M_S2), 0.0, 1.0, &LIM);
+        assert!(fwd.euler_rad.y < 0.0 && fwd.euler_rad.x.abs() < 1e-6);
+        let right = thrust_attitude(&Vector3::new(0.0, 2.0, -GRAVITY_M_S2), 0.0, 1.0, &LIM);
+        assert!(right.euler_rad.x > 0.0 && right.euler_rad.y.abs() < 1e-6);
+    }
+
+    #[test]
+    fn commanded_attitude_points_thrust_along_minus_f_d_with_yaw() {
+        let f = Vector3::new(1.5, -2.0, -9.0);
+        for yaw in [0.0_f32, 0.7, -2.5] {
+            let c = thrust_attitude(&f, yaw, 1.0, &LIM);
+            let body_up_ned = quat_from_euler(&c.euler_rad) * (-e3());
+            // Thrust acts along -z_B, so the body's up axis must point along f_d.
+            let err = (body_up_ned - f / f.norm()).norm();
+            assert!(err < 1e-5, "yaw {yaw}: {err}");
+        }
+    }
+
+    #[test]
+    fn tilt_limit_holds_for_any_command() {
+        for (x, y) in [(50.0, 0.0), (0.0, -50.0), (-30.0, 40.0), (1e6, 1e6)] {
+            let c = thrust_attitude(&Vector3::new(x, y, -1.0), 0.3, 1.0, &LIM);
+            assert!(c.euler_rad.x.abs() <= LIM.tilt_max_rad + 1e-6);
+            assert!(c.euler_rad.y.abs() <= LIM.tilt_max_rad + 1e-6);
+            assert!(c.tilt_limited);
+            assert!(c.thrust_n >= LIM.thrust_min_n && c.thrust_n <= LIM.thrust_max_n);
+        }
+    }
+
+    #[test]
+    fn downward_or_non_finite_commands_stay_safe() {
+        let c = thrust_attitude(&Vector3::new(0.0, 0.0, 20.0), 0.0, 1.0, &LIM);
+        assert!((c.thrust_n - (17.0 * 0.2 * GRAVITY_M_S2).max(LIM.thrust_min_n)).abs() < 1e-3);
+        let n = thrust_attitude(&Vector3::new(f32::NAN, 0.0, -9.0), 0.0, 1.0, &LIM);
+        assert!(n.thrust_n.is_finite() && n.euler_rad.norm() == 0.0 && n.tilt_limited);
+    }
+}

@@ -1,0 +1,202 @@
+//! The traits between the Plumb flight core and a board.
+//!
+//! The core (`plumb-firmware`) needs five things from a board: navigation and IMU samples, motor
+//! outputs, a byte link for MAVLink, parameter storage and a clock. Each is a small, fallible
+//! trait here, named for its role. The SITL implements them on the host; a Cortex-M board
+//! implements them over its drivers. Nothing here allocates.
+//!
+//! Frames and units follow the flight core: world frame NED, body frame FRD, SI units, radians.
+//! Every sample carries its time of validity (when it was sampled, not when it was read).
+#![no_std]
+#![forbid(unsafe_code)]
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+/// A point in time of the flight core's clock, in microseconds since boot.
+///
+/// The core never reads a clock: it is handed an `Instant` with every step. On the SITL this is
+/// simulated time, so lockstep runs are bit-identical at any speed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
+pub struct Instant(u64);
+
+impl Instant {
+    /// The instant `us` microseconds after boot.
+    pub const fn from_micros(us: u64) -> Self {
+        Self(us)
+    }
+
+    /// Microseconds since boot.
+    pub const fn as_micros(self) -> u64 {
+        self.0
+    }
+
+    /// Seconds since boot, for logs and telemetry.
+    pub fn as_secs_f64(self) -> f64 {
+        self.0 as f64 * 1e-6
+    }
+
+    /// `self - earlier` in microseconds, or 0 if `earlier` is later (never wraps, never panics).
+    pub const fn micros_since(self, earlier: Instant) -> u64 {
+        self.0.saturating_sub(earlier.0)
+    }
+
+    /// The instant `us` microseconds later (saturating).
+    pub const fn add_micros(self, us: u64) -> Self {
+        Self(self.0.saturating_add(us))
+    }
+}
+
+/// Kind of a HAL error, so that the core can react without knowing the board's error type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum ErrorKind {
+    /// No new data arrived in time.
+    Timeout,
+    /// The bus or device failed.
+    Bus,
+    /// The value was outside what the device accepts.
+    OutOfRange,
+    /// Storage is full or a buffer has no room.
+    Full,
+    /// Anything else.
+    Other,
+}
+
+/// An error of a HAL implementation.
+pub trait Error: core::fmt::Debug {
+    /// What kind of failure this is.
+    fn kind(&self) -> ErrorKind;
+}
+
+impl Error for ErrorKind {
+    fn kind(&self) -> ErrorKind {
+        *self
+    }
+}
+
+/// One navigation/IMU sample: the estimated state of the vehicle and the raw inertial signals.
+///
+/// All in SI units; position and velocity in the local NED frame about home; body signals FRD.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NavSample {
+    /// When the sample is valid (sampled), not when it was read.
+    pub t_valid: Instant,
+    /// Position of the vehicle's centre of gravity, local NED \[m\].
+    pub pos_ned_m: Vector3<f32>,
+    /// Velocity, local NED \[m/s\].
+    pub vel_ned_m_s: Vector3<f32>,
+    /// Attitude: rotation from body FRD to world NED (`v_ned = q * v_frd`).
+    pub q_frd_to_ned: UnitQuaternion<f32>,
+    /// Body angular rate, FRD \[rad/s\] (gyro).
+    pub gyro_frd_rad_s: Vector3<f32>,
+    /// Specific force, FRD \[m/s^2\] (accelerometer: `R^T (a - g e3)`; reads `-g` on z at rest).
+    pub accel_frd_m_s2: Vector3<f32>,
+}
+
+impl NavSample {
+    /// A vehicle at rest, level, at the origin, at time `t`.
+    pub fn at_rest(t: Instant, gravity_m_s2: f32) -> Self {
+        Self {
+            t_valid: t,
+            pos_ned_m: Vector3::zeros(),
+            vel_ned_m_s: Vector3::zeros(),
+            q_frd_to_ned: UnitQuaternion::identity(),
+            gyro_frd_rad_s: Vector3::zeros(),
+            accel_frd_m_s2: Vector3::new(0.0, 0.0, -gravity_m_s2),
+        }
+    }
+
+    /// True if every field is a finite number.
+    pub fn is_finite(&self) -> bool {
+        let q = self.q_frd_to_ned.quaternion();
+        self.pos_ned_m.iter().all(|v| v.is_finite())
+            && self.vel_ned_m_s.iter().all(|v| v.is_finite())
+            && q.coords.iter().all(|v| v.is_finite())
+            && self.gyro_frd_rad_s.iter().all(|v| v.is_finite())
+            && self.accel_frd_m_s2.iter().all(|v| v.is_finite())
+    }
+}
+
+/// Number of motors of the quad-X airframe.
+pub const MOTOR_COUNT: usize = 4;
+
+/// Motor commands, PX4 quad-X order (1 front-right CCW, 2 rear-left CCW, 3 front-left CW,
+/// 4 rear-right CW), each the commanded rotor speed as a fraction of the maximum, in `\[0, 1\]`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct MotorCommands {
+    /// Rotor speed command per motor, `omega_cmd / omega_max`, in `\[0, 1\]`.
+    pub speed: [f32; MOTOR_COUNT],
+}
+
+impl MotorCommands {
+    /// All motors stopped.
+    pub const OFF: Self = Self { speed: [0.0; MOTOR_COUNT] };
+}
+
+/// A source of navigation/IMU samples (an estimator on a board, the plant's sensor model in SITL).
+pub trait NavSource {
+    /// The board's error type.
+    type Error: Error;
+    /// The newest sample, or an error (e.g. [`ErrorKind::Timeout`] when none arrived).
+    fn read(&mut self) -> Result<NavSample, Self::Error>;
+}
+
+/// The motor outputs (ESCs on a board, the plant's motor model in SITL).
+pub trait Motors {
+    /// The board's error type.
+    type Error: Error;
+    /// Apply one set of commands; held until the next call.
+    fn write(&mut self, cmd: &MotorCommands) -> Result<(), Self::Error>;
+}
+
+/// A byte link carrying MAVLink (a UART on a board, a UDP socket in SITL).
+///
+/// Non-blocking: both calls return at once with what could be done.
+pub trait ByteLink {
+    /// The board's error type.
+    type Error: Error;
+    /// Read received bytes into `buf`; returns how many (0 when nothing is waiting).
+    fn read(&mut self, buf: &mut [u8]) -> Result<usize, Self::Error>;
+    /// Queue `bytes` for sending; returns how many were taken (fewer when the link is full).
+    fn write(&mut self, bytes: &[u8]) -> Result<usize, Self::Error>;
+}
+
+/// Persistent parameter storage, addressed by the parameter's index in the core's table.
+pub trait ParamStorage {
+    /// The board's error type.
+    type Error: Error;
+    /// The stored value of parameter `index`, or `Ok(None)` if none is stored.
+    fn load(&mut self, index: u16) -> Result<Option<f32>, Self::Error>;
+    /// Store `value` for parameter `index`.
+    fn store(&mut self, index: u16, value: f32) -> Result<(), Self::Error>;
+}
+
+/// A monotonic clock. Only the board's loop runner reads it, never the flight core.
+pub trait Clock {
+    /// The current time.
+    fn now(&self) -> Instant;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn instant_difference_saturates_instead_of_wrapping() {
+        let a = Instant::from_micros(10);
+        let b = Instant::from_micros(25);
+        assert_eq!(b.micros_since(a), 15);
+        assert_eq!(a.micros_since(b), 0);
+        assert_eq!(Instant::from_micros(u64::MAX).add_micros(5).as_micros(), u64::MAX);
+    }
+
+    #[test]
+    fn sample_at_rest_reads_minus_g_on_body_z_and_is_finite() {
+        let s = NavSample::at_rest(Instant::default(), 9.80665);
+        assert!(s.is_finite());
+        assert!(s.accel_frd_m_s2.z < 0.0);
+        let mut bad = s;
+        bad.vel_ned_m_s.x = f32::NAN;
+        assert!(!bad.is_finite());
+    }
+}

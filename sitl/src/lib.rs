@@ -1,0 +1,11 @@
+//! Plumb's software-in-the-loop simulator: the quadrotor + slung-payload plant, sensors, the
+//! lockstep runner around the flight core, the paper's scenarios, metrics, logs and plots.
+
+pub mod log;
+pub mod metrics;
+pub mod paper;
+pub mod plant;
+pub mod report;
+pub mod runner;
+pub mod scenario;
+pub mod sensors;

@@ -1,0 +1,106 @@
+//! One row per control step of a run: what `--out DIR` writes as CSV and what the plots draw.
+
+use serde::Serialize;
+
+/// Signals of one 10 ms control step, all SI, world NED / body FRD (altitude is `-pos_ned_m\[2\]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct Row {
+    /// Simulated time \[s\].
+    pub t_s: f64,
+    /// Vehicle position \[m, NED\].
+    pub pos_ned_m: [f64; 3],
+    /// Vehicle velocity \[m/s, NED\].
+    pub vel_ned_m_s: [f64; 3],
+    /// Attitude \[roll, pitch, yaw\] (ZYX) \[rad\].
+    pub euler_rad: [f64; 3],
+    /// Body rate \[rad/s, FRD\].
+    pub omega_frd_rad_s: [f64; 3],
+    /// The scenario's raw commanded waypoint \[m, NED\] (what the metrics compare against).
+    pub cmd_ned_m: [f64; 3],
+    /// The setpoint handed to the core (smoothed where the scenario smooths) \[m, NED\].
+    pub setpoint_ned_m: [f64; 3],
+    /// Thrust command \[N\].
+    pub thrust_cmd_n: f64,
+    /// Filtered attitude command \[roll, pitch, yaw\] \[rad\].
+    pub euler_cmd_rad: [f64; 3],
+    /// Motor speed commands, fraction of ω_max.
+    pub motor_cmd: [f64; 4],
+    /// Rotor speeds \[rad/s\].
+    pub rotor_rad_s: [f64; 4],
+    /// Payload swing from the downward vertical, α (1.13) \[rad\].
+    pub alpha_rad: f64,
+    /// Payload swing azimuth from North, β (1.13) \[rad\].
+    pub beta_rad: f64,
+    /// Payload mass \[kg\] (0 once dropped or without payload).
+    pub payload_kg: f64,
+    /// Cable tension \[N\].
+    pub tension_n: f64,
+    /// GP residual correction subtracted from the specific-thrust command \[m/s², NED\].
+    pub gp_corr_m_s2: [f64; 3],
+    /// GP learned control effectiveness per axis (1 = nominal).
+    pub gp_eff: [f64; 3],
+    /// GP basis vectors in use per axis.
+    pub gp_basis: [u16; 3],
+}
+
+/// Column names of [`Row`] in CSV order.
+pub fn csv_header() -> String {
+    let mut cols: Vec<String> = vec!["t_s".into()];
+    let v3 = |name: &str, axes: [&str; 3]| axes.map(|a| format!("{name}_{a}"));
+    cols.extend(v3("pos", ["n_m", "e_m", "d_m"]));
+    cols.extend(v3("vel", ["n_m_s", "e_m_s", "d_m_s"]));
+    cols.extend(v3("att", ["roll_rad", "pitch_rad", "yaw_rad"]));
+    cols.extend(v3("rate", ["p_rad_s", "q_rad_s", "r_rad_s"]));
+    cols.extend(v3("cmd", ["n_m", "e_m", "d_m"]));
+    cols.extend(v3("sp", ["n_m", "e_m", "d_m"]));
+    cols.push("thrust_cmd_n".into());
+    cols.extend(v3("att_cmd", ["roll_rad", "pitch_rad", "yaw_rad"]));
+    cols.extend((1..=4).map(|i| format!("motor{i}_cmd")));
+    cols.extend((1..=4).map(|i| format!("rotor{i}_rad_s")));
+    cols.extend(["alpha_rad", "beta_rad", "payload_kg", "tension_n"].map(String::from));
+    cols.extend(v3("gp_corr", ["n_m_s2", "e_m_s2", "d_m_s2"]));
+    cols.extend(v3("gp_eff", ["n", "e", "d"]));
+    cols.extend(v3("gp_basis", ["n", "e", "d"]));
+    cols.join(",")
+}
+
+impl Row {
+    /// Every value of the row in [`csv_header`] order (the basis counts as floats).
+    pub fn values(&self) -> Vec<f64> {
+        let mut f = Vec::with_capacity(51);
+        f.push(self.t_s);
+        f.extend(self.pos_ned_m);
+        f.extend(self.vel_ned_m_s);
+        f.extend(self.euler_rad);
+        f.extend(self.omega_frd_rad_s);
+        f.extend(self.cmd_ned_m);
+        f.extend(self.setpoint_ned_m);
+        f.push(self.thrust_cmd_n);
+        f.extend(self.euler_cmd_rad);
+        f.extend(self.motor_cmd);
+        f.extend(self.rotor_rad_s);
+        f.extend([self.alpha_rad, self.beta_rad, self.payload_kg, self.tension_n]);
+        f.extend(self.gp_corr_m_s2);
+        f.extend(self.gp_eff);
+        f.extend(self.gp_basis.map(f64::from));
+        f
+    }
+
+    /// The row as one CSV line (no newline), in [`csv_header`] order. Floats are written with
+    /// Rust's shortest round-trip formatting, so equal values give equal text.
+    pub fn csv_line(&self) -> String {
+        self.values().iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn header_and_line_have_the_same_number_of_columns() {
+        let n = csv_header().split(',').count();
+        assert_eq!(Row::default().csv_line().split(',').count(), n);
+        assert_eq!(n, 1 + 6 * 3 + 1 + 3 + 8 + 4 + 3 * 3);
+    }
+}

@@ -1,0 +1,304 @@
+//! The lockstep runner: the plant integrated with RK4 at 1 kHz, the flight core stepped every
+//! 10 ms of simulated time, motor commands held in between (zero-order hold).
+//!
+//! The runner drives the core only through what a board would: navigation samples in, motor
+//! commands out, and the setpoint input that offboard control uses. Nothing reads a wall clock
+//! except the measurement of the real-time factor, which never feeds back into the simulation,
+//! so the same configuration and seed give a bit-identical log at any speed.
+
+use std::time::Instant as WallClock;
+
+use plumb_firmware::params::ParamId;
+use plumb_firmware::pos_ibks::PosRef;
+use plumb_firmware::timing::{DT_S, LOOP_RATE_HZ, PERIOD_US};
+use plumb_firmware::{Controller, FlightCore, Inputs, Params, Setpoint};
+use plumb_hal::Instant;
+
+use crate::log::Row;
+use crate::metrics::{AxisMetrics, AxisTrace, axis_metrics};
+use crate::plant::{Inputs as PlantInputs, Plant, PlantParams};
+use crate::scenario::{Prefilter, SPRAY_PREFILTER_WN, SPRAY_RESIDUAL_KG, ScenarioName};
+use crate::sensors::{SensorConfig, Sensors};
+
+/// Plant integration steps per control period: 10 → RK4 at 1 kHz (sheet §0: 1–2 ms).
+pub const PLANT_SUBSTEPS: u32 = 10;
+/// The SOGP budget flown by the simulator (the flight core's default).
+pub const GP_BUDGET: usize = plumb_firmware::flight::DEFAULT_GP_BUDGET;
+
+/// Everything that defines a run.
+#[derive(Debug, Clone)]
+pub struct RunSpec {
+    /// Which experiment.
+    pub scenario: ScenarioName,
+    /// Which of the six configurations.
+    pub controller: Controller,
+    /// Seed of the sensor noise.
+    pub seed: u64,
+    /// Sensor imperfections (ideal by default).
+    pub sensors: SensorConfig,
+    /// The vehicle; its payload is the scenario's unless overridden.
+    pub plant: PlantParams,
+    /// Parameter overrides for the core, applied after `PLB_CTRL`.
+    pub params: Vec<(ParamId, f32)>,
+}
+
+impl RunSpec {
+    /// The scenario with the paper's vehicle, ideal sensors and seed 0.
+    pub fn new(scenario: ScenarioName, controller: Controller) -> Self {
+        let plant = PlantParams {
+            payload_kg: scenario.payload_kg(),
+            payload_min_kg: SPRAY_RESIDUAL_KG.min(scenario.payload_kg()),
+            ..PlantParams::default()
+        };
+        Self { scenario, controller, seed: 0, sensors: SensorConfig::default(), plant, params: Vec::new() }
+    }
+}
+
+/// Why a run could not start.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunError {
+    /// A plant figure is invalid.
+    Plant(String),
+    /// A sensor figure is invalid.
+    Sensors(String),
+    /// A core parameter was refused.
+    Param(String),
+}
+
+impl std::fmt::Display for RunError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RunError::Plant(m) | RunError::Sensors(m) | RunError::Param(m) => f.write_str(m),
+        }
+    }
+}
+
+impl std::error::Error for RunError {}
+
+/// Metrics of the three axes (x North, y East, z as altitude h = −z, as in the paper's tables).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Axes {
+    /// North.
+    pub x: AxisMetrics,
+    /// East.
+    pub y: AxisMetrics,
+    /// Altitude.
+    pub z: AxisMetrics,
+}
+
+/// Payload swing over the run.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Swing {
+    /// Largest α \[deg\].
+    pub max_deg: f64,
+    /// α at the end \[deg\].
+    pub final_deg: f64,
+}
+
+/// The SOGP at the end of the run.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct SogpSummary {
+    /// Budget per axis.
+    pub budget: usize,
+    /// Basis vectors in use per axis (x, y, z).
+    pub basis_vectors: [u16; 3],
+    /// Accepted training updates, all axes.
+    pub updates: u32,
+    /// Refused training samples, all axes.
+    pub rejects: u32,
+    /// Numerical resets, all axes.
+    pub resets: u32,
+}
+
+/// The result of one run, as `run --json` prints it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: &'static str,
+    /// Controller name.
+    pub controller: &'static str,
+    /// Seed.
+    pub seed: u64,
+    /// Simulated time \[s\].
+    pub sim_time_s: f64,
+    /// Simulated seconds per wall second (measurement only).
+    pub realtime_factor: f64,
+    /// Per-axis metrics.
+    pub axes: Axes,
+    /// Payload swing.
+    pub swing: Swing,
+    /// SOGP state, for the SOGP configurations.
+    pub sogp: Option<SogpSummary>,
+    /// Largest tilt of the body from level \[deg\].
+    pub tilt_max_deg: f64,
+    /// Largest |roll| and |pitch| \[deg\] (the paper's per-axis limit is 30°).
+    pub roll_pitch_max_deg: f64,
+    /// Every logged value was finite.
+    pub all_finite: bool,
+    /// Plant steps with a slack cable (tension < 0).
+    pub slack_steps: u64,
+    /// Payload mass at the end \[kg\].
+    pub final_payload_kg: f64,
+}
+
+/// A run's log and summary.
+#[derive(Debug, Clone)]
+pub struct RunOutput {
+    /// One row per control step.
+    pub rows: Vec<Row>,
+    /// Metrics.
+    pub summary: Summary,
+}
+
+fn v3(v: &nalgebra::Vector3<f32>) -> [f64; 3] {
+    [v.x as f64, v.y as f64, v.z as f64]
+}
+
+/// Run one experiment headless, as fast as the machine allows.
+pub fn run(spec: &RunSpec) -> Result<RunOutput, RunError> {
+    spec.plant.validate().map_err(|e| RunError::Plant(e.to_string()))?;
+    spec.sensors.validate().map_err(RunError::Sensors)?;
+    let mut params = Params::new();
+    params
+        .set(ParamId::PLB_CTRL, spec.controller.param_value())
+        .map_err(|e| RunError::Param(format!("PLB_CTRL: {e:?}")))?;
+    for (id, v) in &spec.params {
+        params.set(*id, *v).map_err(|e| RunError::Param(format!("{} = {v}: {e:?}", id.info().name)))?;
+    }
+    // The vehicle starts at its no-payload trim: the controllers do not know the payload.
+    let initial = Plant::hover_state(&spec.plant, false);
+    let mut plant = Plant::new(spec.plant, initial).map_err(|e| RunError::Plant(e.to_string()))?;
+    let mut core: Box<FlightCore<GP_BUDGET>> = Box::new(FlightCore::new(params));
+    core.arm_in_hover();
+    let mut sensors = Sensors::new(spec.sensors, spec.seed);
+
+    let sc = spec.scenario;
+    let steps = (sc.duration_s() * LOOP_RATE_HZ as f64).round() as u64;
+    let h = DT_S as f64 / PLANT_SUBSTEPS as f64;
+    let w0 = sc.waypoint_ned_m(0.0);
+    let mut pre = [Prefilter::new(SPRAY_PREFILTER_WN, w0[0]), Prefilter::new(SPRAY_PREFILTER_WN, w0[1])];
+    let mut u = PlantInputs {
+        speed_cmd: plant.state.rotor_omega_rad_s.map(|w| w / spec.plant.omega_max_rad_s),
+        ..Default::default()
+    };
+    let mut rows = Vec::with_capacity(steps as usize);
+    let mut gp_last = None;
+    let wall = WallClock::now();
+    for k in 0..steps {
+        let t = k as f64 * DT_S as f64;
+        let now = Instant::from_micros(k * PERIOD_US);
+        // Setpoint: the raw waypoint, through the prefilter on X/Y where the scenario smooths.
+        let wp = sc.waypoint_ned_m(t);
+        let mut sp = PosRef {
+            pos_ned_m: nalgebra::Vector3::new(wp[0] as f32, wp[1] as f32, wp[2] as f32),
+            ..Default::default()
+        };
+        if sc.smoothed() {
+            for (axis, f) in pre.iter_mut().enumerate() {
+                let (x, v, a) = f.step(wp[axis], DT_S as f64);
+                sp.pos_ned_m[axis] = x as f32;
+                sp.vel_ned_m_s[axis] = v as f32;
+                sp.acc_ned_m_s2[axis] = a as f32;
+            }
+        }
+        // A finite setpoint is never refused; a refusal would keep the previous one.
+        let _ = core.set_setpoint(Setpoint { pos: sp, yaw_rad: 0.0 });
+        let nav = sensors.sample(&plant, &u, now);
+        let out = core.step(&Inputs { nav }, now);
+        let tel = out.telemetry;
+        if spec.controller.sogp() {
+            gp_last = Some(tel.gp);
+        }
+        let s = &plant.state;
+        let euler = s.q_frd_to_ned.euler_angles();
+        let (alpha, beta) = plant.swing_angles();
+        rows.push(Row {
+            t_s: t,
+            pos_ned_m: s.pos_ned_m.into(),
+            vel_ned_m_s: s.vel_ned_m_s.into(),
+            euler_rad: [euler.0, euler.1, euler.2],
+            omega_frd_rad_s: s.omega_frd_rad_s.into(),
+            cmd_ned_m: wp,
+            setpoint_ned_m: v3(&sp.pos_ned_m),
+            thrust_cmd_n: tel.thrust_cmd_n as f64,
+            euler_cmd_rad: v3(&tel.att.euler_cmd_rad),
+            motor_cmd: out.motors.speed.map(f64::from),
+            rotor_rad_s: s.rotor_omega_rad_s,
+            alpha_rad: alpha,
+            beta_rad: beta,
+            payload_kg: if s.payload_attached { s.payload_kg } else { 0.0 },
+            tension_n: plant.cable_tension_n(&u),
+            gp_corr_m_s2: v3(&tel.gp_correction_m_s2),
+            gp_eff: v3(&tel.gp_effectiveness),
+            gp_basis: tel.gp.basis,
+        });
+        u = PlantInputs { speed_cmd: out.motors.speed.map(f64::from), flow_kg_s: sc.flow_kg_s(t), ..u };
+        for _ in 0..PLANT_SUBSTEPS {
+            plant.step(&u, h);
+        }
+    }
+    let wall_s = wall.elapsed().as_secs_f64();
+    let sim_time_s = steps as f64 * DT_S as f64;
+    let summary = summarise(spec, &rows, sim_time_s, wall_s, gp_last, &plant);
+    Ok(RunOutput { rows, summary })
+}
+
+fn summarise(
+    spec: &RunSpec,
+    rows: &[Row],
+    sim_time_s: f64,
+    wall_s: f64,
+    gp: Option<plumb_firmware::gp_obs::GpStats>,
+    plant: &Plant,
+) -> Summary {
+    let t: Vec<f64> = rows.iter().map(|r| r.t_s).collect();
+    let windows = spec.scenario.windows();
+    let axis = |i: usize| {
+        // Altitude is up: the paper's Z values are positive.
+        let sign = if i == 2 { -1.0 } else { 1.0 };
+        let y: Vec<f64> = rows.iter().map(|r| sign * r.pos_ned_m[i]).collect();
+        let c: Vec<f64> = rows.iter().map(|r| sign * r.cmd_ned_m[i]).collect();
+        let trace = AxisTrace { t_s: &t, y: &y, r: &c };
+        // A non-finite signal has no metrics: report NaN (JSON null) and let all_finite say why.
+        axis_metrics(&trace, windows[i].as_ref()).unwrap_or(AxisMetrics {
+            rms_m: f64::NAN,
+            error_rms_m: f64::NAN,
+            iae_m_s: f64::NAN,
+            overshoot_pct: None,
+            undershoot_pct: None,
+            rise_time_s: None,
+            settling_time_s: None,
+        })
+    };
+    let all_finite = rows.iter().all(|r| r.values().iter().all(|v| v.is_finite()));
+    let deg = |r: f64| r.to_degrees();
+    let tilt_max = rows
+        .iter()
+        .map(|r| (r.euler_rad[0].cos() * r.euler_rad[1].cos()).clamp(-1.0, 1.0).acos())
+        .fold(0.0, f64::max);
+    let rp_max = rows.iter().map(|r| r.euler_rad[0].abs().max(r.euler_rad[1].abs())).fold(0.0, f64::max);
+    Summary {
+        scenario: spec.scenario.name(),
+        controller: spec.controller.name(),
+        seed: spec.seed,
+        sim_time_s,
+        realtime_factor: if wall_s > 0.0 { sim_time_s / wall_s } else { f64::INFINITY },
+        axes: Axes { x: axis(0), y: axis(1), z: axis(2) },
+        swing: Swing {
+            max_deg: deg(rows.iter().map(|r| r.alpha_rad).fold(0.0, f64::max)),
+            final_deg: deg(rows.last().map(|r| r.alpha_rad).unwrap_or(0.0)),
+        },
+        sogp: gp.map(|g| SogpSummary {
+            budget: GP_BUDGET,
+            basis_vectors: g.basis,
+            updates: g.updates,
+            rejects: g.rejects,
+            resets: g.resets,
+        }),
+        tilt_max_deg: deg(tilt_max),
+        roll_pitch_max_deg: deg(rp_max),
+        all_finite,
+        slack_steps: plant.slack_steps,
+        final_payload_kg: if plant.state.payload_attached { plant.state.payload_kg } else { 0.0 },
+    }
+}

@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Passes every test of the project on a fresh machine: installs what it needs, builds, runs the
+# Rust tests, lints, and cross-builds the flight core for the Cortex-M4F.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+MCU_TARGET=thumbv7em-none-eabihf
+
+step() { printf '\n==> %s\n' "$*"; }
+
+step "toolchain"
+if ! rustup target list --installed | grep -qx "$MCU_TARGET"; then
+  rustup target add "$MCU_TARGET"
+fi
+rustup component list --installed | grep -q '^clippy' || rustup component add clippy
+rustup component list --installed | grep -q '^rustfmt' || rustup component add rustfmt
+
+step "format"
+cargo fmt --all -- --check
+
+step "lint"
+cargo clippy --workspace --all-targets --locked -- -D warnings
+
+step "docs"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked --quiet
+
+step "Rust tests"
+PROPTEST_CASES="${PROPTEST_CASES:-1000}" cargo test --workspace --locked
+
+step "cross-build for $MCU_TARGET (no_std)"
+cargo build --locked --release --target "$MCU_TARGET" -p plumb-firmware -p plumb-hal -p plumb-mavlink
+
+step "all tests passed"
