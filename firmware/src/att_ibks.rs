@@ -268,11 +268,11 @@ mod tests {
             worst = worst.max(eta.x.abs()).max(eta.y.abs());
             last = eta;
         });
-        // The filtered command is clamped at 30°; the body may overshoot it as on any 30° step (≤ 10 %).
-        assert!(worst < 33.0 * deg, "tilt reached {} deg", worst / deg);
-        assert!(
-            (last.x - 30.0 * deg).abs() < 0.5 * deg && (last.y + 30.0 * deg).abs() < 0.5 * deg,
-            "{last:?}"
-        );
+        // The command stops PLB_TILT_MARGIN inside MPC_TILTMAX_AIR; the body's overshoot stays inside the limit.
+        let p = Params::new();
+        let limit = p.get(crate::params::ParamId::MPC_TILTMAX_AIR) * deg;
+        let cmd = limit - p.get(crate::params::ParamId::PLB_TILT_MARGIN) * deg;
+        assert!(worst <= limit, "tilt reached {} deg", worst / deg);
+        assert!((last.x - cmd).abs() < 0.3 * deg && (last.y + cmd).abs() < 0.3 * deg, "{last:?}");
     }
 }

@@ -128,7 +128,12 @@ fn every_configuration_flies_a_5_m_step_on_each_axis() {
             let last = track.last().copied().unwrap_or_default();
             assert!((last - target).norm() < 0.15, "{} axis {axis}: ended at {last:?}", c.name());
             // Per-axis ±30° on roll and pitch: on a single-axis step the total tilt is one of them.
-            assert!(tilt < 33.0_f32.to_radians(), "{} axis {axis}: tilt {} deg", c.name(), tilt.to_degrees());
+            assert!(
+                tilt <= 30.0_f32.to_radians(),
+                "{} axis {axis}: tilt {} deg",
+                c.name(),
+                tilt.to_degrees()
+            );
         }
     }
 }

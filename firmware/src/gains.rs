@@ -144,7 +144,10 @@ impl Gains {
             f_max_n: v(P::PLB_FMAX).max(v(P::PLB_FMIN)),
         };
         let mass_kg = v(P::PLB_MASS);
-        let tilt = v(P::MPC_TILTMAX_AIR) * deg;
+        // The body overshoots a rate-limited attitude command by about the command rate times the
+        // rate loop's lag (≈ 1.1–1.3° at 60°/s in the SITL), so the command stops short of the
+        // airframe's limit by PLB_TILT_MARGIN and the achieved tilt holds MPC_TILTMAX_AIR.
+        let tilt = (v(P::MPC_TILTMAX_AIR) - v(P::PLB_TILT_MARGIN)).max(1.0) * deg;
         let (att_wn, att_z) = (v(P::PLB_ATT_WN), v(P::PLB_ATT_ZETA));
         let (rate_wn, rate_z) = (v(P::PLB_RATE_WN), v(P::PLB_RATE_ZETA));
         let rp_rate = v(P::PLB_ATT_RATE_RP) * deg;

@@ -128,6 +128,8 @@ params! {
     PLB_ATT_ZETA: Float = 0.9, unit "", min 0.3, max 2.0;
     /// Maximum tilt per axis (roll, pitch): the angle command filter's magnitude limit.
     MPC_TILTMAX_AIR: Float = 30.0, unit "deg", min 5.0, max 60.0;
+    /// Margin of the tilt command inside MPC_TILTMAX_AIR, for the body's overshoot of a rate-limited attitude command.
+    PLB_TILT_MARGIN: Float = 1.5, unit "deg", min 0.0, max 10.0;
     /// Angle command filter rate limit, roll and pitch.
     PLB_ATT_RATE_RP: Float = 60.0, unit "deg/s", min 5.0, max 720.0;
     /// Angle command filter rate limit, yaw.

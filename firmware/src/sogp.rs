@@ -594,7 +594,7 @@ impl<const N: usize, const D: usize> Sogp<N, D> {
     }
 
     /// (3.5) into the free slot `n < N`: `s = \[Ck; 1\]`, `α ← \[α; 0\] + s q`,
-    /// `C ← [\[C, 0\], \[0, 0\]] + r s sᵀ`, `Q ← [\[Q, 0\], \[0, 0\]] + [ê; −1]\[ê; −1\]ᵀ/γ`.
+    /// `C ← [\[C, 0\], \[0, 0\]] + r s sᵀ`, `Q ← [\[Q, 0\], \[0, 0\]] + \[ê; −1\]\[ê; −1\]ᵀ/γ`.
     #[allow(clippy::too_many_arguments)]
     fn add(&mut self, n: usize, xt: &[f64; D], ck: &[f64; N], e: &[f64; N], q: f64, r: f64, inv_gamma: f64) {
         if n >= N {

@@ -32,7 +32,7 @@ impl Instant {
 
     /// Seconds since boot, for logs and telemetry.
     pub fn as_secs_f64(self) -> f64 {
-        self.0 as f64 * 1e-6
+        self.0 as f64 / 1e6
     }
 
     /// `self - earlier` in microseconds, or 0 if `earlier` is later (never wraps, never panics).

@@ -92,6 +92,7 @@ enum Command {
     /// List the scenarios and controllers, one line each
     List,
     /// Fly one scenario with one controller, headless, as fast as the machine allows
+    #[command(allow_negative_numbers = true)]
     Run {
         /// Scenario (see `list`)
         #[arg(long, value_enum)]
@@ -109,6 +110,7 @@ enum Command {
         vehicle: VehicleArgs,
     },
     /// Fly one scenario with all six controllers and print the paper's table
+    #[command(allow_negative_numbers = true)]
     Compare {
         /// Scenario (see `list`)
         #[arg(long, value_enum)]

@@ -8,20 +8,24 @@
 
 use std::time::Instant as WallClock;
 
+use plumb_firmware::math::GRAVITY_M_S2;
 use plumb_firmware::params::ParamId;
 use plumb_firmware::pos_ibks::PosRef;
-use plumb_firmware::timing::{DT_S, LOOP_RATE_HZ, PERIOD_US};
+use plumb_firmware::timing::{LOOP_RATE_HZ, PERIOD_US};
 use plumb_firmware::{Controller, FlightCore, Inputs, Params, Setpoint};
-use plumb_hal::Instant;
+use plumb_hal::{Instant, Motors, NavSample, NavSource};
 
+use crate::board::SimBoard;
 use crate::log::Row;
 use crate::metrics::{AxisMetrics, AxisTrace, axis_metrics};
-use crate::plant::{Inputs as PlantInputs, Plant, PlantParams};
+use crate::plant::{Plant, PlantParams};
 use crate::scenario::{Prefilter, SPRAY_PREFILTER_WN, SPRAY_RESIDUAL_KG, ScenarioName};
 use crate::sensors::{SensorConfig, Sensors};
 
 /// Plant integration steps per control period: 10 → RK4 at 1 kHz (sheet §0: 1–2 ms).
 pub const PLANT_SUBSTEPS: u32 = 10;
+/// The control period in f64 seconds, exact (`DT_S` is its f32 rounding).
+const PERIOD_S: f64 = PERIOD_US as f64 / 1e6;
 /// The SOGP budget flown by the simulator (the flight core's default).
 pub const GP_BUDGET: usize = plumb_firmware::flight::DEFAULT_GP_BUDGET;
 
@@ -40,6 +44,8 @@ pub struct RunSpec {
     pub plant: PlantParams,
     /// Parameter overrides for the core, applied after `PLB_CTRL`.
     pub params: Vec<(ParamId, f32)>,
+    /// Stop after this much simulated time instead of the scenario's length \[s\].
+    pub duration_s: Option<f64>,
 }
 
 impl RunSpec {
@@ -50,7 +56,15 @@ impl RunSpec {
             payload_min_kg: SPRAY_RESIDUAL_KG.min(scenario.payload_kg()),
             ..PlantParams::default()
         };
-        Self { scenario, controller, seed: 0, sensors: SensorConfig::default(), plant, params: Vec::new() }
+        Self {
+            scenario,
+            controller,
+            seed: 0,
+            sensors: SensorConfig::default(),
+            plant,
+            params: Vec::new(),
+            duration_s: None,
+        }
     }
 }
 
@@ -167,26 +181,24 @@ pub fn run(spec: &RunSpec) -> Result<RunOutput, RunError> {
     }
     // The vehicle starts at its no-payload trim: the controllers do not know the payload.
     let initial = Plant::hover_state(&spec.plant, false);
-    let mut plant = Plant::new(spec.plant, initial).map_err(|e| RunError::Plant(e.to_string()))?;
+    let plant = Plant::new(spec.plant, initial).map_err(|e| RunError::Plant(e.to_string()))?;
     let mut core: Box<FlightCore<GP_BUDGET>> = Box::new(FlightCore::new(params));
     core.arm_in_hover();
-    let mut sensors = Sensors::new(spec.sensors, spec.seed);
+    let mut board = SimBoard::new(plant, Sensors::new(spec.sensors, spec.seed));
 
     let sc = spec.scenario;
-    let steps = (sc.duration_s() * LOOP_RATE_HZ as f64).round() as u64;
-    let h = DT_S as f64 / PLANT_SUBSTEPS as f64;
+    let duration_s = spec.duration_s.unwrap_or(sc.duration_s()).clamp(0.0, sc.duration_s());
+    let steps = (duration_s * LOOP_RATE_HZ as f64).round() as u64;
+    let h = PERIOD_S / PLANT_SUBSTEPS as f64;
     let w0 = sc.waypoint_ned_m(0.0);
     let mut pre = [Prefilter::new(SPRAY_PREFILTER_WN, w0[0]), Prefilter::new(SPRAY_PREFILTER_WN, w0[1])];
-    let mut u = PlantInputs {
-        speed_cmd: plant.state.rotor_omega_rad_s.map(|w| w / spec.plant.omega_max_rad_s),
-        ..Default::default()
-    };
+    let mut last_nav = NavSample::at_rest(Instant::default(), GRAVITY_M_S2);
     let mut rows = Vec::with_capacity(steps as usize);
     let mut gp_last = None;
     let wall = WallClock::now();
     for k in 0..steps {
-        let t = k as f64 * DT_S as f64;
         let now = Instant::from_micros(k * PERIOD_US);
+        let t = now.as_secs_f64();
         // Setpoint: the raw waypoint, through the prefilter on X/Y where the scenario smooths.
         let wp = sc.waypoint_ned_m(t);
         let mut sp = PosRef {
@@ -195,7 +207,7 @@ pub fn run(spec: &RunSpec) -> Result<RunOutput, RunError> {
         };
         if sc.smoothed() {
             for (axis, f) in pre.iter_mut().enumerate() {
-                let (x, v, a) = f.step(wp[axis], DT_S as f64);
+                let (x, v, a) = f.step(wp[axis], PERIOD_S);
                 sp.pos_ned_m[axis] = x as f32;
                 sp.vel_ned_m_s[axis] = v as f32;
                 sp.acc_ned_m_s2[axis] = a as f32;
@@ -203,12 +215,17 @@ pub fn run(spec: &RunSpec) -> Result<RunOutput, RunError> {
         }
         // A finite setpoint is never refused; a refusal would keep the previous one.
         let _ = core.set_setpoint(Setpoint { pos: sp, yaw_rad: 0.0 });
-        let nav = sensors.sample(&plant, &u, now);
+        board.set_time(now);
+        // The simulated board's read cannot fail; if it did, the core would get the previous
+        // sample again and refuse it once stale, as on a board.
+        let nav = board.read().unwrap_or(last_nav);
+        last_nav = nav;
         let out = core.step(&Inputs { nav }, now);
         let tel = out.telemetry;
         if spec.controller.sogp() {
             gp_last = Some(tel.gp);
         }
+        let plant = &board.plant;
         let s = &plant.state;
         let euler = s.q_frd_to_ned.euler_angles();
         let (alpha, beta) = plant.swing_angles();
@@ -227,19 +244,19 @@ pub fn run(spec: &RunSpec) -> Result<RunOutput, RunError> {
             alpha_rad: alpha,
             beta_rad: beta,
             payload_kg: if s.payload_attached { s.payload_kg } else { 0.0 },
-            tension_n: plant.cable_tension_n(&u),
+            tension_n: plant.cable_tension_n(&board.inputs),
             gp_corr_m_s2: v3(&tel.gp_correction_m_s2),
             gp_eff: v3(&tel.gp_effectiveness),
             gp_basis: tel.gp.basis,
         });
-        u = PlantInputs { speed_cmd: out.motors.speed.map(f64::from), flow_kg_s: sc.flow_kg_s(t), ..u };
-        for _ in 0..PLANT_SUBSTEPS {
-            plant.step(&u, h);
-        }
+        // The core never commands a non-finite speed; if it did, the board keeps the last one.
+        let _ = board.write(&out.motors);
+        board.inputs.flow_kg_s = sc.flow_kg_s(t);
+        board.advance(PLANT_SUBSTEPS, h);
     }
     let wall_s = wall.elapsed().as_secs_f64();
-    let sim_time_s = steps as f64 * DT_S as f64;
-    let summary = summarise(spec, &rows, sim_time_s, wall_s, gp_last, &plant);
+    let sim_time_s = Instant::from_micros(steps * PERIOD_US).as_secs_f64();
+    let summary = summarise(spec, &rows, sim_time_s, wall_s, gp_last, &board.plant);
     Ok(RunOutput { rows, summary })
 }
 

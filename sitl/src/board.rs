@@ -1,0 +1,63 @@
+//! The simulated board: the `plumb-hal` traits implemented over the plant, as a Cortex-M board
+//! implements them over its drivers. The runner talks to the core only through these.
+
+use plumb_hal::{ErrorKind, Instant, MotorCommands, Motors, NavSample, NavSource};
+
+use crate::plant::{Inputs, Plant};
+use crate::sensors::Sensors;
+
+/// The plant with its sensors and the motor inputs currently applied.
+#[derive(Debug, Clone)]
+pub struct SimBoard {
+    /// The physics.
+    pub plant: Plant,
+    /// The sensor model.
+    pub sensors: Sensors,
+    /// Inputs held on the plant until the next motor write (zero-order hold).
+    pub inputs: Inputs,
+    now: Instant,
+}
+
+impl SimBoard {
+    /// A board whose motors hold the plant's current rotor speeds.
+    pub fn new(plant: Plant, sensors: Sensors) -> Self {
+        let w_max = plant.params.omega_max_rad_s;
+        let inputs =
+            Inputs { speed_cmd: plant.state.rotor_omega_rad_s.map(|w| w / w_max), ..Inputs::default() };
+        Self { plant, sensors, inputs, now: Instant::default() }
+    }
+
+    /// Set the simulated time the next sample is taken at.
+    pub fn set_time(&mut self, now: Instant) {
+        self.now = now;
+    }
+
+    /// Integrate the plant for `steps` steps of `h_s` with the held inputs.
+    pub fn advance(&mut self, steps: u32, h_s: f64) {
+        for _ in 0..steps {
+            self.plant.step(&self.inputs, h_s);
+        }
+    }
+}
+
+impl NavSource for SimBoard {
+    type Error = ErrorKind;
+
+    fn read(&mut self) -> Result<NavSample, ErrorKind> {
+        Ok(self.sensors.sample(&self.plant, &self.inputs, self.now))
+    }
+}
+
+impl Motors for SimBoard {
+    type Error = ErrorKind;
+
+    fn write(&mut self, cmd: &MotorCommands) -> Result<(), ErrorKind> {
+        if cmd.speed.iter().all(|s| s.is_finite()) {
+            self.inputs.speed_cmd = cmd.speed.map(f64::from);
+            Ok(())
+        } else {
+            // The plant keeps the previous command; the caller learns why.
+            Err(ErrorKind::OutOfRange)
+        }
+    }
+}

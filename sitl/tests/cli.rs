@@ -1,0 +1,82 @@
+//! The command line, through the real binary.
+
+use std::process::Command;
+
+fn sitl(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_plumb-sitl")).args(args).output().expect("binary runs")
+}
+
+#[test]
+fn list_names_every_scenario_and_controller() {
+    let out = sitl(&["list"]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for name in
+        ["step-x", "step-y", "step-z", "payload-step-x", "payload-step-y", "payload-step-z", "spraying"]
+    {
+        assert!(text.lines().any(|l| l.trim_start().starts_with(name)), "{name} missing");
+    }
+    for name in ["pid", "pid-sogp", "ibs", "ibs-sogp", "ibks", "ibks-sogp"] {
+        assert!(text.lines().any(|l| l.split_whitespace().next() == Some(name)), "{name} missing");
+    }
+}
+
+#[test]
+fn run_json_prints_exactly_one_object_with_the_documented_fields() {
+    let out = sitl(&["run", "--scenario", "payload-step-z", "--controller", "pid-sogp", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(text.trim().lines().count(), 1);
+    let v: serde_json::Value = serde_json::from_str(text.trim()).unwrap();
+    for key in ["scenario", "controller", "sim_time_s", "realtime_factor", "axes", "swing", "sogp"] {
+        assert!(v.get(key).is_some(), "{key} missing");
+    }
+    for axis in ["x", "y", "z"] {
+        let a = &v["axes"][axis];
+        for key in [
+            "rms_m",
+            "error_rms_m",
+            "iae_m_s",
+            "overshoot_pct",
+            "undershoot_pct",
+            "rise_time_s",
+            "settling_time_s",
+        ] {
+            assert!(a.get(key).is_some(), "axes.{axis}.{key} missing");
+        }
+    }
+    // Only z was commanded to move: the step metrics of x and y are null.
+    assert!(v["axes"]["x"]["overshoot_pct"].is_null() && !v["axes"]["z"]["rise_time_s"].is_null());
+    assert!(v["swing"]["max_deg"].is_number() && v["swing"]["final_deg"].is_number());
+    assert!(v["sogp"]["updates"].as_u64().unwrap() > 0);
+    assert_eq!(v["scenario"], "payload-step-z");
+}
+
+fn fails_with(args: &[&str], needle: &str) {
+    let out = sitl(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{args:?} succeeded");
+    assert!(err.contains(needle), "{args:?}: stderr {err:?} lacks {needle:?}");
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+}
+
+#[test]
+fn bad_arguments_get_a_clear_error_and_a_non_zero_exit() {
+    fails_with(&["run", "--scenario", "nope", "--controller", "pid"], "invalid value 'nope'");
+    fails_with(&["run", "--scenario", "step-x", "--controller", "lqr"], "invalid value 'lqr'");
+    fails_with(
+        &["run", "--scenario", "payload-step-x", "--controller", "pid", "--payload-kg", "-1"],
+        "payload_kg",
+    );
+    fails_with(&["run", "--scenario", "payload-step-x", "--controller", "pid", "--cable-m", "0"], "cable_m");
+    fails_with(&["run", "--scenario", "step-x", "--controller", "pid", "--dropout", "2"], "dropout_prob");
+    // A directory inside a regular file cannot be created.
+    let file = std::env::temp_dir().join(format!("plumb-cli-test-{}", std::process::id()));
+    std::fs::write(&file, b"x").unwrap();
+    let bad = file.join("out");
+    fails_with(
+        &["run", "--scenario", "step-x", "--controller", "pid", "--out", bad.to_str().unwrap()],
+        "--out",
+    );
+    let _ = std::fs::remove_file(file);
+}

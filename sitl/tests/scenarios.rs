@@ -1,0 +1,107 @@
+//! The paper's experiments, end to end through the runner: what must hold for every
+//! configuration, the SOGP's effect with the payload, determinism and the golden trajectory.
+
+use plumb_firmware::Controller;
+use plumb_sitl::runner::{RunSpec, Summary, run};
+use plumb_sitl::scenario::ScenarioName;
+use plumb_sitl::sensors::SensorConfig;
+
+fn summary(s: ScenarioName, c: Controller) -> Summary {
+    run(&RunSpec::new(s, c)).expect("run starts").summary
+}
+
+/// The paper's ±30° per-axis tilt limit.
+const TILT_LIMIT_DEG: f64 = 30.0;
+
+#[test]
+fn every_controller_completes_every_scenario_with_the_tilt_limit_held_and_finite_values() {
+    for s in ScenarioName::ALL {
+        for c in Controller::ALL {
+            let r = summary(s, c);
+            let what = format!("{} / {}", s.name(), c.name());
+            assert!(r.all_finite, "{what}: non-finite value");
+            assert!(
+                r.roll_pitch_max_deg <= TILT_LIMIT_DEG,
+                "{what}: roll/pitch reached {}°",
+                r.roll_pitch_max_deg
+            );
+            assert_eq!(r.slack_steps, 0, "{what}: the cable went slack");
+            assert!((r.sim_time_s - s.duration_s()).abs() < 1e-9);
+            if c.sogp() {
+                let g = r.sogp.expect("SOGP summary");
+                assert!(g.updates > 0 && g.resets == 0, "{what}: {g:?}");
+                assert!(g.basis_vectors.iter().all(|&b| usize::from(b) <= g.budget));
+            } else {
+                assert!(r.sogp.is_none());
+            }
+        }
+    }
+}
+
+fn iae(r: &Summary, axes: &[usize]) -> f64 {
+    axes.iter().map(|&i| [&r.axes.x, &r.axes.y, &r.axes.z][i].iae_m_s).sum()
+}
+
+#[test]
+fn sogp_lowers_the_tracking_error_of_pid_and_ibs_with_the_payload_and_does_not_hurt_ibks() {
+    for (s, axes) in [(ScenarioName::PayloadStepZ, &[2][..]), (ScenarioName::Spraying, &[0, 1, 2][..])] {
+        let e = |c| iae(&summary(s, c), axes);
+        let (pid, pid_gp) = (e(Controller::Pid), e(Controller::PidSogp));
+        let (ibs, ibs_gp) = (e(Controller::Ibs), e(Controller::IbsSogp));
+        let (ibks, ibks_gp) = (e(Controller::Ibks), e(Controller::IbksSogp));
+        assert!(pid_gp < pid, "{}: pid-sogp {pid_gp} vs pid {pid}", s.name());
+        assert!(ibs_gp < ibs, "{}: ibs-sogp {ibs_gp} vs ibs {ibs}", s.name());
+        assert!(ibks_gp <= 1.02 * ibks, "{}: ibks-sogp {ibks_gp} vs ibks {ibks}", s.name());
+    }
+}
+
+#[test]
+fn ibs_without_the_payload_model_sags_by_the_predicted_bias() {
+    // Sheet §2.5: (m_L/m̂) g / (1 + k_p k_s) below the 5 m target, k_p = 1.5, k_s = 3.
+    let out = run(&RunSpec::new(ScenarioName::PayloadStepZ, Controller::Ibs)).unwrap();
+    let at_off = out.rows.iter().rfind(|r| r.t_s < 8.0).expect("rows");
+    let expected = (10.0 / 17.0) * 9.80665 / (1.0 + 1.5 * 3.0);
+    let sag = 5.0 - (-at_off.pos_ned_m[2]);
+    assert!((sag - expected).abs() < 0.05, "sag {sag} m, expected {expected} m");
+}
+
+#[test]
+fn same_seed_gives_a_bit_identical_log_and_another_seed_does_not() {
+    let spec = |seed| RunSpec {
+        seed,
+        sensors: SensorConfig::realistic(),
+        duration_s: Some(4.0),
+        ..RunSpec::new(ScenarioName::PayloadStepX, Controller::IbksSogp)
+    };
+    let a = run(&spec(3)).unwrap().rows;
+    let b = run(&spec(3)).unwrap().rows;
+    let c = run(&spec(4)).unwrap().rows;
+    let text = |rows: &[plumb_sitl::log::Row]| rows.iter().map(|r| r.csv_line()).collect::<Vec<_>>();
+    assert_eq!(text(&a), text(&b));
+    assert_ne!(text(&a), text(&c));
+}
+
+/// A short run whose CSV is committed: any change in behaviour shows as a diff. Regenerate on
+/// purpose with `PLUMB_BLESS=1 cargo test -p plumb-sitl --test scenarios golden`.
+#[test]
+fn golden_trajectory_payload_step_x_ibks_sogp() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/golden/payload-step-x_ibks-sogp_3s.csv");
+    let spec =
+        RunSpec { duration_s: Some(3.0), ..RunSpec::new(ScenarioName::PayloadStepX, Controller::IbksSogp) };
+    let rows = run(&spec).unwrap().rows;
+    // Every 10th step (0.1 s) keeps the file small; the full state is in each row.
+    let mut text = plumb_sitl::log::csv_header();
+    text.push('\n');
+    for r in rows.iter().step_by(10) {
+        text.push_str(&r.csv_line());
+        text.push('\n');
+    }
+    if std::env::var_os("PLUMB_BLESS").is_some() {
+        std::fs::write(path, &text).expect("write golden");
+    }
+    let golden = std::fs::read_to_string(path).expect("golden file (bless with PLUMB_BLESS=1)");
+    if golden != text {
+        let first = golden.lines().zip(text.lines()).position(|(a, b)| a != b);
+        panic!("trajectory changed from the golden file (first differing line: {first:?}); bless on purpose");
+    }
+}
