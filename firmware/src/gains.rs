@@ -80,6 +80,23 @@ impl Controller {
         }
     }
 
+    /// One line for listings.
+    pub fn description(self) -> &'static str {
+        match self {
+            Controller::Pid => "PD on X/Y, P-PID on Z (paper Table 1, eq. 20-21)",
+            Controller::PidSogp => "PID with the SOGP disturbance observer",
+            Controller::Ibs => "integrator backstepping (eq. 30-34, corrected)",
+            Controller::IbsSogp => "IBS with the SOGP",
+            Controller::Ibks => "command-filtered incremental backstepping (eq. 44-46, corrected)",
+            Controller::IbksSogp => "IBKS with the SOGP (the paper's proposal)",
+        }
+    }
+
+    /// The configuration with this short name.
+    pub fn from_name(name: &str) -> Option<Controller> {
+        Self::ALL.iter().copied().find(|c| c.name() == name)
+    }
+
     /// The base position law.
     pub fn law(self) -> PositionLaw {
         match self {

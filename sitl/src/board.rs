@@ -3,6 +3,7 @@
 
 use plumb_hal::{ErrorKind, Instant, MotorCommands, Motors, NavSample, NavSource};
 
+use crate::ground::Ground;
 use crate::plant::{Inputs, Plant};
 use crate::sensors::Sensors;
 
@@ -15,6 +16,10 @@ pub struct SimBoard {
     pub sensors: Sensors,
     /// Inputs held on the plant until the next motor write (zero-order hold).
     pub inputs: Inputs,
+    /// The ground, if the vehicle can touch it (serve mode); the paper's experiments have none.
+    pub ground: Option<Ground>,
+    /// The vehicle rested on the ground after the last plant step.
+    pub on_ground: bool,
     now: Instant,
 }
 
@@ -24,7 +29,7 @@ impl SimBoard {
         let w_max = plant.params.omega_max_rad_s;
         let inputs =
             Inputs { speed_cmd: plant.state.rotor_omega_rad_s.map(|w| w / w_max), ..Inputs::default() };
-        Self { plant, sensors, inputs, now: Instant::default() }
+        Self { plant, sensors, inputs, ground: None, on_ground: false, now: Instant::default() }
     }
 
     /// Set the simulated time the next sample is taken at.
@@ -36,6 +41,9 @@ impl SimBoard {
     pub fn advance(&mut self, steps: u32, h_s: f64) {
         for _ in 0..steps {
             self.plant.step(&self.inputs, h_s);
+            if let Some(g) = self.ground {
+                self.on_ground = g.constrain(&mut self.plant);
+            }
         }
     }
 }
@@ -44,7 +52,7 @@ impl NavSource for SimBoard {
     type Error = ErrorKind;
 
     fn read(&mut self) -> Result<NavSample, ErrorKind> {
-        Ok(self.sensors.sample(&self.plant, &self.inputs, self.now))
+        Ok(self.sensors.sample(&self.plant, &self.inputs, self.now, self.on_ground))
     }
 }
 

@@ -15,34 +15,14 @@ use plumb_sitl::runner::{RunOutput, RunSpec, run};
 use plumb_sitl::scenario::ScenarioName;
 use plumb_sitl::sensors::SensorConfig;
 
-/// Controller names on the command line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum Ctrl {
-    /// PD on X/Y, P-PID on Z (paper Table 1)
-    Pid,
-    /// PID with the SOGP disturbance observer
-    PidSogp,
-    /// Integrator backstepping
-    Ibs,
-    /// IBS with the SOGP
-    IbsSogp,
-    /// Command-filtered incremental backstepping
-    Ibks,
-    /// IBKS with the SOGP (the paper's proposal)
-    IbksSogp,
-}
-
-impl Ctrl {
-    fn controller(self) -> Controller {
-        match self {
-            Ctrl::Pid => Controller::Pid,
-            Ctrl::PidSogp => Controller::PidSogp,
-            Ctrl::Ibs => Controller::Ibs,
-            Ctrl::IbsSogp => Controller::IbsSogp,
-            Ctrl::Ibks => Controller::Ibks,
-            Ctrl::IbksSogp => Controller::IbksSogp,
-        }
-    }
+/// Parse a controller name (one of `Controller::ALL`'s names).
+fn controller_parser() -> impl clap::builder::TypedValueParser<Value = Controller> {
+    use clap::builder::TypedValueParser as _;
+    clap::builder::PossibleValuesParser::new(
+        Controller::ALL.map(|c| clap::builder::PossibleValue::new(c.name()).help(c.description())),
+    )
+    // The parser only lets the six names through.
+    .map(|s: String| Controller::from_name(&s).unwrap_or(Controller::IbksSogp))
 }
 
 /// Sensor presets.
@@ -98,8 +78,8 @@ enum Command {
         #[arg(long, value_enum)]
         scenario: ScenarioName,
         /// Controller (see `list`)
-        #[arg(long, value_enum)]
-        controller: Ctrl,
+        #[arg(long, value_parser = controller_parser())]
+        controller: Controller,
         /// Print exactly one JSON object on stdout
         #[arg(long)]
         json: bool,
@@ -195,12 +175,8 @@ fn execute(cli: Cli) -> Result<(), String> {
                 println!("  {:<16} {}", s.name(), s.description());
             }
             println!("controllers:");
-            for c in Ctrl::value_variants() {
-                let help = c
-                    .to_possible_value()
-                    .and_then(|p| p.get_help().map(|h| h.to_string()))
-                    .unwrap_or_default();
-                println!("  {:<16} {}", c.controller().name(), help);
+            for c in Controller::ALL {
+                println!("  {:<16} {}", c.name(), c.description());
             }
             Ok(())
         }
@@ -208,7 +184,7 @@ fn execute(cli: Cli) -> Result<(), String> {
             if let Some(dir) = &out {
                 writable_dir(dir)?;
             }
-            let s = spec(scenario, controller.controller(), &vehicle);
+            let s = spec(scenario, controller, &vehicle);
             let result = run(&s).map_err(|e| e.to_string())?;
             if let Some(dir) = &out {
                 write_csv(&dir.join(format!("{}-{}.csv", scenario.name(), s.controller.name())), &result)?;

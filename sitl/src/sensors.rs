@@ -131,9 +131,15 @@ impl Sensors {
     }
 
     /// The sample the core receives at `now`, from the plant's state with inputs `u` applied.
-    pub fn sample(&mut self, plant: &Plant, u: &Inputs, now: Instant) -> NavSample {
+    /// `on_ground`: the vehicle rests on the ground, so the accelerometer reads the contact
+    /// force (`-g` on body z when level) instead of the free acceleration.
+    pub fn sample(&mut self, plant: &Plant, u: &Inputs, now: Instant, on_ground: bool) -> NavSample {
         let s = &plant.state;
-        let acc = plant.accelerations(u);
+        let mut acc = plant.accelerations(u);
+        if on_ground {
+            let g_ned = plant.params.gravity_m_s2 * Vector3::z();
+            acc.specific_force_frd_m_s2 = s.q_frd_to_ned.inverse() * (-g_ned);
+        }
         let c = self.cfg;
         let pos = s.pos_ned_m + self.noise3(c.pos_noise_m);
         let vel = s.vel_ned_m_s + self.noise3(c.vel_noise_m_s);
