@@ -10,6 +10,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand, ValueEnum};
 use plumb_firmware::Controller;
 use plumb_sitl::log::csv_header;
+use plumb_sitl::plot;
 use plumb_sitl::report::{compare_table, run_summary};
 use plumb_sitl::runner::{RunOutput, RunSpec, run};
 use plumb_sitl::scenario::ScenarioName;
@@ -147,6 +148,30 @@ fn write_csv(path: &Path, out: &RunOutput) -> Result<(), String> {
     emit().map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
+/// The paper's figures for a comparison: position against command (Fig. 8/9), swing and mass
+/// (Fig. 14), and the X–Y path for spraying (Fig. 11).
+fn compare_plots(dir: &Path, scenario: ScenarioName, results: &[RunOutput]) -> Result<(), String> {
+    let series: Vec<plot::Series> =
+        results.iter().map(|r| plot::Series { label: r.summary.controller, rows: &r.rows }).collect();
+    let name = scenario.name();
+    let e = |e: plot::PlotError| e.to_string();
+    plot::position_vs_command(
+        &dir.join(format!("{name}-position.png")),
+        &format!("{name}: position"),
+        &series,
+    )
+    .map_err(e)?;
+    if scenario.payload_kg() > 0.0 {
+        plot::swing_and_mass(&dir.join(format!("{name}-swing.png")), &format!("{name}: payload"), &series)
+            .map_err(e)?;
+    }
+    if scenario.smoothed() {
+        plot::xy_path(&dir.join(format!("{name}-xy.png")), &format!("{name}: X-Y path"), &series)
+            .map_err(e)?;
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match execute(cli) {
@@ -188,6 +213,9 @@ fn execute(cli: Cli) -> Result<(), String> {
             let result = run(&s).map_err(|e| e.to_string())?;
             if let Some(dir) = &out {
                 write_csv(&dir.join(format!("{}-{}.csv", scenario.name(), s.controller.name())), &result)?;
+                let title = format!("{} / {}", scenario.name(), s.controller.name());
+                plot::single_run(dir, &title, s.controller.name(), &result.rows)
+                    .map_err(|e| e.to_string())?;
             }
             if json {
                 let text = serde_json::to_string(&result.summary).map_err(|e| format!("JSON: {e}"))?;
@@ -218,6 +246,9 @@ fn execute(cli: Cli) -> Result<(), String> {
                 bar.inc(1);
             }
             bar.finish_and_clear();
+            if let Some(dir) = &out {
+                compare_plots(dir, scenario, &results)?;
+            }
             let summaries: Vec<_> = results.iter().map(|r| r.summary.clone()).collect();
             if json {
                 println!("{}", serde_json::to_string(&summaries).map_err(|e| format!("JSON: {e}"))?);
