@@ -217,12 +217,20 @@ mod tests {
         let steps_1s = (1.0 / DT_S) as usize;
         let mut worst_after_1s: f32 = 0.0;
         let mut overshoot: f32 = 0.0;
+        let mut settled_at = 0.0;
         fly(Vector3::new(20.0 * deg, 0.0, 0.0), Vector3::zeros(), 3 * steps_1s, |k, eta| {
             overshoot = overshoot.max(-eta.x);
             if k >= steps_1s {
                 worst_after_1s = worst_after_1s.max(eta.norm());
             }
+            if eta.norm() > 2.0 * deg {
+                settled_at = (k + 1) as f32 * DT_S;
+            }
         });
+        std::println!(
+            "attitude from 20° roll: inside 2° from {settled_at:.2} s, overshoot {:.2}°",
+            overshoot / deg
+        );
         // Within 1 s the attitude is inside 10 % of the initial error (2°) and stays there.
         assert!(worst_after_1s < 2.0 * deg, "after 1 s: {} deg", worst_after_1s / deg);
         assert!(overshoot < 2.0 * deg, "overshoot {} deg", overshoot / deg);

@@ -21,7 +21,7 @@ const TRUE_MASS_KG: f32 = 27.0;
 const TAU_THRUST_S: f32 = 0.05;
 const STEP_M: f32 = 5.0;
 
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 enum Law {
     Ibks,
     Pid,
@@ -94,6 +94,14 @@ fn check_step(law: Law, axis: usize, m_hat_kg: f32, seconds: f32, tol_m: f32) {
     let tilt_max = 30.0_f32.to_radians();
     assert!(run.max_tilt_rad <= tilt_max + 1e-5, "tilt {} deg", run.max_tilt_rad.to_degrees());
     let last = run.pos.last().copied().unwrap_or_default();
+    let within = run.pos.iter().rposition(|p| (p - target).norm() > 0.02 * STEP_M).map_or(0, |i| i + 1);
+    std::println!(
+        "{:?} axis {axis} m_hat {m_hat_kg} kg: final error {:.3} m, inside 2 % from {:.2} s, max tilt {:.2}°",
+        law,
+        (last - target).norm(),
+        within as f32 * DT_S,
+        run.max_tilt_rad.to_degrees()
+    );
     assert!((last - target).norm() < tol_m, "axis {axis}: ended at {last:?}, target {target:?}");
     let peak = run.pos.iter().map(|p| p[axis] * target[axis].signum()).fold(f32::MIN, f32::max);
     assert!(peak < 1.5 * STEP_M, "axis {axis}: peak {peak}");

@@ -80,3 +80,21 @@ fn bad_arguments_get_a_clear_error_and_a_non_zero_exit() {
     );
     let _ = std::fs::remove_file(file);
 }
+
+#[test]
+fn run_out_writes_the_step_log_and_the_plots() {
+    let dir = std::env::temp_dir().join(format!("plumb-cli-out-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out =
+        sitl(&["run", "--scenario", "payload-step-y", "--controller", "ibs", "--out", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let csv = std::fs::read_to_string(dir.join("payload-step-y-ibs.csv")).unwrap();
+    // A header and one row per 10 ms of the 16 s run.
+    assert_eq!(csv.lines().count(), 1 + 1600);
+    assert!(csv.lines().next().unwrap().contains("alpha_rad"));
+    for png in ["position.png", "attitude.png", "motors.png", "swing.png"] {
+        let bytes = std::fs::read(dir.join(png)).unwrap();
+        assert!(bytes.starts_with(b"\x89PNG") && bytes.len() > 10_000, "{png}");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
