@@ -1006,7 +1006,8 @@ mod tests {
         let l0 = l_body(&plant);
         let g: Vector3<f64> = 9.80665 * Vector3::z();
         let (mut de, mut dc, mut dl, mut dwq) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0_f64);
-        for _ in 0..10_000 {
+        // 20 s with thrust off and no drag (the CoM falls about 2 km).
+        for _ in 0..20_000 {
             plant.step(&u, H_S);
             let t = plant.time_s;
             de = de.max((plant.energy_j() - e0).abs());
@@ -1015,7 +1016,9 @@ mod tests {
             dwq = dwq.max((plant.state.cable_omega_ned_rad_s.norm() - wq0.norm()).abs());
         }
         eprintln!("free flight: dE {de:.2e} J, dCoM {dc:.2e} m, dL {dl:.2e}, d|w_q| {dwq:.2e}");
-        assert!(de < 1e-8, "{de}");
+        // The potential energy reaches ~5e5 J: bound the drift relative to it.
+        let e_scale = plant.total_mass_kg() * 9.80665 * (plant.com_pos_ned_m().z - c0.z).abs();
+        assert!(de < 1e-12 * e_scale, "{de} of {e_scale}");
         assert!(dc < 1e-9, "{dc}");
         assert!(dl < 1e-10, "{dl}");
         assert!(dwq < 1e-12, "{dwq}");

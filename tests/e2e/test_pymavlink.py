@@ -1,0 +1,243 @@
+"""pymavlink against the real plumb-sitl binary over UDP (PX4's port layout)."""
+
+import math
+import os
+import random
+import time
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink import mavutil  # noqa: E402
+
+from conftest import wait_for  # noqa: E402
+
+M = mavutil.mavlink
+# PX4 custom mode: main mode in bits 16..23, sub mode in bits 24..31.
+PX4_MAIN_AUTO = 4
+PX4_SUB_LOITER, PX4_SUB_TAKEOFF, PX4_SUB_LAND, PX4_SUB_MISSION = 3, 2, 6, 4
+TAKEOFF_ALT_M = 2.5  # MIS_TAKEOFF_ALT default, as PX4
+ALT_TOL_M = 0.3
+
+
+def px4_mode(custom_mode: int) -> tuple[int, int]:
+    return (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+
+
+class Link:
+    """A pymavlink ground station on the vehicle's API port."""
+
+    def __init__(self, v):
+        self.v = v
+        self.m = mavutil.mavlink_connection(f"udpin:0.0.0.0:{v.api_port}", source_system=245, source_component=190)
+        self.hb = self.recv("HEARTBEAT", timeout_s=30)
+        assert self.hb is not None, "no heartbeat"
+        self.m.target_system = self.v.sysid
+        self.m.target_component = 1
+
+    def recv(self, kind, timeout_s=10.0, cond=None):
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            msg = self.m.recv_match(type=kind, blocking=True, timeout=0.2)
+            if msg is None or msg.get_srcSystem() != self.v.sysid:
+                continue
+            if cond is None or cond(msg):
+                return msg
+        return None
+
+    def command(self, cmd, *params, timeout_s=5.0):
+        p = list(params) + [0.0] * (7 - len(params))
+        self.m.mav.command_long_send(self.v.sysid, 1, cmd, 0, *p)
+        ack = self.recv("COMMAND_ACK", timeout_s, cond=lambda a: a.command == cmd)
+        assert ack is not None, f"no COMMAND_ACK for {cmd}"
+        return ack.result
+
+    def heartbeat(self):
+        self.m.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+    def altitude_m(self):
+        lp = self.recv("LOCAL_POSITION_NED", 5)
+        return -lp.z if lp else None
+
+    def wait_mode(self, main, sub, timeout_s=30):
+        hb = self.recv("HEARTBEAT", timeout_s, cond=lambda h: px4_mode(h.custom_mode) == (main, sub))
+        assert hb is not None, f"mode never became {main}/{sub}"
+        return hb
+
+
+def test_heartbeat_identifies_a_px4_quadrotor_in_hold_and_disarmed(vehicle_factory):
+    link = Link(vehicle_factory())
+    hb = link.hb
+    assert hb.get_srcComponent() == 1
+    assert hb.type == M.MAV_TYPE_QUADROTOR
+    assert hb.autopilot == M.MAV_AUTOPILOT_PX4
+    assert hb.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+    assert px4_mode(hb.custom_mode) == (PX4_MAIN_AUTO, PX4_SUB_LOITER)
+    assert hb.mavlink_version == 3
+
+
+def test_parameters_list_get_set_refuse_and_unknown(vehicle_factory):
+    link = Link(vehicle_factory())
+    m = link.m
+    m.mav.param_request_list_send(link.v.sysid, 1)
+    seen, total = {}, None
+    end = time.monotonic() + 30
+    while time.monotonic() < end and (total is None or len(seen) < total):
+        pv = link.recv("PARAM_VALUE", 2)
+        if pv:
+            total = pv.param_count
+            seen[pv.param_index] = pv.param_id
+    assert total is not None and len(seen) == total, f"got {len(seen)} of {total}"
+    names = set(seen.values())
+    for required in ("MIS_TAKEOFF_ALT", "RTL_RETURN_ALT", "PLB_CTRL", "MPC_TILTMAX_AIR"):
+        assert required in names
+
+    def read(name):
+        m.mav.param_request_read_send(link.v.sysid, 1, name.encode(), -1)
+        return link.recv("PARAM_VALUE", 5, cond=lambda p: p.param_id == name)
+
+    tilt = read("MPC_TILTMAX_AIR")
+    assert tilt.param_type == M.MAV_PARAM_TYPE_REAL32 and abs(tilt.param_value - 30.0) < 1e-6
+    # Set in range: echoed with the new value.
+    m.mav.param_set_send(link.v.sysid, 1, b"MPC_TILTMAX_AIR", 25.0, M.MAV_PARAM_TYPE_REAL32)
+    echo = link.recv("PARAM_VALUE", 5, cond=lambda p: p.param_id == "MPC_TILTMAX_AIR")
+    assert abs(echo.param_value - 25.0) < 1e-6
+    # Out of range and NaN: refused, the old value echoed unchanged.
+    for bad in (90.0, float("nan")):
+        m.mav.param_set_send(link.v.sysid, 1, b"MPC_TILTMAX_AIR", bad, M.MAV_PARAM_TYPE_REAL32)
+        echo = link.recv("PARAM_VALUE", 5, cond=lambda p: p.param_id == "MPC_TILTMAX_AIR")
+        assert abs(echo.param_value - 25.0) < 1e-6
+    assert abs(read("MPC_TILTMAX_AIR").param_value - 25.0) < 1e-6
+    # An integer parameter uses PX4's bytewise encoding.
+    ctrl = read("PLB_CTRL")
+    assert ctrl.param_type == M.MAV_PARAM_TYPE_INT32
+    # Unknown name: PARAM_ERROR, not silence.
+    m.mav.param_request_read_send(link.v.sysid, 1, b"NO_SUCH_PARAM", -1)
+    err = link.recv("PARAM_ERROR", 5)
+    assert err is not None and err.param_id == "NO_SUCH_PARAM"
+
+
+def test_unknown_command_is_unsupported(vehicle_factory):
+    link = Link(vehicle_factory())
+    assert link.command(31000) == M.MAV_RESULT_UNSUPPORTED  # MAV_CMD_WAYPOINT_USER_1
+
+
+def test_arm_takeoff_hold_land_and_auto_disarm(vehicle_factory):
+    link = Link(vehicle_factory())
+    wait_for(lambda: link.recv("SYS_STATUS", 1), 20, "SYS_STATUS")
+    assert link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    assert link.recv("HEARTBEAT", 5, cond=lambda h: h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+    nan = float("nan")
+    assert link.command(M.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, nan) == M.MAV_RESULT_ACCEPTED
+    link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_LOITER, timeout_s=60)
+    alt = link.altitude_m()
+    assert abs(alt - TAKEOFF_ALT_M) < ALT_TOL_M, f"hold at {alt} m"
+    # Hold keeps it there.
+    time.sleep(link.v.wall_seconds(3))
+    assert abs(link.altitude_m() - TAKEOFF_ALT_M) < ALT_TOL_M
+    assert link.command(M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_ACCEPTED
+    ess = link.recv("EXTENDED_SYS_STATE", 90, cond=lambda e: e.landed_state == M.MAV_LANDED_STATE_ON_GROUND)
+    assert ess is not None, "never landed"
+    disarmed = link.recv("HEARTBEAT", 30, cond=lambda h: not h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+    assert disarmed is not None, "no auto-disarm after landing"
+
+
+def upload_mission(link, items):
+    m = link.m
+    m.mav.mission_count_send(link.v.sysid, 1, len(items), M.MAV_MISSION_TYPE_MISSION)
+    sent = set()
+    while True:
+        req = link.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], 10)
+        assert req is not None, "vehicle stopped requesting items"
+        if req.get_type() == "MISSION_ACK":
+            return req.type, sent
+        seq = req.seq
+        sent.add(seq)
+        m.mav.send(items[seq])
+
+
+def test_mission_uploaded_item_by_item_is_flown_to_its_last_item(vehicle_factory):
+    link = Link(vehicle_factory())
+    m = link.m
+    home = link.recv("HOME_POSITION", 20)
+    assert home is not None
+    lat0, lon0 = home.latitude, home.longitude
+
+    def wp(seq, cmd, dn_m=0.0, de_m=0.0, alt_m=5.0, p1=0.0):
+        dlat = int(dn_m / 6378137.0 * 180 / math.pi * 1e7)
+        dlon = int(de_m / (6378137.0 * math.cos(math.radians(lat0 / 1e7))) * 180 / math.pi * 1e7)
+        return M.MAVLink_mission_item_int_message(
+            link.v.sysid, 1, seq, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, cmd, 0, 1,
+            p1, 0.5, 0, float("nan"), lat0 + dlat, lon0 + dlon, alt_m, M.MAV_MISSION_TYPE_MISSION)
+
+    items = [
+        wp(0, M.MAV_CMD_NAV_TAKEOFF, alt_m=5.0),
+        wp(1, M.MAV_CMD_NAV_WAYPOINT, 6.0, 0.0),
+        wp(2, M.MAV_CMD_NAV_WAYPOINT, 6.0, 3.0),
+        wp(3, M.MAV_CMD_NAV_WAYPOINT, 0.0, 3.0),
+        wp(4, M.MAV_CMD_NAV_LAND, 0.0, 3.0, alt_m=0.0),
+    ]
+    result, requested = upload_mission(link, items)
+    assert result == M.MAV_MISSION_ACCEPTED and requested == set(range(len(items)))
+    # Download it back.
+    m.mav.mission_request_list_send(link.v.sysid, 1, M.MAV_MISSION_TYPE_MISSION)
+    count = link.recv("MISSION_COUNT", 5)
+    assert count.count == len(items)
+    assert link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    assert link.command(M.MAV_CMD_MISSION_START, 0, len(items) - 1) == M.MAV_RESULT_ACCEPTED
+    reached = []
+    end = time.monotonic() + link.v.wall_seconds(240)
+    while time.monotonic() < end and (not reached or reached[-1] < len(items) - 1):
+        r = link.recv("MISSION_ITEM_REACHED", 2)
+        if r is not None and (not reached or r.seq != reached[-1]):
+            reached.append(r.seq)
+    assert reached == list(range(len(items))), f"reached {reached}"
+    disarmed = link.recv("HEARTBEAT", 60, cond=lambda h: not h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+    assert disarmed is not None, "mission ending in LAND should disarm"
+
+
+def test_invalid_mission_item_is_refused_and_the_old_mission_kept(vehicle_factory):
+    link = Link(vehicle_factory())
+    home = link.recv("HOME_POSITION", 20)
+    good = [M.MAVLink_mission_item_int_message(link.v.sysid, 1, 0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                                M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0,
+                                                home.latitude, home.longitude, 5.0, 0)]
+    assert upload_mission(link, good)[0] == M.MAV_MISSION_ACCEPTED
+    bad = [M.MAVLink_mission_item_int_message(link.v.sysid, 1, 0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                               M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0,
+                                               home.latitude, home.longitude, 5.0, 0),
+           M.MAVLink_mission_item_int_message(link.v.sysid, 1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                               M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, float("nan"),
+                                               900_000_000, home.longitude, 5.0, 0)]  # latitude 90.0000001°
+    result, _ = upload_mission(link, bad)
+    assert result != M.MAV_MISSION_ACCEPTED
+    link.m.mav.mission_request_list_send(link.v.sysid, 1, 0)
+    assert link.recv("MISSION_COUNT", 5).count == 1
+
+
+def test_random_bytes_and_corrupted_frames_leave_the_vehicle_flying_and_answering(vehicle_factory):
+    link = Link(vehicle_factory())
+    assert link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    nan = float("nan")
+    assert link.command(M.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, nan) == M.MAV_RESULT_ACCEPTED
+    link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_LOITER, timeout_s=60)
+    rng = random.Random(7)
+    port = link.m.port
+    dest = link.m.last_address
+    good = link.m.mav.command_long_encode(link.v.sysid, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0).pack(link.m.mav)
+    for i in range(300):
+        junk = bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 300)))
+        if i % 3 == 0:
+            # A valid frame with one payload byte flipped: the CRC must reject it.
+            f = bytearray(good)
+            f[12] ^= 0xFF
+            junk = bytes(f)
+        elif i % 3 == 1:
+            # Garbage, then a valid frame in the same datagram: the valid one must still be read.
+            junk = junk + good
+        port.sendto(junk, dest)
+    assert link.command(M.MAV_CMD_REQUEST_MESSAGE, 148) == M.MAV_RESULT_ACCEPTED
+    assert link.recv("AUTOPILOT_VERSION", 5) is not None
+    hb = link.recv("HEARTBEAT", 5)
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+    assert abs(link.altitude_m() - TAKEOFF_ALT_M) < ALT_TOL_M
