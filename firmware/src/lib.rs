@@ -26,6 +26,7 @@ pub mod gp_obs;
 pub mod ibs;
 pub mod math;
 pub mod mixer;
+pub mod nav;
 pub mod params;
 pub mod pid;
 pub mod pos_ibks;

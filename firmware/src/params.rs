@@ -220,6 +220,53 @@ params! {
     PLB_GP_YMAX_Z: Float = 0.8 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 30.0;
     /// Smallest |delta u| accepted for an effectiveness sample (eq. 53 with the absolute value).
     PLB_GP_EPS_U: Float = 0.05, unit "m/s^2", min 1e-4, max 10.0;
+
+    /// Takeoff altitude above home when a takeoff gives none (NAV_TAKEOFF with NaN altitude).
+    MIS_TAKEOFF_ALT: Float = 2.5, unit "m", min 0.5, max 500.0;
+    /// RTL return altitude above home: RTL first climbs to it if lower.
+    RTL_RETURN_ALT: Float = 60.0, unit "m", min 0.0, max 150.0;
+    /// Auto-disarm this long after landing is detected (0 or less: off).
+    COM_DISARM_LAND: Float = 2.0, unit "s", min -1.0, max 20.0;
+    /// Auto-disarm this long after arming if the vehicle never takes off (0 or less: off).
+    COM_DISARM_PRFLT: Float = 10.0, unit "s", min -1.0, max 60.0;
+    /// Offboard setpoints missing this long: leave OFFBOARD for Hold (AUTO.LOITER).
+    COM_OF_LOSS_T: Float = 1.0, unit "s", min 0.1, max 60.0;
+    /// Attitude tilt above which arming is refused.
+    PLB_ARM_TILT: Float = 15.0, unit "deg", min 1.0, max 90.0;
+    /// Horizontal cruise speed of missions, RTL and reposition (capped at MPC_XY_VEL_MAX).
+    MPC_XY_CRUISE: Float = 2.0, unit "m/s", min 0.1, max 20.0;
+    /// Climb speed in auto modes.
+    MPC_Z_V_AUTO_UP: Float = 1.5, unit "m/s", min 0.1, max 10.0;
+    /// Descent speed in auto modes (above MPC_LAND_ALT1 when landing).
+    MPC_Z_V_AUTO_DN: Float = 1.0, unit "m/s", min 0.1, max 10.0;
+    /// Climb speed of a takeoff.
+    MPC_TKO_SPEED: Float = 1.5, unit "m/s", min 0.1, max 10.0;
+    /// Descent speed of a landing below MPC_LAND_ALT2.
+    MPC_LAND_SPEED: Float = 0.7, unit "m/s", min 0.1, max 5.0;
+    /// Landing: above this altitude descend at MPC_Z_V_AUTO_DN, blending down to MPC_LAND_ALT2.
+    MPC_LAND_ALT1: Float = 10.0, unit "m", min 0.0, max 122.0;
+    /// Landing: below this altitude descend at MPC_LAND_SPEED.
+    MPC_LAND_ALT2: Float = 5.0, unit "m", min 0.0, max 122.0;
+    /// Horizontal acceleration of the navigator's path (kept low for the slung payload).
+    MPC_ACC_HOR: Float = 1.0, unit "m/s^2", min 0.1, max 15.0;
+    /// Upward acceleration of the navigator's path.
+    MPC_ACC_UP_MAX: Float = 1.0, unit "m/s^2", min 0.1, max 15.0;
+    /// Downward acceleration of the navigator's path.
+    MPC_ACC_DOWN_MAX: Float = 1.0, unit "m/s^2", min 0.1, max 15.0;
+    /// Natural frequency of the navigator's setpoint filter (damping 1); its lag is 2/wn seconds.
+    PLB_NAV_WN: Float = 2.0, unit "rad/s", min 0.2, max 10.0;
+    /// Default horizontal acceptance radius of a waypoint.
+    NAV_ACC_RAD: Float = 2.0, unit "m", min 0.05, max 200.0;
+    /// Vertical acceptance of a waypoint, takeoff or altitude.
+    NAV_MC_ALT_RAD: Float = 0.8, unit "m", min 0.05, max 10.0;
+    /// Land detector: largest vertical speed on the ground.
+    LNDMC_Z_VEL_MAX: Float = 0.25, unit "m/s", min 0.05, max 2.0;
+    /// Land detector: largest horizontal speed on the ground.
+    LNDMC_XY_VEL_MAX: Float = 1.5, unit "m/s", min 0.1, max 5.0;
+    /// Land detector: low thrust, as a fraction of the hover thrust of PLB_MASS.
+    LNDMC_LOW_T_THR: Float = 0.3, unit "", min 0.05, max 0.9;
+    /// Land detector: how long the ground evidence must last before landing is declared.
+    LNDMC_TRIG_TIME: Float = 1.0, unit "s", min 0.1, max 10.0;
 }
 
 /// Number of parameters.

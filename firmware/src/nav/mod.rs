@@ -1,0 +1,94 @@
+//! The navigator: flight modes, missions, land detection and setpoint shaping, as PX4 users
+//! (QGroundControl, MAVSDK) expect them.
+//!
+//! Pure logic, like the control laws: [`Navigator::step`] takes the vehicle state and `now`
+//! each 100 Hz period and returns a [`NavOutput`]: the position [`Setpoint`](crate::Setpoint)
+//! for [`FlightCore::set_setpoint`](crate::FlightCore::set_setpoint), whether the motors are
+//! armed, the mode, the landed state, the mission progress and the events. Commands (arm, mode,
+//! takeoff, mission, offboard setpoints) are methods that answer at once with `Ok` or a
+//! [`NavRefusal`] whose [`reason`](NavRefusal::reason) is the STATUSTEXT. No I/O, no clock, no
+//! heap, no panics; nothing here knows MAVLink (the MAVLink layer maps the numbers:
+//! [`FlightMode::px4_custom_mode`], [`LandedState::mav_landed_state`],
+//! [`MissionState::mav_mission_state`], [`ItemError::mav_mission_result`],
+//! [`NavRefusal::mav_result`]).
+//!
+//! Frames and units: local NED about home level, metres, m/s, radians; altitudes are above home
+//! (`z_ned = home_z − alt`); times are [`plumb_hal::Instant`] microseconds. Parameters are read
+//! once into [`NavConfig`]; nothing below reads [`Params`](crate::Params).
+//!
+//! # Modes
+//!
+//! PX4's encoding ([`FlightMode`]): AUTO (main 4) with sub modes TAKEOFF 2, LOITER 3 (Hold),
+//! MISSION 4, RTL 5, LAND 6; OFFBOARD (main 6). The vehicle boots disarmed in Hold.
+//!
+//! | Mode | In the air | On the ground, armed |
+//! |---|---|---|
+//! | Hold | brake to the stop point and hold it; or fly to a reposition point | idle |
+//! | Takeoff | climb to the takeoff altitude, then Hold | take off |
+//! | Mission | fly the items in order; after the last, loiter (state COMPLETE) | take off first, unless the item is Land |
+//! | RTL | climb to `RTL_RETURN_ALT` if lower, fly home, land | idle |
+//! | Land | descend here at the landing speeds | idle |
+//! | Offboard | follow the setpoints | take off if a setpoint is above |
+//!
+//! "Idle" on the ground: the setpoint sits [`GROUND_PUSH_M`] below the vehicle (motors near idle)
+//! and the auto-disarm timers run.
+//!
+//! # Transitions
+//!
+//! | From | Command or event | To |
+//! |---|---|---|
+//! | any | `set_mode(Hold)` | Hold, always accepted (also landed and disarmed in Mission or RTL) |
+//! | any | `set_mode(Mission)`, `start_mission(k)` | Mission, if a mission is loaded (refused otherwise) |
+//! | any | `set_mode(Rtl)` | RTL, if home is set (at the first arming) |
+//! | any | `set_mode(Land)`, `land()` | Land |
+//! | any | `set_mode(Offboard)` | Offboard, if a setpoint is ≤ [`OFFBOARD_ACCEPT_US`] old |
+//! | armed | `takeoff(alt)` | Takeoff to `alt` or `MIS_TAKEOFF_ALT` |
+//! | armed, in air | `reposition(p)` | Hold, flying to `p` |
+//! | disarmed | `arm()` passing the pre-arm checks | armed, same mode (Hold, Takeoff, Mission, Offboard) |
+//! | Takeoff | altitude within `NAV_MC_ALT_RAD` | Hold |
+//! | Mission | ReturnToLaunch item | RTL (mission COMPLETE) |
+//! | Offboard | no setpoint for `COM_OF_LOSS_T` | Hold (failsafe) |
+//! | armed, in air | navigation invalid for [`NAV_LOSS_FAILSAFE_US`] | Land (failsafe) |
+//! | armed, idle on ground | `COM_DISARM_LAND` after a landing | disarmed, Hold |
+//! | armed, idle on ground | `COM_DISARM_PRFLT` without a takeoff | disarmed, same mode |
+//! | armed, in air | `disarm(false)` | refused; `disarm(true)` kills |
+//!
+//! Pre-arm checks, in order: navigation present and finite, recent ([`crate::flight::NAV_TIMEOUT_US`]),
+//! tilt ≤ `PLB_ARM_TILT`, no failsafe, a mode that allows arming (RTL and Land do not, as
+//! PX4; Mission needs items, Offboard recent setpoints).
+//!
+//! # Landed state
+//!
+//! [`LandedState`] for EXTENDED_SYS_STATE: ON_GROUND when disarmed or landed (see
+//! [`land_detector`]); in the air TAKEOFF while climbing in a takeoff, LANDING while descending
+//! in a landing, IN_AIR otherwise.
+//!
+//! # Setpoints
+//!
+//! Every target goes through the [`shaper`]: an acceleration-limited path point and a ζ = 1
+//! command filter, so that the setpoint never exceeds the cruise speed, its velocity and
+//! acceleration feed-forward are its exact derivatives, and the payload sees bounded jerk.
+//! The only exception is an offboard position sent with its own velocity or acceleration, which
+//! is a trajectory its sender has shaped and is passed through.
+
+pub mod config;
+pub mod land_detector;
+pub mod mission;
+pub mod mode;
+mod navigator;
+pub mod shaper;
+mod types;
+
+#[cfg(test)]
+mod tests;
+
+pub use config::NavConfig;
+pub use mission::{ItemError, MISSION_CAPACITY, Mission, MissionItem, MissionProgress, MissionState};
+pub use mode::{FlightMode, LandedState};
+pub use navigator::{
+    GROUND_PUSH_M, LIFTOFF_INTENT_M, NAV_LOSS_FAILSAFE_US, NavStats, Navigator, OFFBOARD_ACCEPT_US,
+};
+pub use types::{
+    DisarmReason, Failsafe, NAV_EVENT_CAPACITY, NavEvent, NavEvents, NavOutput, NavRefusal, OffboardSetpoint,
+    VehicleState,
+};

@@ -1,0 +1,1092 @@
+//! The [`Navigator`]: the mode machine, the mission runner and the auto-disarm timers around the
+//! land detector and the shaper. See the [module docs](super) for the transition table.
+
+use nalgebra::{Vector2, Vector3};
+use plumb_hal::Instant;
+
+use crate::flight::{NAV_TIMEOUT_US, Setpoint};
+use crate::math::{clamp, e3, euler_zyx, finite3, wrap_pi};
+use crate::pos_ibks::PosRef;
+use crate::timing::DT_S;
+
+use super::config::NavConfig;
+use super::land_detector::{LandDetector, LandDetectorInput, LandTransition};
+use super::mission::{
+    ItemError, MAX_ITEM_ALT_M, MAX_ITEM_DISTANCE_M, Mission, MissionItem, MissionProgress, MissionState,
+};
+use super::mode::{FlightMode, LandedState};
+use super::shaper::{Shaper, ShaperLimits, ShaperTarget};
+use super::types::{
+    DisarmReason, Failsafe, NavEvent, NavEvents, NavOutput, NavRefusal, OffboardSetpoint, VehicleState,
+};
+
+/// On the ground and armed, the setpoint sits this far below the vehicle \[m\], so that the
+/// position law asks for well under hover thrust and the motors run near idle (`PLB_FMIN`):
+/// the vertical P-PID chain `K_Po·K_Pw` ≈ 5 /s² turns 2 m into ≈ 10 m/s² less than hover, and
+/// IBKS (`K_p·K_v` = 4.5 /s²) about the same. A landing descent stops its path this far below
+/// the vehicle too, so that touchdown hands over to the ground setpoint without a jump.
+pub const GROUND_PUSH_M: f32 = 2.0;
+
+/// A target this far above a landed vehicle \[m\] makes it take off.
+pub const LIFTOFF_INTENT_M: f32 = 0.5;
+
+/// OFFBOARD is accepted only if a setpoint arrived this recently \[µs\] (PX4 checks ≈ 0.5 s;
+/// MAVSDK streams at 20 Hz), or within `COM_OF_LOSS_T` if that is shorter.
+pub const OFFBOARD_ACCEPT_US: u64 = 500_000;
+
+/// Navigation invalid this long in the air raises [`Failsafe::NavigationLoss`] and lands \[µs\].
+pub const NAV_LOSS_FAILSAFE_US: u64 = 500_000;
+
+/// Counters, for telemetry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct NavStats {
+    /// Steps run.
+    pub steps: u64,
+    /// Steps with an invalid (non-finite or stale) vehicle state; the setpoint was held.
+    pub nav_invalid: u32,
+    /// Events dropped because the step's queue was full.
+    pub events_dropped: u32,
+    /// Offboard setpoints refused (non-finite, or neither position nor velocity).
+    pub setpoints_refused: u32,
+    /// Steps whose new setpoint was not finite (the previous one was kept).
+    pub setpoint_non_finite: u32,
+}
+
+/// What the mode asks of the shaper this period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Guidance {
+    /// Stay on the ground, motors near idle.
+    GroundIdle,
+    /// Shape toward a target.
+    Shaped(ShaperTarget, ShaperLimits),
+    /// Pass an offboard trajectory through.
+    Follow(PosRef),
+}
+
+/// Steps of a landing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum LandPhase {
+    /// Not begun: fly to `ne` first if given and far.
+    Start { ne: Option<Vector2<f32>> },
+    /// Flying to the landing point at the current altitude.
+    Transit { target: Vector3<f32> },
+    /// Descending over `ne`.
+    Descend { ne: Vector2<f32> },
+}
+
+/// Steps of an RTL.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum RtlPhase {
+    Start,
+    Climb { target: Vector3<f32> },
+    Return { target: Vector3<f32> },
+    Land(LandPhase),
+}
+
+/// The mode and what it is doing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum ModeState {
+    Hold { target: Option<Vector3<f32>>, reposition: bool },
+    Takeoff { alt_m: f32, target: Option<Vector3<f32>> },
+    Mission,
+    Rtl(RtlPhase),
+    Land(LandPhase),
+    Offboard,
+}
+
+impl ModeState {
+    fn mode(&self) -> FlightMode {
+        match self {
+            ModeState::Hold { .. } => FlightMode::Hold,
+            ModeState::Takeoff { .. } => FlightMode::Takeoff,
+            ModeState::Mission => FlightMode::Mission,
+            ModeState::Rtl(_) => FlightMode::Rtl,
+            ModeState::Land(_) => FlightMode::Land,
+            ModeState::Offboard => FlightMode::Offboard,
+        }
+    }
+}
+
+/// Steps of one mission item.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum ItemPhase {
+    Start,
+    /// Climbing from the ground before an item that needs the air.
+    ImplicitTakeoff {
+        target: Vector3<f32>,
+    },
+    /// A Takeoff item.
+    Takeoff {
+        target: Vector3<f32>,
+    },
+    /// Flying to a point; then wait `hold_s`.
+    Transit {
+        target: Vector3<f32>,
+        radius_m: f32,
+        hold_s: f32,
+    },
+    /// Waiting at a point.
+    Wait {
+        target: Vector3<f32>,
+        until: Instant,
+    },
+    /// A Land item.
+    Land(LandPhase),
+}
+
+/// Where the mission is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct MissionExec {
+    current: u16,
+    phase: ItemPhase,
+    started: bool,
+    complete: bool,
+    /// Where to loiter once complete.
+    hold: Option<Vector3<f32>>,
+}
+
+impl MissionExec {
+    const fn new() -> Self {
+        Self { current: 0, phase: ItemPhase::Start, started: false, complete: false, hold: None }
+    }
+}
+
+/// Upper bound of item transitions in one period (every DO item passes without a period).
+const MISSION_STEPS_PER_PERIOD: usize = 4 * super::mission::MISSION_CAPACITY + 8;
+
+/// The navigator: modes, missions, land detection and setpoint shaping. Pure logic: each
+/// [`step`](Self::step) takes the vehicle state and `now`, and returns the setpoint, the arm
+/// state and the events; commands take effect at once and are reported at the next step.
+#[derive(Debug, Clone)]
+pub struct Navigator {
+    cfg: NavConfig,
+    armed: bool,
+    took_off: bool,
+    mode: ModeState,
+    mission: Mission,
+    exec: MissionExec,
+    speed_override_m_s: Option<f32>,
+    home_ned_m: Option<Vector3<f32>>,
+    yaw_rad: f32,
+    last_state: Option<VehicleState>,
+    nav_bad_since: Option<Instant>,
+    detector: LandDetector,
+    shaper: Shaper,
+    setpoint: Setpoint,
+    ground_idle_since: Option<Instant>,
+    offboard: Option<(OffboardSetpoint, Instant)>,
+    failsafe: Option<Failsafe>,
+    external_failsafe: bool,
+    landed_state: LandedState,
+    pending: NavEvents,
+    stats: NavStats,
+}
+
+impl Default for Navigator {
+    fn default() -> Self {
+        Self::new(NavConfig::default())
+    }
+}
+
+impl Navigator {
+    /// A disarmed navigator in Hold, landed, with no mission.
+    pub fn new(cfg: NavConfig) -> Self {
+        Self {
+            cfg,
+            armed: false,
+            took_off: false,
+            mode: ModeState::Hold { target: None, reposition: false },
+            mission: Mission::new(),
+            exec: MissionExec::new(),
+            speed_override_m_s: None,
+            home_ned_m: None,
+            yaw_rad: 0.0,
+            last_state: None,
+            nav_bad_since: None,
+            detector: LandDetector::new(),
+            shaper: Shaper::new(Vector3::zeros()),
+            setpoint: Setpoint::default(),
+            ground_idle_since: None,
+            offboard: None,
+            failsafe: None,
+            external_failsafe: false,
+            landed_state: LandedState::OnGround,
+            pending: NavEvents::new(),
+            stats: NavStats::default(),
+        }
+    }
+
+    // ----- queries -------------------------------------------------------------------------
+
+    /// The configuration in force.
+    pub fn config(&self) -> &NavConfig {
+        &self.cfg
+    }
+
+    /// Replace the configuration (after a parameter change); flight continues.
+    pub fn set_config(&mut self, cfg: NavConfig) {
+        self.cfg = cfg;
+    }
+
+    /// The flight mode.
+    pub fn mode(&self) -> FlightMode {
+        self.mode.mode()
+    }
+
+    /// Motors armed.
+    pub fn is_armed(&self) -> bool {
+        self.armed
+    }
+
+    /// On the ground, per the land detector (always while disarmed).
+    pub fn is_landed(&self) -> bool {
+        self.detector.landed()
+    }
+
+    /// The landed state of the last step.
+    pub fn landed_state(&self) -> LandedState {
+        self.landed_state
+    }
+
+    /// Home \[m, NED\]: the position at the last arming.
+    pub fn home_ned_m(&self) -> Option<Vector3<f32>> {
+        self.home_ned_m
+    }
+
+    /// The last setpoint.
+    pub fn setpoint(&self) -> &Setpoint {
+        &self.setpoint
+    }
+
+    /// The mission.
+    pub fn mission(&self) -> &Mission {
+        &self.mission
+    }
+
+    /// The failsafe in force, if any.
+    pub fn failsafe(&self) -> Option<Failsafe> {
+        self.failsafe.or(if self.external_failsafe { Some(Failsafe::External) } else { None })
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> NavStats {
+        self.stats
+    }
+
+    /// The horizontal cruise speed in force \[m/s\] (a speed change, else `MPC_XY_CRUISE`).
+    pub fn cruise_speed_m_s(&self) -> f32 {
+        self.speed_override_m_s.unwrap_or(self.cfg.xy_cruise_m_s)
+    }
+
+    /// Mission progress (MISSION_CURRENT): once complete, `current` stays on the last item.
+    pub fn mission_progress(&self) -> MissionProgress {
+        let total = self.mission.len() as u16;
+        let state = if self.mission.is_empty() {
+            MissionState::NoMission
+        } else if self.exec.complete {
+            MissionState::Complete
+        } else if self.armed && self.mode() == FlightMode::Mission {
+            MissionState::Active
+        } else if self.exec.started {
+            MissionState::Paused
+        } else {
+            MissionState::NotStarted
+        };
+        let current = self.exec.current.min(total.saturating_sub(1));
+        MissionProgress { current, total, state }
+    }
+
+    // ----- commands ------------------------------------------------------------------------
+
+    /// Arm after the pre-arm checks: navigation valid and recent, attitude within
+    /// `PLB_ARM_TILT`, no failsafe, a mode that allows arming (Hold, Takeoff, Mission with a
+    /// mission, Offboard with recent setpoints). Sets home here. Arming twice is accepted.
+    pub fn arm(&mut self, now: Instant) -> Result<(), NavRefusal> {
+        if self.armed {
+            return Ok(());
+        }
+        let vs = self.prearm_check(now)?;
+        self.armed = true;
+        self.took_off = false;
+        self.ground_idle_since = None;
+        self.home_ned_m = Some(vs.pos_ned_m);
+        self.yaw_rad = euler_zyx(&vs.q_frd_to_ned).z;
+        if self.mode() == FlightMode::Mission {
+            self.mission_enter();
+        }
+        self.emit(NavEvent::Armed);
+        Ok(())
+    }
+
+    /// Arm already flying (a simulation that starts in hover): no pre-arm checks but a valid
+    /// navigation sample; home is the point below the vehicle at home level; Hold here.
+    pub fn arm_in_flight(&mut self, now: Instant) -> Result<(), NavRefusal> {
+        let vs = self.fresh_state(now)?;
+        self.armed = true;
+        self.took_off = true;
+        self.detector.set_airborne();
+        self.home_ned_m = Some(Vector3::new(vs.pos_ned_m.x, vs.pos_ned_m.y, 0.0));
+        self.yaw_rad = euler_zyx(&vs.q_frd_to_ned).z;
+        self.shaper.reset(vs.pos_ned_m);
+        if self.mode() != FlightMode::Hold {
+            self.emit(NavEvent::ModeChanged(FlightMode::Hold));
+        }
+        self.mode = ModeState::Hold { target: Some(vs.pos_ned_m), reposition: false };
+        self.emit(NavEvent::Armed);
+        Ok(())
+    }
+
+    /// Disarm. Refused in the air unless `force` (kill). Disarming twice is accepted.
+    pub fn disarm(&mut self, force: bool) -> Result<(), NavRefusal> {
+        if !self.armed {
+            return Ok(());
+        }
+        if !force && !self.detector.landed() {
+            return Err(NavRefusal::InAir);
+        }
+        self.do_disarm(if force { DisarmReason::Forced } else { DisarmReason::Command });
+        Ok(())
+    }
+
+    /// Switch mode (DO_SET_MODE). Hold is always accepted; Mission needs a mission, RTL a
+    /// home, Offboard a setpoint within [`OFFBOARD_ACCEPT_US`]. Asking for the current mode is
+    /// accepted and changes nothing (MAVSDK retransmits), except that Hold ends a reposition.
+    pub fn set_mode(&mut self, mode: FlightMode, now: Instant) -> Result<(), NavRefusal> {
+        if mode == self.mode() {
+            // Hold during a reposition stops there (MAVSDK `hold()` after `goto_location()`).
+            if let ModeState::Hold { target, reposition } = &mut self.mode
+                && *reposition
+            {
+                *target = None;
+                *reposition = false;
+            }
+            return Ok(());
+        }
+        match mode {
+            FlightMode::Mission if self.mission.is_empty() => return Err(NavRefusal::NoMission),
+            FlightMode::Rtl if self.home_ned_m.is_none() => return Err(NavRefusal::NoHome),
+            FlightMode::Offboard
+                if !self.offboard_recent(now, OFFBOARD_ACCEPT_US.min(self.cfg.offboard_loss_us)) =>
+            {
+                return Err(NavRefusal::NoOffboardSetpoint);
+            }
+            _ => {}
+        }
+        // An operator's mode choice ends the offboard-loss failsafe.
+        if self.failsafe == Some(Failsafe::OffboardLoss) {
+            self.failsafe = None;
+        }
+        self.enter_mode(mode);
+        Ok(())
+    }
+
+    /// Take off (NAV_TAKEOFF) to `alt_m` above home, `None` for `MIS_TAKEOFF_ALT`, then Hold.
+    /// Needs the motors armed.
+    pub fn takeoff(&mut self, alt_m: Option<f32>) -> Result<(), NavRefusal> {
+        if !self.armed {
+            return Err(NavRefusal::NotArmed);
+        }
+        let alt_m = match alt_m {
+            None => self.cfg.takeoff_alt_m,
+            Some(a) if a.is_finite() && a > 0.0 && a <= MAX_ITEM_ALT_M => a,
+            Some(_) => return Err(NavRefusal::InvalidArgument),
+        };
+        match self.mode {
+            ModeState::Takeoff { alt_m: a, .. } if a == alt_m => {}
+            _ => {
+                if self.mode() != FlightMode::Takeoff {
+                    self.emit(NavEvent::ModeChanged(FlightMode::Takeoff));
+                }
+                self.mode = ModeState::Takeoff { alt_m, target: None };
+            }
+        }
+        Ok(())
+    }
+
+    /// Land here (NAV_LAND).
+    pub fn land(&mut self) {
+        if self.mode() != FlightMode::Land {
+            self.enter_mode(FlightMode::Land);
+        }
+    }
+
+    /// Go to `pos_ned_m`, then Hold there (DO_REPOSITION; the mode becomes Hold). `yaw_rad`
+    /// `None` keeps the yaw. Needs the vehicle armed and in the air.
+    pub fn reposition(&mut self, pos_ned_m: Vector3<f32>, yaw_rad: Option<f32>) -> Result<(), NavRefusal> {
+        if !self.armed {
+            return Err(NavRefusal::NotArmed);
+        }
+        if self.detector.landed() {
+            return Err(NavRefusal::NotInAir);
+        }
+        let home_z = self.home_ned_m.map_or(0.0, |h| h.z);
+        let ok = finite3(&pos_ned_m)
+            && pos_ned_m.xy().norm() <= MAX_ITEM_DISTANCE_M
+            && home_z - pos_ned_m.z >= 0.0
+            && home_z - pos_ned_m.z <= MAX_ITEM_ALT_M
+            && yaw_rad.is_none_or(f32::is_finite);
+        if !ok {
+            return Err(NavRefusal::InvalidArgument);
+        }
+        if self.mode() != FlightMode::Hold {
+            self.emit(NavEvent::ModeChanged(FlightMode::Hold));
+        }
+        self.mode = ModeState::Hold { target: Some(pos_ned_m), reposition: true };
+        if let Some(y) = yaw_rad {
+            self.yaw_rad = y;
+        }
+        Ok(())
+    }
+
+    /// Change the horizontal cruise speed (DO_CHANGE_SPEED) \[m/s\], capped at
+    /// `MPC_XY_VEL_MAX`; `None` returns to `MPC_XY_CRUISE`. It lasts until the next mission
+    /// start or load.
+    pub fn change_speed(&mut self, speed_m_s: Option<f32>) -> Result<(), NavRefusal> {
+        match speed_m_s {
+            None => self.speed_override_m_s = None,
+            Some(v) if v.is_finite() && v > 0.0 => {
+                self.speed_override_m_s = Some(v.min(self.cfg.xy_vel_max_m_s))
+            }
+            Some(_) => return Err(NavRefusal::InvalidArgument),
+        }
+        Ok(())
+    }
+
+    /// An offboard setpoint received at `now`. Kept in every mode (its time makes OFFBOARD
+    /// acceptable), followed only in Offboard.
+    pub fn set_offboard_setpoint(&mut self, sp: OffboardSetpoint, now: Instant) -> Result<(), NavRefusal> {
+        if !sp.is_valid() {
+            self.stats.setpoints_refused = self.stats.setpoints_refused.wrapping_add(1);
+            return Err(NavRefusal::InvalidArgument);
+        }
+        self.offboard = Some((sp, now));
+        Ok(())
+    }
+
+    /// Replace the mission (after an upload). In Mission mode and armed, the new mission is
+    /// flown from its first item; an empty one leaves Mission for Hold.
+    pub fn load_mission(&mut self, mission: &Mission) {
+        self.mission = mission.clone();
+        self.exec = MissionExec::new();
+        self.speed_override_m_s = None;
+        if self.mode() == FlightMode::Mission {
+            if self.mission.is_empty() {
+                self.enter_mode(FlightMode::Hold);
+            } else if self.armed {
+                self.exec.started = true;
+            }
+        }
+        if !self.mission.is_empty() {
+            self.emit(NavEvent::MissionCurrent(0));
+        }
+    }
+
+    /// Remove the mission (MISSION_CLEAR_ALL).
+    pub fn clear_mission(&mut self) {
+        self.load_mission(&Mission::new());
+    }
+
+    /// Make item `seq` current (MISSION_SET_CURRENT): the mission continues or starts there.
+    pub fn set_current_mission_item(&mut self, seq: u16) -> Result<(), ItemError> {
+        if usize::from(seq) >= self.mission.len() {
+            return Err(ItemError::Sequence);
+        }
+        self.exec.current = seq;
+        self.exec.phase = ItemPhase::Start;
+        self.exec.complete = false;
+        self.exec.hold = None;
+        self.emit(NavEvent::MissionCurrent(seq));
+        Ok(())
+    }
+
+    /// Start the mission at item `first` (MISSION_START, or DO_SET_MODE AUTO.MISSION after
+    /// MISSION_SET_CURRENT).
+    pub fn start_mission(&mut self, first: u16, now: Instant) -> Result<(), NavRefusal> {
+        if self.mission.is_empty() {
+            return Err(NavRefusal::NoMission);
+        }
+        self.set_current_mission_item(first).map_err(|_| NavRefusal::InvalidArgument)?;
+        self.set_mode(FlightMode::Mission, now)
+    }
+
+    /// Raise or clear the failsafe of the integrating layer (battery, link, fence). It blocks
+    /// arming; the reaction (e.g. [`set_mode`](Self::set_mode) RTL) is the caller's.
+    pub fn set_external_failsafe(&mut self, active: bool) {
+        if active && !self.external_failsafe {
+            self.emit(NavEvent::Failsafe(Failsafe::External));
+        }
+        self.external_failsafe = active;
+    }
+
+    // ----- the step ------------------------------------------------------------------------
+
+    /// One period at `now` with the vehicle state `vs`.
+    pub fn step(&mut self, vs: &VehicleState, now: Instant) -> NavOutput {
+        self.stats.steps = self.stats.steps.wrapping_add(1);
+        self.last_state = Some(*vs);
+        if self.fresh_state(now).is_err() {
+            self.stats.nav_invalid = self.stats.nav_invalid.wrapping_add(1);
+            let since = *self.nav_bad_since.get_or_insert(now);
+            if self.armed
+                && !self.detector.landed()
+                && now.micros_since(since) >= NAV_LOSS_FAILSAFE_US
+                && self.failsafe != Some(Failsafe::NavigationLoss)
+            {
+                self.failsafe = Some(Failsafe::NavigationLoss);
+                self.emit(NavEvent::Failsafe(Failsafe::NavigationLoss));
+                self.land();
+            }
+            // The setpoint is held; the core refuses the same sample and holds its commands.
+            return self.output();
+        }
+        self.nav_bad_since = None;
+        if self.failsafe == Some(Failsafe::NavigationLoss) {
+            self.failsafe = None;
+        }
+
+        self.detect_landing(vs, now);
+
+        if self.mode() == FlightMode::Offboard && !self.offboard_recent(now, self.cfg.offboard_loss_us) {
+            self.failsafe = Some(Failsafe::OffboardLoss);
+            self.emit(NavEvent::Failsafe(Failsafe::OffboardLoss));
+            self.enter_mode(FlightMode::Hold);
+        }
+
+        let mut g = if self.armed { self.guidance(vs, now) } else { Guidance::GroundIdle };
+        if self.detector.landed() && !self.wants_liftoff(&g, vs) {
+            g = Guidance::GroundIdle;
+        }
+        self.auto_disarm(&g, now);
+
+        let r = match g {
+            Guidance::GroundIdle => {
+                let p = vs.pos_ned_m + GROUND_PUSH_M * e3();
+                if self.armed {
+                    // At the landing speed, so that a touchdown continues the descent as it was.
+                    let lim = ShaperLimits {
+                        dn_m_s: self.cfg.land_speed_m_s,
+                        ..self.cfg.auto_limits(self.cfg.xy_cruise_m_s)
+                    };
+                    self.shaper.step(&ShaperTarget::Position(p), &lim, self.cfg.shaper_wn_rad_s, DT_S)
+                } else {
+                    self.shaper.reset(p);
+                    *self.shaper.output()
+                }
+            }
+            Guidance::Shaped(t, lim) => self.shaper.step(&t, &lim, self.cfg.shaper_wn_rad_s, DT_S),
+            Guidance::Follow(r) => self.shaper.follow(&r),
+        };
+        if !self.armed {
+            self.yaw_rad = euler_zyx(&vs.q_frd_to_ned).z;
+        }
+        let sp = Setpoint { pos: r, yaw_rad: wrap_pi(self.yaw_rad) };
+        if finite3(&sp.pos.pos_ned_m)
+            && finite3(&sp.pos.vel_ned_m_s)
+            && finite3(&sp.pos.acc_ned_m_s2)
+            && sp.yaw_rad.is_finite()
+        {
+            self.setpoint = sp;
+        } else {
+            self.stats.setpoint_non_finite = self.stats.setpoint_non_finite.wrapping_add(1);
+        }
+
+        let ls = self.compute_landed_state();
+        if ls != self.landed_state {
+            self.landed_state = ls;
+            self.emit(NavEvent::LandedStateChanged(ls));
+        }
+        self.output()
+    }
+
+    // ----- internals -----------------------------------------------------------------------
+
+    fn output(&mut self) -> NavOutput {
+        NavOutput {
+            setpoint: self.setpoint,
+            armed: self.armed,
+            mode: self.mode(),
+            landed_state: self.landed_state,
+            mission: self.mission_progress(),
+            failsafe: self.failsafe(),
+            events: core::mem::take(&mut self.pending),
+        }
+    }
+
+    fn emit(&mut self, e: NavEvent) {
+        if self.pending.push(e).is_err() {
+            self.stats.events_dropped = self.stats.events_dropped.wrapping_add(1);
+        }
+    }
+
+    /// The last state, if finite and fresh at `now`.
+    fn fresh_state(&self, now: Instant) -> Result<VehicleState, NavRefusal> {
+        let vs = self.last_state.ok_or(NavRefusal::NoNavigation)?;
+        if !vs.is_finite() {
+            return Err(NavRefusal::NoNavigation);
+        }
+        if vs.t_valid > now || now.micros_since(vs.t_valid) > NAV_TIMEOUT_US {
+            return Err(NavRefusal::NavigationStale);
+        }
+        Ok(vs)
+    }
+
+    fn prearm_check(&self, now: Instant) -> Result<VehicleState, NavRefusal> {
+        let vs = self.fresh_state(now)?;
+        // cos(tilt) = R33 = 1 − 2(q_x² + q_y²).
+        let r33 = vs.q_frd_to_ned.to_rotation_matrix().matrix()[(2, 2)];
+        if libm::acosf(clamp(r33, -1.0, 1.0)) > self.cfg.arm_tilt_max_rad {
+            return Err(NavRefusal::NotLevel);
+        }
+        if self.failsafe().is_some() {
+            return Err(NavRefusal::FailsafeActive);
+        }
+        match self.mode() {
+            FlightMode::Hold | FlightMode::Takeoff => Ok(vs),
+            FlightMode::Mission if self.mission.is_empty() => Err(NavRefusal::NoMission),
+            FlightMode::Mission => Ok(vs),
+            FlightMode::Offboard if !self.offboard_recent(now, self.cfg.offboard_loss_us) => {
+                Err(NavRefusal::NoOffboardSetpoint)
+            }
+            FlightMode::Offboard => Ok(vs),
+            FlightMode::Rtl | FlightMode::Land => Err(NavRefusal::ModeNotArmable),
+        }
+    }
+
+    fn offboard_recent(&self, now: Instant, window_us: u64) -> bool {
+        self.offboard.is_some_and(|(_, t)| now.micros_since(t) <= window_us)
+    }
+
+    fn do_disarm(&mut self, reason: DisarmReason) {
+        self.armed = false;
+        self.ground_idle_since = None;
+        if self.failsafe == Some(Failsafe::OffboardLoss) {
+            self.failsafe = None;
+        }
+        self.emit(NavEvent::Disarmed(reason));
+    }
+
+    fn enter_mode(&mut self, mode: FlightMode) {
+        self.mode = match mode {
+            FlightMode::Hold => ModeState::Hold { target: None, reposition: false },
+            FlightMode::Takeoff => ModeState::Takeoff { alt_m: self.cfg.takeoff_alt_m, target: None },
+            FlightMode::Mission => {
+                self.mission_enter();
+                ModeState::Mission
+            }
+            FlightMode::Rtl => ModeState::Rtl(RtlPhase::Start),
+            FlightMode::Land => ModeState::Land(LandPhase::Start { ne: None }),
+            FlightMode::Offboard => ModeState::Offboard,
+        };
+        self.emit(NavEvent::ModeChanged(mode));
+    }
+
+    /// Entering Mission (or arming in it): a complete mission restarts when on the ground, as
+    /// PX4 resets a finished mission after landing; otherwise the current item (re)begins.
+    fn mission_enter(&mut self) {
+        if self.exec.complete && (self.detector.landed() || !self.armed) {
+            self.exec = MissionExec::new();
+            self.speed_override_m_s = None;
+            self.emit(NavEvent::MissionCurrent(0));
+        }
+        self.exec.phase = ItemPhase::Start;
+    }
+
+    fn detect_landing(&mut self, vs: &VehicleState, now: Instant) {
+        let sp = &self.setpoint.pos;
+        let commanded_down = sp.vel_ned_m_s.z > self.cfg.land.z_vel_max_m_s
+            || sp.pos_ned_m.z - vs.pos_ned_m.z > 0.5 * GROUND_PUSH_M;
+        let input = LandDetectorInput {
+            z_ned_m: vs.pos_ned_m.z,
+            vz_m_s: vs.vel_ned_m_s.z,
+            speed_xy_m_s: vs.vel_ned_m_s.xy().norm(),
+            thrust_hover_frac: vs.thrust_hover_frac,
+            commanded_down,
+            armed: self.armed,
+        };
+        match self.detector.step(&input, &self.cfg.land, now) {
+            Some(LandTransition::Touchdown) => {
+                self.emit(NavEvent::Touchdown);
+                // A hold that touched down stays down.
+                if let ModeState::Hold { target, reposition } = &mut self.mode {
+                    *target = None;
+                    *reposition = false;
+                }
+                self.exec.hold = None;
+            }
+            Some(LandTransition::Liftoff) => {
+                self.took_off = true;
+                self.emit(NavEvent::Liftoff);
+            }
+            None => {}
+        }
+    }
+
+    fn wants_liftoff(&self, g: &Guidance, vs: &VehicleState) -> bool {
+        let z = vs.pos_ned_m.z;
+        let up = -self.cfg.land.z_vel_max_m_s;
+        match g {
+            Guidance::GroundIdle | Guidance::Shaped(ShaperTarget::Descend { .. }, _) => false,
+            Guidance::Shaped(ShaperTarget::Position(t), _) => t.z < z - LIFTOFF_INTENT_M,
+            Guidance::Shaped(ShaperTarget::Velocity(v), _) => v.z < up,
+            Guidance::Follow(r) => r.pos_ned_m.z < z - LIFTOFF_INTENT_M || r.vel_ned_m_s.z < up,
+        }
+    }
+
+    /// COM_DISARM_LAND after a landing, COM_DISARM_PRFLT when armed without taking off, both
+    /// counted while the vehicle idles on the ground (not while a mission is still running).
+    fn auto_disarm(&mut self, g: &Guidance, now: Instant) {
+        let mission_running = self.mode() == FlightMode::Mission && !self.exec.complete;
+        let idle = self.armed && self.detector.landed() && *g == Guidance::GroundIdle && !mission_running;
+        if !idle {
+            self.ground_idle_since = None;
+            return;
+        }
+        let since = *self.ground_idle_since.get_or_insert(now);
+        let (delay, reason) = if self.took_off {
+            (self.cfg.disarm_land_us, DisarmReason::Landed)
+        } else {
+            (self.cfg.disarm_preflight_us, DisarmReason::Preflight)
+        };
+        if let Some(d) = delay
+            && now.micros_since(since) >= d
+        {
+            self.do_disarm(reason);
+            // After a landing the vehicle waits in Hold (MAVSDK arms from Hold; see mavsdk.md §4.3).
+            if reason == DisarmReason::Landed && self.mode() != FlightMode::Hold {
+                self.enter_mode(FlightMode::Hold);
+            }
+        }
+    }
+
+    fn compute_landed_state(&self) -> LandedState {
+        if !self.armed || self.detector.landed() {
+            return LandedState::OnGround;
+        }
+        let descending = |p: &LandPhase| matches!(p, LandPhase::Descend { .. });
+        match &self.mode {
+            ModeState::Takeoff { .. } => LandedState::Takeoff,
+            ModeState::Mission => match &self.exec.phase {
+                _ if self.exec.complete => LandedState::InAir,
+                ItemPhase::ImplicitTakeoff { .. } | ItemPhase::Takeoff { .. } => LandedState::Takeoff,
+                ItemPhase::Land(p) if descending(p) => LandedState::Landing,
+                _ => LandedState::InAir,
+            },
+            ModeState::Land(p) | ModeState::Rtl(RtlPhase::Land(p)) if descending(p) => LandedState::Landing,
+            _ => LandedState::InAir,
+        }
+    }
+
+    fn home_z(&self) -> f32 {
+        self.home_ned_m.map_or(0.0, |h| h.z)
+    }
+
+    fn alt_reached(&self, target_z: f32, vs: &VehicleState) -> bool {
+        (vs.pos_ned_m.z - target_z).abs() <= self.cfg.alt_accept_m
+    }
+
+    fn xy_reached(target: &Vector3<f32>, vs: &VehicleState, radius_m: f32) -> bool {
+        (target.xy() - vs.pos_ned_m.xy()).norm() <= radius_m
+    }
+
+    fn point_reached(&self, target: &Vector3<f32>, vs: &VehicleState, radius_m: f32) -> bool {
+        Self::xy_reached(target, vs, radius_m) && self.alt_reached(target.z, vs)
+    }
+
+    /// What the mode asks for (armed).
+    fn guidance(&mut self, vs: &VehicleState, now: Instant) -> Guidance {
+        let auto = self.cfg.auto_limits(self.cruise_speed_m_s());
+        let landed = self.detector.landed();
+        match self.mode {
+            ModeState::Hold { target, reposition } => {
+                let t = target
+                    .unwrap_or_else(|| if landed { vs.pos_ned_m } else { self.shaper.stop_point(&auto) });
+                let mut reposition = reposition;
+                if reposition && !landed && self.point_reached(&t, vs, self.cfg.accept_radius_m) {
+                    reposition = false;
+                    self.emit(NavEvent::RepositionReached);
+                }
+                self.mode = ModeState::Hold { target: Some(t), reposition };
+                Guidance::Shaped(ShaperTarget::Position(t), auto)
+            }
+            ModeState::Takeoff { alt_m, target } => {
+                let t = target.unwrap_or_else(|| {
+                    let base = if landed { vs.pos_ned_m } else { self.shaper.stop_point(&auto) };
+                    Vector3::new(base.x, base.y, self.home_z() - alt_m)
+                });
+                if !landed && self.alt_reached(t.z, vs) {
+                    self.emit(NavEvent::TakeoffComplete);
+                    self.enter_mode(FlightMode::Hold);
+                    self.mode = ModeState::Hold { target: Some(t), reposition: false };
+                    return Guidance::Shaped(ShaperTarget::Position(t), auto);
+                }
+                self.mode = ModeState::Takeoff { alt_m, target: Some(t) };
+                Guidance::Shaped(ShaperTarget::Position(t), self.cfg.takeoff_limits())
+            }
+            ModeState::Land(phase) => {
+                let (g, p) = self.land_step(phase, vs);
+                self.mode = ModeState::Land(p);
+                g
+            }
+            ModeState::Rtl(phase) => self.rtl_step(phase, vs),
+            ModeState::Mission => self.mission_step(vs, now),
+            ModeState::Offboard => self.offboard_guidance(vs),
+        }
+    }
+
+    fn land_step(&mut self, phase: LandPhase, vs: &VehicleState) -> (Guidance, LandPhase) {
+        let auto = self.cfg.auto_limits(self.cruise_speed_m_s());
+        let mut phase = phase;
+        if let LandPhase::Start { ne } = phase {
+            let stop = self.shaper.stop_point(&auto);
+            phase = match ne {
+                Some(ne) if (ne - vs.pos_ned_m.xy()).norm() > self.cfg.accept_radius_m => {
+                    LandPhase::Transit { target: Vector3::new(ne.x, ne.y, stop.z) }
+                }
+                Some(ne) => LandPhase::Descend { ne },
+                None => LandPhase::Descend { ne: stop.xy() },
+            };
+        }
+        if let LandPhase::Transit { target } = phase {
+            if Self::xy_reached(&target, vs, self.cfg.accept_radius_m) {
+                phase = LandPhase::Descend { ne: target.xy() };
+            } else {
+                return (Guidance::Shaped(ShaperTarget::Position(target), auto), phase);
+            }
+        }
+        let ne = match phase {
+            LandPhase::Descend { ne } => ne,
+            _ => vs.pos_ned_m.xy(),
+        };
+        let lim = ShaperLimits { dn_m_s: auto.dn_m_s.max(self.cfg.land_speed_m_s), ..auto };
+        let vz = self.cfg.land_descent_speed(self.home_z() - vs.pos_ned_m.z);
+        let target =
+            ShaperTarget::Descend { ne_m: ne, vz_m_s: vz, floor_z_ned_m: vs.pos_ned_m.z + GROUND_PUSH_M };
+        (Guidance::Shaped(target, lim), phase)
+    }
+
+    fn rtl_step(&mut self, phase: RtlPhase, vs: &VehicleState) -> Guidance {
+        let auto = self.cfg.auto_limits(self.cruise_speed_m_s());
+        let home = self.home_ned_m.unwrap_or(Vector3::new(vs.pos_ned_m.x, vs.pos_ned_m.y, 0.0));
+        let mut phase = phase;
+        if phase == RtlPhase::Start {
+            if self.detector.landed() {
+                // RTL on the ground stays there.
+                return Guidance::GroundIdle;
+            }
+            let stop = self.shaper.stop_point(&auto);
+            // Return at the higher of the current and the return altitude (as PX4).
+            let z_ret = stop.z.min(home.z - self.cfg.rtl_return_alt_m);
+            phase = if stop.z - z_ret > self.cfg.alt_accept_m {
+                RtlPhase::Climb { target: Vector3::new(stop.x, stop.y, z_ret) }
+            } else {
+                RtlPhase::Return { target: Vector3::new(home.x, home.y, z_ret) }
+            };
+        }
+        if let RtlPhase::Climb { target } = phase {
+            if self.alt_reached(target.z, vs) {
+                phase = RtlPhase::Return { target: Vector3::new(home.x, home.y, target.z) };
+            } else {
+                self.mode = ModeState::Rtl(phase);
+                return Guidance::Shaped(ShaperTarget::Position(target), auto);
+            }
+        }
+        if let RtlPhase::Return { target } = phase {
+            if Self::xy_reached(&target, vs, self.cfg.accept_radius_m) {
+                phase = RtlPhase::Land(LandPhase::Start { ne: Some(home.xy()) });
+            } else {
+                self.mode = ModeState::Rtl(phase);
+                return Guidance::Shaped(ShaperTarget::Position(target), auto);
+            }
+        }
+        let land = match phase {
+            RtlPhase::Land(p) => p,
+            _ => LandPhase::Start { ne: Some(home.xy()) },
+        };
+        let (g, p) = self.land_step(land, vs);
+        self.mode = ModeState::Rtl(RtlPhase::Land(p));
+        g
+    }
+
+    fn offboard_guidance(&mut self, vs: &VehicleState) -> Guidance {
+        let lim = self.cfg.offboard_limits();
+        let Some((sp, _)) = self.offboard else {
+            return Guidance::Shaped(ShaperTarget::Position(vs.pos_ned_m), lim);
+        };
+        if let Some(y) = sp.yaw_rad {
+            self.yaw_rad = y;
+        }
+        match (sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2) {
+            (Some(p), None, None) => Guidance::Shaped(ShaperTarget::Position(p), lim),
+            (Some(p), v, a) => Guidance::Follow(PosRef {
+                pos_ned_m: p,
+                vel_ned_m_s: v.unwrap_or_else(Vector3::zeros),
+                acc_ned_m_s2: a.unwrap_or_else(Vector3::zeros),
+            }),
+            (None, Some(v), _) => Guidance::Shaped(ShaperTarget::Velocity(v), lim),
+            (None, None, _) => Guidance::Shaped(ShaperTarget::Position(self.shaper.stop_point(&lim)), lim),
+        }
+    }
+
+    /// Item `idx` is done: report it (navigation items only, as PX4) and move on.
+    fn item_done(&mut self, idx: u16) {
+        if self.mission.get(usize::from(idx)).is_some_and(MissionItem::is_nav) {
+            self.emit(NavEvent::MissionItemReached(idx));
+        }
+        self.advance();
+    }
+
+    fn advance(&mut self) {
+        self.exec.phase = ItemPhase::Start;
+        let next = self.exec.current.saturating_add(1);
+        if usize::from(next) >= self.mission.len() {
+            self.exec.complete = true;
+            self.exec.hold = None;
+            self.emit(NavEvent::MissionComplete);
+        } else {
+            self.exec.current = next;
+            self.emit(NavEvent::MissionCurrent(next));
+        }
+    }
+
+    /// The first phase of `item`.
+    fn begin_item(&mut self, item: MissionItem, vs: &VehicleState, now: Instant) -> Option<ItemPhase> {
+        let auto = self.cfg.auto_limits(self.cruise_speed_m_s());
+        let landed = self.detector.landed();
+        let here = if landed { vs.pos_ned_m } else { self.shaper.stop_point(&auto) };
+        let takeoff_z = self.home_z() - self.cfg.takeoff_alt_m;
+        // Items that need the air start with a takeoff when landed (PX4 does the same).
+        let climb_first = |target: &Vector3<f32>| ItemPhase::ImplicitTakeoff {
+            target: Vector3::new(vs.pos_ned_m.x, vs.pos_ned_m.y, takeoff_z.min(target.z)),
+        };
+        match item {
+            MissionItem::Waypoint { pos_ned_m, hold_s, accept_radius_m, yaw_rad } => {
+                if landed {
+                    return Some(climb_first(&pos_ned_m));
+                }
+                if let Some(y) = yaw_rad {
+                    self.yaw_rad = y;
+                }
+                let radius_m = accept_radius_m.unwrap_or(self.cfg.accept_radius_m);
+                Some(ItemPhase::Transit { target: pos_ned_m, radius_m, hold_s })
+            }
+            MissionItem::Takeoff { alt_m } => {
+                Some(ItemPhase::Takeoff { target: Vector3::new(here.x, here.y, self.home_z() - alt_m) })
+            }
+            MissionItem::Land { ne_m } => (!landed).then_some(ItemPhase::Land(LandPhase::Start { ne: ne_m })),
+            MissionItem::ReturnToLaunch => {
+                self.exec.complete = true;
+                self.exec.hold = None;
+                self.emit(NavEvent::MissionComplete);
+                self.enter_mode(FlightMode::Rtl);
+                None
+            }
+            MissionItem::ChangeSpeed { speed_m_s } => {
+                self.speed_override_m_s = Some(speed_m_s.min(self.cfg.xy_vel_max_m_s));
+                None
+            }
+            MissionItem::LoiterTime { time_s, pos_ned_m } => match pos_ned_m {
+                Some(p) if landed => Some(climb_first(&p)),
+                Some(p) => {
+                    Some(ItemPhase::Transit { target: p, radius_m: self.cfg.accept_radius_m, hold_s: time_s })
+                }
+                None if landed => {
+                    Some(ItemPhase::Wait { target: here, until: now.add_micros(secs_us(time_s)) })
+                }
+                None => Some(ItemPhase::Transit {
+                    target: here,
+                    radius_m: self.cfg.accept_radius_m,
+                    hold_s: time_s,
+                }),
+            },
+        }
+    }
+
+    /// The mission's guidance; DO items and finished items pass within the period.
+    fn mission_step(&mut self, vs: &VehicleState, now: Instant) -> Guidance {
+        let auto = self.cfg.auto_limits(self.cruise_speed_m_s());
+        let takeoff = self.cfg.takeoff_limits();
+        let landed = self.detector.landed();
+        self.exec.started = true;
+        for _ in 0..MISSION_STEPS_PER_PERIOD {
+            if self.mode() != FlightMode::Mission {
+                // A ReturnToLaunch item handed over to RTL; it starts next period.
+                return Guidance::Shaped(ShaperTarget::Position(self.shaper.stop_point(&auto)), auto);
+            }
+            if self.exec.complete {
+                let t = self
+                    .exec
+                    .hold
+                    .unwrap_or_else(|| if landed { vs.pos_ned_m } else { self.shaper.stop_point(&auto) });
+                self.exec.hold = Some(t);
+                return Guidance::Shaped(ShaperTarget::Position(t), auto);
+            }
+            let idx = self.exec.current;
+            let Some(item) = self.mission.get(usize::from(idx)).copied() else {
+                self.exec.complete = true;
+                continue;
+            };
+            match self.exec.phase {
+                ItemPhase::Start => match self.begin_item(item, vs, now) {
+                    Some(p) => self.exec.phase = p,
+                    None if self.mode() == FlightMode::Mission && !self.exec.complete => {
+                        // A DO item, or a Land while landed.
+                        self.item_done(idx);
+                    }
+                    None => {}
+                },
+                ItemPhase::ImplicitTakeoff { target } => {
+                    if !landed && self.alt_reached(target.z, vs) {
+                        self.exec.phase = ItemPhase::Start;
+                    } else {
+                        return Guidance::Shaped(ShaperTarget::Position(target), takeoff);
+                    }
+                }
+                ItemPhase::Takeoff { target } => {
+                    if !landed && self.alt_reached(target.z, vs) {
+                        self.item_done(idx);
+                    } else {
+                        return Guidance::Shaped(ShaperTarget::Position(target), takeoff);
+                    }
+                }
+                ItemPhase::Transit { target, radius_m, hold_s } => {
+                    if !landed && self.point_reached(&target, vs, radius_m) {
+                        if hold_s > 0.0 {
+                            if self.mission.get(usize::from(idx)).is_some_and(MissionItem::is_nav) {
+                                self.emit(NavEvent::MissionItemReached(idx));
+                            }
+                            self.exec.phase =
+                                ItemPhase::Wait { target, until: now.add_micros(secs_us(hold_s)) };
+                        } else {
+                            self.item_done(idx);
+                        }
+                    } else {
+                        return Guidance::Shaped(ShaperTarget::Position(target), auto);
+                    }
+                }
+                ItemPhase::Wait { target, until } => {
+                    if now >= until {
+                        self.advance();
+                    } else {
+                        return Guidance::Shaped(ShaperTarget::Position(target), auto);
+                    }
+                }
+                ItemPhase::Land(phase) => {
+                    if landed {
+                        self.item_done(idx);
+                    } else {
+                        let (g, p) = self.land_step(phase, vs);
+                        self.exec.phase = ItemPhase::Land(p);
+                        return g;
+                    }
+                }
+            }
+        }
+        Guidance::Shaped(ShaperTarget::Position(self.shaper.stop_point(&auto)), auto)
+    }
+}
+
+/// Seconds (finite, ≥ 0, validated) to microseconds.
+fn secs_us(s: f32) -> u64 {
+    let us = libm::roundf(s.max(0.0) * 1.0e6);
+    if us.is_finite() { us as u64 } else { 0 }
+}
