@@ -118,7 +118,14 @@ impl NavConfig {
 
     /// Path limits of auto flight at horizontal speed `xy_m_s` (cruise or a speed change).
     pub fn auto_limits(&self, xy_m_s: f32) -> ShaperLimits {
-        ShaperLimits { xy_m_s, up_m_s: self.z_up_auto_m_s, dn_m_s: self.z_dn_auto_m_s, ..self.accel_limits() }
+        ShaperLimits {
+            xy_m_s,
+            up_m_s: self.z_up_auto_m_s,
+            dn_m_s: self.z_dn_auto_m_s,
+            acc_xy_m_s2: self.acc_xy_m_s2,
+            acc_up_m_s2: self.acc_up_m_s2,
+            acc_dn_m_s2: self.acc_dn_m_s2,
+        }
     }
 
     /// Path limits of a takeoff climb.
@@ -129,21 +136,9 @@ impl NavConfig {
     /// Path limits of offboard position and velocity setpoints (the vehicle's maxima).
     pub fn offboard_limits(&self) -> ShaperLimits {
         ShaperLimits {
-            xy_m_s: self.xy_vel_max_m_s,
             up_m_s: self.z_vel_max_m_s,
             dn_m_s: self.z_vel_max_m_s,
-            ..self.accel_limits()
-        }
-    }
-
-    fn accel_limits(&self) -> ShaperLimits {
-        ShaperLimits {
-            xy_m_s: self.xy_cruise_m_s,
-            up_m_s: self.z_up_auto_m_s,
-            dn_m_s: self.z_dn_auto_m_s,
-            acc_xy_m_s2: self.acc_xy_m_s2,
-            acc_up_m_s2: self.acc_up_m_s2,
-            acc_dn_m_s2: self.acc_dn_m_s2,
+            ..self.auto_limits(self.xy_vel_max_m_s)
         }
     }
 

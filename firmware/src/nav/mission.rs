@@ -14,9 +14,9 @@ use nalgebra::{Vector2, Vector3};
 ///
 /// 64: MAVSDK turns one `MissionItem` into up to three MAVLink items (waypoint, speed change,
 /// delay), so 64 holds a 20-waypoint plan with a speed and a loiter at every point, more than a
-/// slung-payload delivery needs; a plan of plain waypoints may have 64. Each item is at most
-/// 24 B, so the list is ≈ 1.6 KiB. A longer upload is refused with [`ItemError::NoSpace`]
-/// (`MAV_MISSION_NO_SPACE`) before any item is stored.
+/// slung-payload delivery needs; a plan of plain waypoints may have 64. An item is 32 B, so the
+/// list is 2 KiB (the MAVLink layer's upload buffer is another). A longer upload is refused
+/// with [`ItemError::NoSpace`] (`MAV_MISSION_NO_SPACE`) before any item is stored.
 pub const MISSION_CAPACITY: usize = 64;
 
 /// Farthest item from the origin \[m\]: f32 keeps millimetres out to 10 km.
@@ -339,6 +339,13 @@ mod tests {
         assert_eq!(ItemError::Altitude.mav_mission_result(), 12);
         assert_eq!(ItemError::NoSpace.mav_mission_result(), 4);
         assert_eq!(ItemError::Time.mav_mission_result(), 6);
+    }
+
+    #[test]
+    fn item_size_matches_the_documented_budget() {
+        std::println!("MissionItem {} B, Mission {} B", size_of::<MissionItem>(), size_of::<Mission>());
+        assert!(size_of::<MissionItem>() <= 32);
+        assert!(size_of::<Mission>() <= 32 * MISSION_CAPACITY + 8);
     }
 
     #[test]

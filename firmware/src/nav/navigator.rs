@@ -310,7 +310,7 @@ impl Navigator {
         self.took_off = false;
         self.ground_idle_since = None;
         self.home_ned_m = Some(vs.pos_ned_m);
-        self.yaw_rad = euler_zyx(&vs.q_frd_to_ned).z;
+        self.track_yaw(&vs);
         if self.mode() == FlightMode::Mission {
             self.mission_enter();
         }
@@ -326,7 +326,7 @@ impl Navigator {
         self.took_off = true;
         self.detector.set_airborne();
         self.home_ned_m = Some(Vector3::new(vs.pos_ned_m.x, vs.pos_ned_m.y, 0.0));
-        self.yaw_rad = euler_zyx(&vs.q_frd_to_ned).z;
+        self.track_yaw(&vs);
         self.shaper.reset(vs.pos_ned_m);
         if self.mode() != FlightMode::Hold {
             self.emit(NavEvent::ModeChanged(FlightMode::Hold));
@@ -372,10 +372,7 @@ impl Navigator {
             }
             _ => {}
         }
-        // An operator's mode choice ends the offboard-loss failsafe.
-        if self.failsafe == Some(Failsafe::OffboardLoss) {
-            self.failsafe = None;
-        }
+        self.operator_took_over();
         self.enter_mode(mode);
         Ok(())
     }
@@ -391,6 +388,7 @@ impl Navigator {
             Some(a) if a.is_finite() && a > 0.0 && a <= MAX_ITEM_ALT_M => a,
             Some(_) => return Err(NavRefusal::InvalidArgument),
         };
+        self.operator_took_over();
         match self.mode {
             ModeState::Takeoff { alt_m: a, .. } if a == alt_m => {}
             _ => {
@@ -405,13 +403,15 @@ impl Navigator {
 
     /// Land here (NAV_LAND).
     pub fn land(&mut self) {
+        self.operator_took_over();
         if self.mode() != FlightMode::Land {
             self.enter_mode(FlightMode::Land);
         }
     }
 
     /// Go to `pos_ned_m`, then Hold there (DO_REPOSITION; the mode becomes Hold). `yaw_rad`
-    /// `None` keeps the yaw. Needs the vehicle armed and in the air.
+    /// `None` keeps the yaw. Needs the vehicle armed and in the air. DO_REPOSITION's NaN
+    /// ("keep") components are the caller's to fill, e.g. from [`setpoint`](Self::setpoint).
     pub fn reposition(&mut self, pos_ned_m: Vector3<f32>, yaw_rad: Option<f32>) -> Result<(), NavRefusal> {
         if !self.armed {
             return Err(NavRefusal::NotArmed);
@@ -428,6 +428,7 @@ impl Navigator {
         if !ok {
             return Err(NavRefusal::InvalidArgument);
         }
+        self.operator_took_over();
         if self.mode() != FlightMode::Hold {
             self.emit(NavEvent::ModeChanged(FlightMode::Hold));
         }
@@ -439,8 +440,9 @@ impl Navigator {
     }
 
     /// Change the horizontal cruise speed (DO_CHANGE_SPEED) \[m/s\], capped at
-    /// `MPC_XY_VEL_MAX`; `None` returns to `MPC_XY_CRUISE`. It lasts until the next mission
-    /// start or load.
+    /// `MPC_XY_VEL_MAX`; `None` returns to `MPC_XY_CRUISE` (DO_CHANGE_SPEED −2; the MAVLink
+    /// layer skips −1, "no change"). It applies to missions, RTL and repositions, and lasts
+    /// until a mission is loaded or restarts from its first item.
     pub fn change_speed(&mut self, speed_m_s: Option<f32>) -> Result<(), NavRefusal> {
         match speed_m_s {
             None => self.speed_override_m_s = None,
@@ -534,7 +536,9 @@ impl Navigator {
             {
                 self.failsafe = Some(Failsafe::NavigationLoss);
                 self.emit(NavEvent::Failsafe(Failsafe::NavigationLoss));
-                self.land();
+                if self.mode() != FlightMode::Land {
+                    self.enter_mode(FlightMode::Land);
+                }
             }
             // The setpoint is held; the core refuses the same sample and holds its commands.
             return self.output();
@@ -577,7 +581,7 @@ impl Navigator {
             Guidance::Follow(r) => self.shaper.follow(&r),
         };
         if !self.armed {
-            self.yaw_rad = euler_zyx(&vs.q_frd_to_ned).z;
+            self.track_yaw(vs);
         }
         let sp = Setpoint { pos: r, yaw_rad: wrap_pi(self.yaw_rad) };
         if finite3(&sp.pos.pos_ned_m)
@@ -654,6 +658,21 @@ impl Navigator {
 
     fn offboard_recent(&self, now: Instant, window_us: u64) -> bool {
         self.offboard.is_some_and(|(_, t)| now.micros_since(t) <= window_us)
+    }
+
+    /// Take the vehicle's yaw as the yaw setpoint (a degenerate attitude keeps the old one).
+    fn track_yaw(&mut self, vs: &VehicleState) {
+        let yaw = euler_zyx(&vs.q_frd_to_ned).z;
+        if yaw.is_finite() {
+            self.yaw_rad = yaw;
+        }
+    }
+
+    /// An operator's mode command ends the offboard-loss failsafe (its reaction is over).
+    fn operator_took_over(&mut self) {
+        if self.failsafe == Some(Failsafe::OffboardLoss) {
+            self.failsafe = None;
+        }
     }
 
     fn do_disarm(&mut self, reason: DisarmReason) {

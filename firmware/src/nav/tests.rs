@@ -27,6 +27,8 @@ struct Sim {
     q: UnitQuaternion<f32>,
     thrust: f32,
     t_us: u64,
+    /// Age of the navigation sample given to the navigator \[µs\].
+    nav_age_us: u64,
     events: Vec<(f32, NavEvent)>,
     outputs: Vec<NavOutput>,
 }
@@ -40,6 +42,7 @@ impl Sim {
             q: UnitQuaternion::identity(),
             thrust: 0.0,
             t_us: 1_000_000,
+            nav_age_us: 0,
             events: Vec::new(),
             outputs: Vec::new(),
         }
@@ -63,7 +66,7 @@ impl Sim {
 
     fn state(&self) -> VehicleState {
         VehicleState {
-            t_valid: self.now(),
+            t_valid: Instant::from_micros(self.t_us - self.nav_age_us),
             pos_ned_m: self.p,
             vel_ned_m_s: self.v,
             q_frd_to_ned: self.q,
@@ -624,6 +627,45 @@ fn offboard_trajectory_with_feed_forward_is_passed_through() {
     assert_eq!(out.setpoint.pos.pos_ned_m, Vector3::new(1.0, 2.0, -3.0));
     assert_eq!(out.setpoint.pos.vel_ned_m_s, Vector3::new(0.5, 0.0, 0.0));
     assert_eq!(out.setpoint.yaw_rad, 0.5);
+}
+
+#[test]
+fn repeated_mode_requests_do_not_restart_the_mode() {
+    let mut sim = Sim::with_params(&[(ParamId::RTL_RETURN_ALT, 8.0)]);
+    sim.airborne_at(3.0);
+    assert_eq!(sim.nav.set_mode(FlightMode::Rtl, sim.now()), Ok(()));
+    sim.run_for(3.0);
+    let alt = sim.alt_m();
+    // MAVSDK sends DO_SET_MODE up to four times.
+    for _ in 0..4 {
+        assert_eq!(sim.nav.set_mode(FlightMode::Rtl, sim.now()), Ok(()));
+        sim.step();
+    }
+    sim.run_for(1.0);
+    assert!(sim.alt_m() > alt, "still climbing: {} then {}", alt, sim.alt_m());
+    let changes = sim.events.iter().filter(|(_, e)| *e == NavEvent::ModeChanged(FlightMode::Rtl)).count();
+    assert_eq!(changes, 1);
+}
+
+#[test]
+fn navigation_loss_in_the_air_raises_a_failsafe_and_lands() {
+    let mut sim = Sim::new(NavConfig::default());
+    sim.airborne_at(3.0);
+    let held = *sim.nav.setpoint();
+    sim.nav_age_us = 200_000;
+    let out = sim.run_for(0.4);
+    assert_eq!(out.setpoint, held, "the setpoint is held while navigation is invalid");
+    assert_eq!(out.mode, FlightMode::Hold);
+    let out = sim.run_for(0.2);
+    assert_eq!(out.mode, FlightMode::Land);
+    assert_eq!(out.failsafe, Some(Failsafe::NavigationLoss));
+    assert!(sim.nav.stats().nav_invalid >= 60);
+    // Navigation back: the landing goes on and ends disarmed; arming is then possible again.
+    sim.nav_age_us = 0;
+    assert!(sim.run_until(30.0, |_, o| !o.armed).is_some());
+    assert_eq!(sim.nav.failsafe(), None);
+    sim.step();
+    assert_eq!(sim.nav.arm(sim.now()), Ok(()));
 }
 
 // ----- determinism and robustness --------------------------------------------------------
