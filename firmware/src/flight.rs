@@ -149,6 +149,7 @@ pub struct FlightCore<const N: usize = DEFAULT_GP_BUDGET> {
     motors: MotorModel,
     prev: Option<Previous>,
     limited: bool,
+    on_ground: bool,
     last: Outputs,
     stats: CoreStats,
 }
@@ -203,6 +204,7 @@ impl<const N: usize> FlightCore<N> {
             motors: MotorModel::new(),
             prev: None,
             limited: false,
+            on_ground: false,
             last: Outputs { motors: MotorCommands::OFF, telemetry: idle_telemetry(gains.controller) },
             stats: CoreStats::default(),
         }
@@ -256,6 +258,13 @@ impl<const N: usize> FlightCore<N> {
         self.motors.set_all(speed, &a);
         self.armed = true;
         self.engaged = false;
+    }
+
+    /// Tell the core whether the vehicle rests on the ground (from the land detector). On the
+    /// ground the PID integrators hold and the GP does not train: the ground, not the law, is
+    /// holding the vehicle, and what either would learn there is wrong in the air.
+    pub fn set_on_ground(&mut self, on_ground: bool) {
+        self.on_ground = on_ground;
     }
 
     /// The setpoint in force.
@@ -357,7 +366,7 @@ impl<const N: usize> FlightCore<N> {
         let r = self.setpoint.pos;
         let features = gp_features(&est, &r, &eta, r_e3.z, &f_d_prev);
         let hover_n = g.mass_kg * GRAVITY_M_S2;
-        let train = w0.thrust_n >= GP_TRAIN_MIN_THRUST_FRACTION * hover_n && !self.limited;
+        let train = w0.thrust_n >= GP_TRAIN_MIN_THRUST_FRACTION * hover_n && !self.limited && !self.on_ground;
         let mut gp_corr = Vector3::zeros();
         let mut gp_eff = Vector3::repeat(1.0);
         let gp_target = self.gp_config().map(|c| c.target);
@@ -373,7 +382,7 @@ impl<const N: usize> FlightCore<N> {
         let f_d = match g.controller.law() {
             PositionLaw::Ibks => self.ibks.step(&est, &r, &g.ibks, &eff_inv, DT_S).spec_thrust_cmd_ned_m_s2,
             PositionLaw::Pid => {
-                let a_d = self.pid.step(&est, &r, &g.pid, self.limited, DT_S);
+                let a_d = self.pid.step(&est, &r, &g.pid, self.limited || self.on_ground, DT_S);
                 (a_d - GRAVITY_M_S2 * e3()).component_mul(&eff_inv)
             }
             PositionLaw::Ibs => (ibs_accel(&est, &r, &g.ibs) - GRAVITY_M_S2 * e3()).component_mul(&eff_inv),
