@@ -1,3 +1,118 @@
-//! Vehicle-side MAVLink services for the Plumb flight core (filled in by the MAVLink issue).
+//! Vehicle-side MAVLink services for the Plumb flight core: a vehicle that QGroundControl,
+//! MAVProxy, pymavlink and MAVSDK 4.1 fly without configuration, like PX4 SITL.
+//!
+//! `#![no_std]`, no heap, on the `mavlink` crate (common dialect, MAVLink 2 out, v1 and v2 in).
+//! The wire behaviour follows the project's MAVSDK checklist (`shared/notes/mavsdk.md`).
+//!
+//! - [`frame`]: a resynchronising frame reader and a MAVLink 2 encoder.
+//! - [`Vehicle`]: what the flight core implements (status, telemetry, commands, parameters,
+//!   missions, offboard setpoints, events), with plain SI data types.
+//! - [`Endpoint`]: the services, for [`LINK_COUNT`] links: HEARTBEAT (PX4 custom modes),
+//!   telemetry streams with per-link rates, commands with exactly one COMMAND_ACK each
+//!   (MAV_RESULT 0–6 only), parameters (v1, PX4 bytewise), missions (MISSION_ITEM_INT),
+//!   offboard setpoints and vehicle events.
+//!
+//! ```
+//! use plumb_mavlink::{Config, Endpoint, Link};
+//! # use plumb_mavlink::*;
+//! # use plumb_hal::Instant;
+//! # struct V;
+//! # impl Vehicle for V {
+//! #     fn status(&self) -> VehicleStatus { VehicleStatus { armed: false, mode: Px4Mode::AutoLoiter, landed: LandedState::OnGround, state: SystemState::Standby } }
+//! #     fn telemetry(&self) -> Telemetry { Telemetry::default() }
+//! #     fn arm(&mut self, _: bool, _: bool) -> Outcome { Outcome::ACCEPTED }
+//! #     fn takeoff(&mut self, _: Option<f32>) -> Outcome { Outcome::ACCEPTED }
+//! #     fn land(&mut self) -> Outcome { Outcome::ACCEPTED }
+//! #     fn return_to_launch(&mut self) -> Outcome { Outcome::ACCEPTED }
+//! #     fn set_mode(&mut self, _: Px4Mode) -> Outcome { Outcome::ACCEPTED }
+//! #     fn param_count(&self) -> u16 { 0 }
+//! #     fn param(&self, _: u16) -> Option<Param<'_>> { None }
+//! #     fn param_set(&mut self, _: u16, _: f32) -> Result<(), ParamSetError> { Err(ParamSetError::DoesNotExist) }
+//! #     fn mission_accept(&mut self, _: &[MissionItem]) -> Result<(), MissionError> { Ok(()) }
+//! #     fn mission_count(&self) -> u16 { 0 }
+//! #     fn mission_item(&self, _: u16) -> Option<MissionItem> { None }
+//! #     fn mission_set_current(&mut self, _: u16) -> Result<(), MissionError> { Ok(()) }
+//! #     fn mission_clear(&mut self) -> Result<(), MissionError> { Ok(()) }
+//! # }
+//! # let mut vehicle = V;
+//! # let datagram: &[u8] = &[];
+//! # let now = Instant::from_micros(0);
+//! let mut ep = Endpoint::new(Config::new(1));
+//! // Every tick: feed what each link received, then send what is due.
+//! ep.handle(Link::Api, datagram, now, &mut vehicle);
+//! ep.poll(now, &mut vehicle, &mut |link, frame| {
+//!     let _ = (link, frame); // write `frame` to the link's socket or UART
+//! });
+//! ```
+//!
+//! # Budgets
+//!
+//! | what | size | why |
+//! |---|---|---|
+//! | [`OUTBOX_BYTES`] per link | 2 KiB | replies to one received chunk: ~55 PARAM_VALUEs, or ACK + STATUSTEXT for ~25 commands; 350 ms of a 57600-baud UART |
+//! | receive buffer per link | 280 B | one signed v2 frame with a full payload ([`frame::MAX_RX_FRAME_LEN`]) |
+//! | [`MISSION_CAPACITY`] | 64 items × 32 B | upload staging; see the constant |
+//! | [`EVENT_QUEUE_LEN`] | 16 events | the vehicle's queue, drained [`EVENTS_PER_POLL`] per poll |
+//! | streams | [`STREAM_COUNT`] per link | the default set of mavsdk.md §11 |
+//!
+//! The whole [`Endpoint`] is about 7.5 KiB.
 #![no_std]
 #![forbid(unsafe_code)]
+
+mod commands;
+mod endpoint;
+pub mod frame;
+pub mod geo;
+mod mission;
+mod params;
+pub mod px4;
+mod streams;
+mod vehicle;
+mod wire;
+
+#[cfg(test)]
+mod tests;
+
+pub use commands::*;
+pub use endpoint::{Config, Endpoint, FIRMWARE_VERSION_TYPE_DEV, Link, LinkStats, Peer, sw_version};
+pub use geo::{GlobalPosition, Home};
+pub use params::{int_to_wire, wire_to_int};
+pub use px4::Px4Mode;
+pub use streams::{
+    NAME_PAYLOAD_MASS, NAME_SWING_ALPHA, NAME_SWING_BETA, STREAM_COUNT, STREAMS, StreamDefault, capabilities,
+    euler_zyx,
+};
+pub use vehicle::*;
+
+/// Our component id: the autopilot (QGC ignores a vehicle whose HEARTBEAT is not from
+/// component 1, and MAVSDK matches ACKs on it).
+pub const COMP_ID: u8 = 1;
+
+/// Number of links: GCS and API, as PX4 SITL has.
+pub const LINK_COUNT: usize = 2;
+
+/// Outbox per link \[bytes\]: replies queued by [`Endpoint::handle`] until the next
+/// [`Endpoint::poll`] (see the budget table above). A full outbox drops the frame and counts it.
+pub const OUTBOX_BYTES: usize = 2048;
+
+/// Vehicle events drained per poll: bounded so a chatty vehicle cannot starve the streams.
+pub const EVENTS_PER_POLL: usize = 8;
+
+/// Shortest stream interval \[µs\]: the 100 Hz loop polls every 10 ms, so anything faster
+/// would just repeat the same sample.
+pub const MIN_STREAM_INTERVAL_US: u32 = 10_000;
+
+/// Time before a mission item is re-requested \[µs\]. MAVSDK resends an item each time it is
+/// asked again and gives up ~2 s after the last activity, so 0.3 s leaves room for retries.
+pub const MISSION_RETRY_US: u64 = 300_000;
+
+/// Re-requests of one mission item before the upload is given up (1.5 s in all, inside
+/// MAVSDK's 2–2.5 s and its 5 resends per item).
+pub const MISSION_MAX_RETRIES: u8 = 4;
+
+/// Pacing of PARAM_REQUEST_LIST \[µs per value\]: 100 values/s (~3.7 KB/s), a full table
+/// within a second, and the link still carries the streams.
+pub const PARAM_LIST_PERIOD_US: u64 = 10_000;
+
+/// Most parameter values sent in one poll when polls are slower than the pacing.
+pub const PARAMS_PER_POLL_MAX: usize = 4;

@@ -1,0 +1,604 @@
+//! The vehicle-side MAVLink endpoint: receive, dispatch to services, and send.
+//!
+//! [`Endpoint::handle`] takes received bytes and queues the replies in the receiving link's
+//! outbox (each service replies to whoever talked to it, on the link it came from);
+//! [`Endpoint::poll`] flushes the outboxes and sends what is due (heartbeats, streams, paced
+//! parameter lists, mission re-requests, vehicle events) on every link.
+
+// MAVSDK 4.1, QGC and pymavlink still use PING, MISSION_SET_CURRENT, BODY_NED and the *_INT
+// frames, which the dialect marks deprecated; a vehicle must keep answering them.
+#![allow(deprecated)]
+
+use crate::frame::{Frame, FrameReader, FrameWriter, MAX_TX_FRAME_LEN, ReaderStats, v2_frame_len};
+use crate::streams::{self, Emit, STREAM_COUNT, STREAMS, Snapshot};
+use crate::vehicle::{
+    Event, MissionList, MissionState, OffboardSetpoint, SetpointFrame, StatusText, Vehicle, VehicleStatus,
+};
+use crate::{COMP_ID, EVENTS_PER_POLL, LINK_COUNT, OUTBOX_BYTES, mission::Upload, params::ParamCursor, wire};
+use mavlink::MessageData;
+use mavlink::dialects::common::{self as mav, MavMessage};
+use plumb_hal::Instant;
+
+/// MAVLink FIRMWARE_VERSION_TYPE_DEV.
+pub const FIRMWARE_VERSION_TYPE_DEV: u8 = 0;
+
+/// AUTOPILOT_VERSION `flight_sw_version`: `major << 24 | minor << 16 | patch << 8 | type`.
+pub const fn sw_version(major: u8, minor: u8, patch: u8, version_type: u8) -> u32 {
+    ((major as u32) << 24) | ((minor as u32) << 16) | ((patch as u32) << 8) | version_type as u32
+}
+
+/// Identity of the vehicle on the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Config {
+    /// MAVLink system id (1..=254, not 245 or 255, which MAVSDK and QGC use).
+    pub system_id: u8,
+    /// AUTOPILOT_VERSION `flight_sw_version` (see [`sw_version`]).
+    pub flight_sw_version: u32,
+    /// AUTOPILOT_VERSION vendor id.
+    pub vendor_id: u16,
+    /// AUTOPILOT_VERSION product id.
+    pub product_id: u16,
+    /// AUTOPILOT_VERSION uid (unique per vehicle).
+    pub uid: u64,
+}
+
+impl Config {
+    /// Defaults for `system_id`: version 0.1.0 dev, vendor/product 0, uid = system id.
+    pub const fn new(system_id: u8) -> Self {
+        Self {
+            system_id,
+            flight_sw_version: sw_version(0, 1, 0, FIRMWARE_VERSION_TYPE_DEV),
+            vendor_id: 0,
+            product_id: 0,
+            uid: system_id as u64,
+        }
+    }
+}
+
+/// One of the endpoint's links (PX4 layout: a GCS link and an API/offboard link).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Link {
+    /// Ground control station (QGC, pymavlink), PX4's UDP 18570+i → 14550.
+    Gcs,
+    /// API / offboard (MAVSDK, MAVROS), PX4's UDP 14580+i → 14540+i.
+    Api,
+}
+
+impl Link {
+    /// Every link, in index order.
+    pub const ALL: [Link; LINK_COUNT] = [Link::Gcs, Link::Api];
+
+    /// Index `0..LINK_COUNT`.
+    pub const fn index(self) -> usize {
+        match self {
+            Link::Gcs => 0,
+            Link::Api => 1,
+        }
+    }
+}
+
+/// A MAVLink sender: system and component id.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Peer {
+    /// System id.
+    pub system_id: u8,
+    /// Component id.
+    pub component_id: u8,
+}
+
+/// Counters of one link; all saturate.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LinkStats {
+    /// Framing counters.
+    pub rx: ReaderStats,
+    /// Frames not addressed to us, or from our own system id.
+    pub ignored: u32,
+    /// Frames addressed to us that no service handles.
+    pub unhandled: u32,
+    /// CRC-valid frames whose fields the dialect cannot decode.
+    pub parse_errors: u32,
+    /// Messages refused for invalid content (e.g. a NaN in a setpoint field in use).
+    pub rejected: u32,
+    /// Frames queued for sending.
+    pub tx_frames: u32,
+    /// Bytes queued for sending.
+    pub tx_bytes: u32,
+    /// Frames dropped because the outbox was full.
+    pub tx_dropped: u32,
+}
+
+pub(crate) fn bump(counter: &mut u32) {
+    *counter = counter.saturating_add(1);
+}
+
+/// A stream's state on one link.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Slot {
+    /// `None` = disabled.
+    pub(crate) interval_us: Option<u32>,
+    pub(crate) due: Instant,
+}
+
+const HEARTBEAT_SLOT: usize = streams::slot(mav::HEARTBEAT_DATA::ID);
+const EXTENDED_SYS_STATE_SLOT: usize = streams::slot(mav::EXTENDED_SYS_STATE_DATA::ID);
+const MISSION_CURRENT_SLOT: usize = streams::slot(mav::MISSION_CURRENT_DATA::ID);
+
+/// Per-link state: framing, sequence numbers, outbox, stream rates and the parameter list.
+pub(crate) struct LinkState {
+    reader: FrameReader,
+    writer: FrameWriter,
+    outbox: heapless::Vec<u8, OUTBOX_BYTES>,
+    pub(crate) streams: [Slot; STREAM_COUNT],
+    pub(crate) param_cursor: Option<ParamCursor>,
+    peer: Option<(Peer, Instant)>,
+    pub(crate) stats: LinkStats,
+}
+
+impl LinkState {
+    const fn new(system_id: u8) -> Self {
+        let mut streams = [Slot { interval_us: None, due: Instant::from_micros(0) }; STREAM_COUNT];
+        let mut i = 0;
+        while i < STREAM_COUNT {
+            streams[i].interval_us = Some(STREAMS[i].interval_us);
+            i += 1;
+        }
+        Self {
+            reader: FrameReader::new(),
+            writer: FrameWriter::new(system_id, COMP_ID),
+            outbox: heapless::Vec::new(),
+            streams,
+            param_cursor: None,
+            peer: None,
+            stats: LinkStats {
+                rx: ReaderStats {
+                    bytes: 0,
+                    frames: 0,
+                    crc_errors: 0,
+                    unknown_ids: 0,
+                    bad_flags: 0,
+                    dropped_bytes: 0,
+                },
+                ignored: 0,
+                unhandled: 0,
+                parse_errors: 0,
+                rejected: 0,
+                tx_frames: 0,
+                tx_bytes: 0,
+                tx_dropped: 0,
+            },
+        }
+    }
+
+    /// Queue a typed message.
+    pub(crate) fn push(&mut self, msg: &MavMessage) {
+        let mut buf = [0u8; MAX_TX_FRAME_LEN];
+        match self.writer.encode(msg, &mut buf) {
+            Some(n) => self.push_frame(&buf[..n]),
+            None => bump(&mut self.stats.tx_dropped),
+        }
+    }
+
+    /// Queue a raw payload.
+    pub(crate) fn push_raw(&mut self, msg_id: u32, extra_crc: u8, payload: &[u8]) {
+        let mut buf = [0u8; MAX_TX_FRAME_LEN];
+        match self.writer.encode_raw(msg_id, extra_crc, payload, &mut buf) {
+            Some(n) => self.push_frame(&buf[..n]),
+            None => bump(&mut self.stats.tx_dropped),
+        }
+    }
+
+    fn push_frame(&mut self, frame: &[u8]) {
+        if self.outbox.extend_from_slice(frame).is_ok() {
+            bump(&mut self.stats.tx_frames);
+            self.stats.tx_bytes = self.stats.tx_bytes.saturating_add(frame.len() as u32);
+        } else {
+            bump(&mut self.stats.tx_dropped);
+        }
+    }
+
+    /// Queue a typed or raw message.
+    pub(crate) fn emit(&mut self, e: Emit<'_>) {
+        match e {
+            Emit::Msg(msg) => self.push(msg),
+            Emit::Raw { msg_id, extra_crc, payload } => self.push_raw(msg_id, extra_crc, payload),
+        }
+    }
+
+    /// Queue a stream's message now (an on-change send) and restart its period.
+    fn push_stream_now(&mut self, slot: usize, now: Instant, msg: Emit<'_>) {
+        self.emit(msg);
+        if let Some(interval) = self.streams[slot].interval_us {
+            self.streams[slot].due = now.add_micros(u64::from(interval));
+        }
+    }
+
+    fn run_streams(&mut self, now: Instant, snap: &Snapshot) {
+        for (i, def) in STREAMS.iter().enumerate() {
+            let slot = self.streams[i];
+            let Some(interval) = slot.interval_us else { continue };
+            if now < slot.due {
+                continue;
+            }
+            // deadline += period keeps the rate exact; resynchronise after a pause instead of
+            // sending a burst.
+            let mut due = slot.due.add_micros(u64::from(interval));
+            if due <= now {
+                due = now.add_micros(u64::from(interval));
+            }
+            self.streams[i].due = due;
+            streams::build(def.msg_id, snap, &mut |e| self.emit(e));
+        }
+    }
+}
+
+/// The vehicle-side MAVLink endpoint for [`LINK_COUNT`] links.
+///
+/// Budget: about 7.5 KiB, mostly the per-link outbox ([`OUTBOX_BYTES`]) and receive buffer
+/// (280 B) and the mission upload staging list ([`crate::MISSION_CAPACITY`] × 32 B); no heap.
+/// `new` is `const`, so the firmware can hold it in a `static`.
+pub struct Endpoint {
+    pub(crate) cfg: Config,
+    pub(crate) links: [LinkState; LINK_COUNT],
+    pub(crate) upload: Option<Upload>,
+    pub(crate) staging: MissionList,
+    sent_status: Option<VehicleStatus>,
+    sent_mission: Option<(u16, u16, MissionState)>,
+}
+
+impl Endpoint {
+    /// An endpoint for `cfg`, with the default streams on every link.
+    pub const fn new(cfg: Config) -> Self {
+        Self {
+            cfg,
+            links: [LinkState::new(cfg.system_id), LinkState::new(cfg.system_id)],
+            upload: None,
+            staging: heapless::Vec::new(),
+            sent_status: None,
+            sent_mission: None,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &Config {
+        &self.cfg
+    }
+
+    /// Counters of `link`.
+    pub fn stats(&self, link: Link) -> LinkStats {
+        let l = &self.links[link.index()];
+        LinkStats { rx: l.reader.stats(), ..l.stats }
+    }
+
+    /// The last peer heard sending a HEARTBEAT on `link`, and when (for a datalink-loss
+    /// failsafe).
+    pub fn peer(&self, link: Link) -> Option<(Peer, Instant)> {
+        self.links[link.index()].peer
+    }
+
+    /// The interval \[µs\] of stream `msg_id` on `link`; `None` if disabled or not a stream.
+    pub fn stream_interval_us(&self, link: Link, msg_id: u32) -> Option<u32> {
+        streams::stream_index(msg_id).and_then(|i| self.links[link.index()].streams[i].interval_us)
+    }
+
+    /// True while a mission upload is in progress.
+    pub fn upload_in_progress(&self) -> bool {
+        self.upload.is_some()
+    }
+
+    /// Take bytes received on `link` (any chunking; several frames or noise are fine). Replies
+    /// are queued and go out on the next [`poll`](Self::poll).
+    pub fn handle(&mut self, link: Link, bytes: &[u8], now: Instant, vehicle: &mut impl Vehicle) {
+        let mut input = bytes;
+        while let Some(frame) = self.links[link.index()].reader.next_frame(&mut input) {
+            self.on_frame(link, &frame, now, vehicle);
+            // A command may have changed mode or arm state: heartbeat right after its ACK.
+            self.check_status(now, vehicle.status(), false);
+        }
+    }
+
+    /// Send everything due at `now`: queued replies, vehicle events, on-change heartbeat and
+    /// MISSION_CURRENT, mission re-requests, paced parameter lists and the streams. Each frame
+    /// is passed to `sink` with its link.
+    pub fn poll(&mut self, now: Instant, vehicle: &mut impl Vehicle, sink: &mut impl FnMut(Link, &[u8])) {
+        self.flush(sink);
+        for _ in 0..EVENTS_PER_POLL {
+            let Some(event) = vehicle.next_event() else { break };
+            self.on_event(event, now, vehicle.status());
+        }
+        let snap = self.snapshot(now, vehicle);
+        self.check_status(now, snap.status, false);
+        let mission = (snap.telem.mission_current, snap.mission_count, snap.telem.mission_state);
+        if self.sent_mission != Some(mission) {
+            self.send_mission_current(now, mission, &snap.status);
+        }
+        self.run_mission_timeouts(now);
+        self.run_param_lists(now, vehicle);
+        for l in &mut self.links {
+            l.run_streams(now, &snap);
+        }
+        self.flush(sink);
+    }
+
+    /// MISSION_CURRENT on every link now, restarting its period.
+    pub(crate) fn send_mission_current(
+        &mut self,
+        now: Instant,
+        mission: (u16, u16, MissionState),
+        status: &VehicleStatus,
+    ) {
+        self.sent_mission = Some(mission);
+        let payload = streams::mission_current(mission.0, mission.1, mission.2, status);
+        for l in &mut self.links {
+            let msg = Emit::Raw {
+                msg_id: mav::MISSION_CURRENT_DATA::ID,
+                extra_crc: mav::MISSION_CURRENT_DATA::EXTRA_CRC,
+                payload: &payload,
+            };
+            l.push_stream_now(MISSION_CURRENT_SLOT, now, msg);
+        }
+    }
+
+    fn flush(&mut self, sink: &mut impl FnMut(Link, &[u8])) {
+        for (l, link) in self.links.iter_mut().zip(Link::ALL) {
+            let mut rest: &[u8] = &l.outbox;
+            while let Some(n) = v2_frame_len(rest) {
+                sink(link, &rest[..n]);
+                rest = &rest[n..];
+            }
+            l.outbox.clear();
+        }
+    }
+
+    pub(crate) fn snapshot(&self, now: Instant, vehicle: &impl Vehicle) -> Snapshot {
+        let rx_errors =
+            self.links.iter().map(|l| l.reader.stats().crc_errors).fold(0u32, |a, b| a.saturating_add(b));
+        Snapshot {
+            now_us: now.as_micros(),
+            status: vehicle.status(),
+            telem: vehicle.telemetry(),
+            mission_count: vehicle.mission_count(),
+            cfg: self.cfg,
+            rx_errors,
+        }
+    }
+
+    /// Queue on `link`.
+    pub(crate) fn queue(&mut self, link: Link, msg: &MavMessage) {
+        self.links[link.index()].push(msg);
+    }
+
+    /// Queue on every link.
+    pub(crate) fn queue_all(&mut self, msg: &MavMessage) {
+        for l in &mut self.links {
+            l.push(msg);
+        }
+    }
+
+    /// Queue a STATUSTEXT on every link (the operator on the GCS sees why the API was refused).
+    pub(crate) fn queue_text_all(&mut self, text: &StatusText) {
+        self.queue_all(&streams::status_text(text));
+    }
+
+    /// Messages addressed to us: our system (or broadcast) and our component (or broadcast).
+    pub(crate) fn for_us(&self, target_system: u8, target_component: u8) -> bool {
+        (target_system == 0 || target_system == self.cfg.system_id)
+            && (target_component == 0 || target_component == COMP_ID)
+    }
+
+    pub(crate) fn count_ignored(&mut self, link: Link) {
+        bump(&mut self.links[link.index()].stats.ignored);
+    }
+
+    fn check_status(&mut self, now: Instant, status: VehicleStatus, force: bool) {
+        let prev = self.sent_status;
+        if !force && prev == Some(status) {
+            return;
+        }
+        self.sent_status = Some(status);
+        let heartbeat = streams::heartbeat(&status);
+        let landed_changed = prev.is_none_or(|p| p.landed != status.landed);
+        let ess = streams::extended_sys_state(status.landed);
+        for l in &mut self.links {
+            l.push_stream_now(HEARTBEAT_SLOT, now, Emit::Msg(&heartbeat));
+            if landed_changed {
+                l.push_stream_now(EXTENDED_SYS_STATE_SLOT, now, Emit::Msg(&ess));
+            }
+        }
+    }
+
+    fn on_event(&mut self, event: Event, now: Instant, status: VehicleStatus) {
+        match event {
+            Event::StatusText(text) => self.queue_text_all(&text),
+            Event::MissionItemReached(seq) => {
+                self.queue_all(&MavMessage::MISSION_ITEM_REACHED(mav::MISSION_ITEM_REACHED_DATA { seq }))
+            }
+            Event::StateChanged => self.check_status(now, status, true),
+            Event::CommandDone { command, result } => {
+                let ack = wire::command_ack(command, result.mav_result(), 0, 0);
+                for l in &mut self.links {
+                    l.push_raw(wire::COMMAND_ACK_ID, wire::COMMAND_ACK_EXTRA_CRC, &ack);
+                }
+            }
+        }
+    }
+
+    fn on_frame(&mut self, link: Link, frame: &Frame, now: Instant, vehicle: &mut impl Vehicle) {
+        let src = Peer { system_id: frame.system_id(), component_id: frame.component_id() };
+        if src.system_id == self.cfg.system_id {
+            // Our own frames echoed back (e.g. a broadcast loop), or a clash of system ids.
+            self.count_ignored(link);
+            return;
+        }
+        match frame.msg_id {
+            wire::COMMAND_LONG_ID | wire::COMMAND_INT_ID => {
+                let raw = if frame.msg_id == wire::COMMAND_LONG_ID {
+                    wire::command_long(frame)
+                } else {
+                    wire::command_int(frame)
+                };
+                if self.for_us(raw.target_system, raw.target_component) {
+                    self.on_command(link, src, &raw.cmd, now, vehicle);
+                } else {
+                    self.count_ignored(link);
+                }
+            }
+            wire::MISSION_ITEM_INT_ID => {
+                let item = wire::mission_item_int(frame);
+                if self.for_us(item.target_system, item.target_component) {
+                    self.on_mission_item(link, src, &item, now, vehicle);
+                } else {
+                    self.count_ignored(link);
+                }
+            }
+            _ => match frame.decode() {
+                Ok(msg) => self.on_message(link, src, &msg, wire::mission_type(frame), now, vehicle),
+                Err(_) => bump(&mut self.links[link.index()].stats.parse_errors),
+            },
+        }
+    }
+
+    fn on_message(
+        &mut self,
+        link: Link,
+        src: Peer,
+        msg: &MavMessage,
+        mission_type: u8,
+        now: Instant,
+        vehicle: &mut impl Vehicle,
+    ) {
+        match msg {
+            MavMessage::HEARTBEAT(_) => self.links[link.index()].peer = Some((src, now)),
+            MavMessage::PING(p) => {
+                // A request targets 0/0; a PING with a target is a reply to someone's request.
+                if p.target_system == 0 && p.target_component == 0 {
+                    self.queue(
+                        link,
+                        &MavMessage::PING(mav::PING_DATA {
+                            time_usec: p.time_usec,
+                            seq: p.seq,
+                            target_system: src.system_id,
+                            target_component: src.component_id,
+                        }),
+                    );
+                }
+            }
+            MavMessage::PARAM_REQUEST_LIST(m) => {
+                if self.for_us(m.target_system, m.target_component) {
+                    self.on_param_request_list(link, now);
+                } else {
+                    self.count_ignored(link);
+                }
+            }
+            MavMessage::PARAM_REQUEST_READ(m) => {
+                if self.for_us(m.target_system, m.target_component) {
+                    self.on_param_request_read(link, src, m, vehicle);
+                } else {
+                    self.count_ignored(link);
+                }
+            }
+            MavMessage::PARAM_SET(m) => {
+                if self.for_us(m.target_system, m.target_component) {
+                    self.on_param_set(link, src, m, vehicle);
+                } else {
+                    self.count_ignored(link);
+                }
+            }
+            MavMessage::MISSION_COUNT(m) => self.on_mission_count(link, src, m, mission_type, now, vehicle),
+            MavMessage::MISSION_REQUEST_LIST(m) => {
+                self.on_mission_request_list(link, src, m, mission_type, vehicle)
+            }
+            MavMessage::MISSION_REQUEST_INT(m) => {
+                self.on_mission_request_int(link, src, m, mission_type, vehicle)
+            }
+            MavMessage::MISSION_REQUEST(m) => self.on_mission_request_legacy(link, src, m, mission_type),
+            MavMessage::MISSION_ITEM(m) => self.on_mission_item_legacy(link, src, m),
+            MavMessage::MISSION_ACK(m) => self.on_mission_ack(link, src, m),
+            MavMessage::MISSION_CLEAR_ALL(m) => {
+                self.on_mission_clear_all(link, src, m, mission_type, vehicle)
+            }
+            MavMessage::MISSION_SET_CURRENT(m) => self.on_mission_set_current(link, m, now, vehicle),
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(m) => {
+                if self.for_us(m.target_system, m.target_component) {
+                    self.on_setpoint(link, m, now, vehicle);
+                } else {
+                    self.count_ignored(link);
+                }
+            }
+            _ => bump(&mut self.links[link.index()].stats.unhandled),
+        }
+    }
+
+    fn on_setpoint(
+        &mut self,
+        link: Link,
+        m: &mav::SET_POSITION_TARGET_LOCAL_NED_DATA,
+        now: Instant,
+        vehicle: &mut impl Vehicle,
+    ) {
+        match setpoint(m, now) {
+            Some(sp) => vehicle.offboard_setpoint(&sp),
+            None => bump(&mut self.links[link.index()].stats.rejected),
+        }
+    }
+}
+
+/// Convert a SET_POSITION_TARGET_LOCAL_NED; `None` for an unsupported frame or a non-finite
+/// value in a field the type mask uses.
+fn setpoint(m: &mav::SET_POSITION_TARGET_LOCAL_NED_DATA, now: Instant) -> Option<OffboardSetpoint> {
+    use mav::MavFrame as F;
+    use mav::PositionTargetTypemask as T;
+    let frame = match m.coordinate_frame {
+        F::MAV_FRAME_LOCAL_NED => SetpointFrame::LocalNed,
+        F::MAV_FRAME_LOCAL_OFFSET_NED => SetpointFrame::LocalOffsetNed,
+        F::MAV_FRAME_BODY_NED => SetpointFrame::BodyNed,
+        F::MAV_FRAME_BODY_OFFSET_NED => SetpointFrame::BodyOffsetNed,
+        _ => return None,
+    };
+    let mask = m.type_mask;
+    let pick = |ignore: T, v: f32| -> Result<Option<f32>, ()> {
+        if mask.contains(ignore) {
+            Ok(None)
+        } else if v.is_finite() {
+            Ok(Some(v))
+        } else {
+            Err(())
+        }
+    };
+    let v3 = |bits: [T; 3], v: [f32; 3]| -> Result<[Option<f32>; 3], ()> {
+        Ok([pick(bits[0], v[0])?, pick(bits[1], v[1])?, pick(bits[2], v[2])?])
+    };
+    let build = || -> Result<OffboardSetpoint, ()> {
+        Ok(OffboardSetpoint {
+            t_received: now,
+            frame,
+            pos_m: v3(
+                [
+                    T::POSITION_TARGET_TYPEMASK_X_IGNORE,
+                    T::POSITION_TARGET_TYPEMASK_Y_IGNORE,
+                    T::POSITION_TARGET_TYPEMASK_Z_IGNORE,
+                ],
+                [m.x, m.y, m.z],
+            )?,
+            vel_m_s: v3(
+                [
+                    T::POSITION_TARGET_TYPEMASK_VX_IGNORE,
+                    T::POSITION_TARGET_TYPEMASK_VY_IGNORE,
+                    T::POSITION_TARGET_TYPEMASK_VZ_IGNORE,
+                ],
+                [m.vx, m.vy, m.vz],
+            )?,
+            acc_m_s2: v3(
+                [
+                    T::POSITION_TARGET_TYPEMASK_AX_IGNORE,
+                    T::POSITION_TARGET_TYPEMASK_AY_IGNORE,
+                    T::POSITION_TARGET_TYPEMASK_AZ_IGNORE,
+                ],
+                [m.afx, m.afy, m.afz],
+            )?,
+            accel_is_force: mask.contains(T::POSITION_TARGET_TYPEMASK_FORCE_SET),
+            yaw_rad: pick(T::POSITION_TARGET_TYPEMASK_YAW_IGNORE, m.yaw)?,
+            yaw_rate_rad_s: pick(T::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE, m.yaw_rate)?,
+        })
+    };
+    build().ok()
+}

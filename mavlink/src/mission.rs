@@ -1,0 +1,389 @@
+//! The mission service (MISSION_ITEM_INT only), as MAVSDK and QGC run it.
+//!
+//! Upload: MISSION_COUNT → the endpoint requests each item with MISSION_REQUEST_INT (re-requesting
+//! after [`MISSION_RETRY_US`], giving up after [`MISSION_MAX_RETRIES`]) → each item is checked
+//! (here, then by the vehicle) → after the last one the whole list goes to
+//! [`Vehicle::mission_accept`] → MISSION_ACK. Any refusal ends the transfer with the matching
+//! MISSION_ACK error and the old mission stays. Download, clear and set-current are stateless.
+//! Only mission type MISSION is stored; fence and rally are empty.
+
+// MAVSDK 4.1, QGC and pymavlink still use PING, MISSION_SET_CURRENT, BODY_NED and the *_INT
+// frames, which the dialect marks deprecated; a vehicle must keep answering them.
+#![allow(deprecated)]
+
+use crate::endpoint::{Endpoint, Link, Peer, bump};
+use crate::streams;
+use crate::vehicle::{
+    AltRef, MissionCommand, MissionError, MissionFrame, MissionItem, Severity, StatusText, Vehicle,
+};
+use crate::wire::{
+    self, MISSION_TYPE_ALL, MISSION_TYPE_FENCE, MISSION_TYPE_MISSION, MISSION_TYPE_RALLY, RawMissionItem,
+};
+use crate::{MISSION_CAPACITY, MISSION_MAX_RETRIES, MISSION_RETRY_US};
+use mavlink::MessageData;
+use mavlink::dialects::common::{self as mav, MavCmd, MavFrame, MavMessage, MavMissionResult};
+use plumb_hal::Instant;
+
+/// An upload in progress.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Upload {
+    link: Link,
+    peer: Peer,
+    count: u16,
+    next: u16,
+    last_request: Instant,
+    retries: u8,
+}
+
+fn result_of(e: MissionError) -> MavMissionResult {
+    use MavMissionResult as R;
+    match e {
+        MissionError::Error => R::MAV_MISSION_ERROR,
+        MissionError::UnsupportedFrame => R::MAV_MISSION_UNSUPPORTED_FRAME,
+        MissionError::Unsupported => R::MAV_MISSION_UNSUPPORTED,
+        MissionError::NoSpace => R::MAV_MISSION_NO_SPACE,
+        MissionError::Invalid => R::MAV_MISSION_INVALID,
+        MissionError::InvalidParam(1) => R::MAV_MISSION_INVALID_PARAM1,
+        MissionError::InvalidParam(2) => R::MAV_MISSION_INVALID_PARAM2,
+        MissionError::InvalidParam(3) => R::MAV_MISSION_INVALID_PARAM3,
+        MissionError::InvalidParam(4) => R::MAV_MISSION_INVALID_PARAM4,
+        MissionError::InvalidParam(_) => R::MAV_MISSION_INVALID,
+        MissionError::InvalidX => R::MAV_MISSION_INVALID_PARAM5_X,
+        MissionError::InvalidY => R::MAV_MISSION_INVALID_PARAM6_Y,
+        MissionError::InvalidZ => R::MAV_MISSION_INVALID_PARAM7,
+        MissionError::InvalidSequence => R::MAV_MISSION_INVALID_SEQUENCE,
+        MissionError::Denied => R::MAV_MISSION_DENIED,
+    }
+}
+
+fn result(r: Result<(), MissionError>) -> MavMissionResult {
+    r.map_or_else(result_of, |()| MavMissionResult::MAV_MISSION_ACCEPTED)
+}
+
+/// Structural checks of an uploaded item: supported command and frame, a global frame and
+/// valid coordinates for items with a position. Semantics are the vehicle's.
+fn convert(raw: &RawMissionItem) -> Result<MissionItem, MissionError> {
+    let command = MissionCommand::from_id(raw.command).ok_or(MissionError::Unsupported)?;
+    let frame = MissionFrame::from_id(raw.frame).ok_or(MissionError::UnsupportedFrame)?;
+    if command.has_position() {
+        if frame.alt_ref() == AltRef::None {
+            return Err(MissionError::UnsupportedFrame);
+        }
+        if !(-900_000_000..=900_000_000).contains(&raw.x) {
+            return Err(MissionError::InvalidX);
+        }
+        if !(-1_800_000_000..=1_800_000_000).contains(&raw.y) {
+            return Err(MissionError::InvalidY);
+        }
+        if !raw.z.is_finite() {
+            return Err(MissionError::InvalidZ);
+        }
+    }
+    Ok(MissionItem {
+        command,
+        frame,
+        params: raw.params,
+        lat_e7: raw.x,
+        lon_e7: raw.y,
+        alt_m: raw.z,
+        autocontinue: raw.autocontinue != 0,
+    })
+}
+
+fn mav_cmd(c: MissionCommand) -> MavCmd {
+    match c {
+        MissionCommand::Waypoint => MavCmd::MAV_CMD_NAV_WAYPOINT,
+        MissionCommand::LoiterTime => MavCmd::MAV_CMD_NAV_LOITER_TIME,
+        MissionCommand::ReturnToLaunch => MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+        MissionCommand::Land => MavCmd::MAV_CMD_NAV_LAND,
+        MissionCommand::Takeoff => MavCmd::MAV_CMD_NAV_TAKEOFF,
+        MissionCommand::Delay => MavCmd::MAV_CMD_NAV_DELAY,
+        MissionCommand::ChangeSpeed => MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+    }
+}
+
+fn mav_frame(f: MissionFrame) -> MavFrame {
+    match f {
+        MissionFrame::Global => MavFrame::MAV_FRAME_GLOBAL,
+        MissionFrame::Mission => MavFrame::MAV_FRAME_MISSION,
+        MissionFrame::GlobalRelativeAlt => MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        MissionFrame::GlobalInt => MavFrame::MAV_FRAME_GLOBAL_INT,
+        MissionFrame::GlobalRelativeAltInt => MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        MissionFrame::GlobalTerrainAlt => MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT,
+        MissionFrame::GlobalTerrainAltInt => MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+    }
+}
+
+/// MISSION_ITEM_INT for a download.
+fn item_msg(item: &MissionItem, seq: u16, current: bool, to: Peer) -> MavMessage {
+    let [param1, param2, param3, param4] = item.params;
+    MavMessage::MISSION_ITEM_INT(mav::MISSION_ITEM_INT_DATA {
+        param1,
+        param2,
+        param3,
+        param4,
+        x: item.lat_e7,
+        y: item.lon_e7,
+        z: item.alt_m,
+        seq,
+        command: mav_cmd(item.command),
+        target_system: to.system_id,
+        target_component: to.component_id,
+        frame: mav_frame(item.frame),
+        current: u8::from(current),
+        autocontinue: u8::from(item.autocontinue),
+    })
+}
+
+impl Endpoint {
+    fn mission_ack(&mut self, link: Link, to: Peer, r: MavMissionResult, mission_type: u8) {
+        let ack = wire::mission_ack(to.system_id, to.component_id, r as u8, mission_type);
+        self.links[link.index()].push_raw(mav::MISSION_ACK_DATA::ID, mav::MISSION_ACK_DATA::EXTRA_CRC, &ack);
+    }
+
+    fn request_next_item(&mut self, now: Instant) {
+        let Some(u) = &mut self.upload else { return };
+        u.last_request = now;
+        let (link, msg) = (
+            u.link,
+            MavMessage::MISSION_REQUEST_INT(mav::MISSION_REQUEST_INT_DATA {
+                seq: u.next,
+                target_system: u.peer.system_id,
+                target_component: u.peer.component_id,
+            }),
+        );
+        self.queue(link, &msg);
+    }
+
+    /// End the upload with an error ACK; the accepted mission is untouched.
+    fn abort_upload(&mut self, e: MissionError) {
+        if let Some(u) = self.upload.take() {
+            self.staging.clear();
+            self.mission_ack(u.link, u.peer, result_of(e), MISSION_TYPE_MISSION);
+        }
+    }
+
+    /// True if `src` on `link` owns the upload in progress.
+    fn is_uploader(&self, link: Link, src: Peer) -> bool {
+        self.upload.is_some_and(|u| u.link == link && u.peer == src)
+    }
+
+    pub(crate) fn on_mission_count(
+        &mut self,
+        link: Link,
+        src: Peer,
+        m: &mav::MISSION_COUNT_DATA,
+        mission_type: u8,
+        now: Instant,
+        vehicle: &mut impl Vehicle,
+    ) {
+        if !self.for_us(m.target_system, m.target_component) {
+            return self.count_ignored(link);
+        }
+        if mission_type != MISSION_TYPE_MISSION {
+            return self.mission_ack(link, src, MavMissionResult::MAV_MISSION_UNSUPPORTED, mission_type);
+        }
+        if self.upload.is_some() && !self.is_uploader(link, src) {
+            // Another peer is uploading; it times out if it went away.
+            return self.mission_ack(link, src, MavMissionResult::MAV_MISSION_DENIED, mission_type);
+        }
+        // A repeated MISSION_COUNT (our first request was lost) restarts the transfer.
+        self.upload = None;
+        self.staging.clear();
+        if usize::from(m.count) > MISSION_CAPACITY {
+            return self.mission_ack(link, src, MavMissionResult::MAV_MISSION_NO_SPACE, mission_type);
+        }
+        if m.count == 0 {
+            let r = result(vehicle.mission_accept(&[]));
+            return self.mission_ack(link, src, r, mission_type);
+        }
+        self.upload =
+            Some(Upload { link, peer: src, count: m.count, next: 0, last_request: now, retries: 0 });
+        self.request_next_item(now);
+    }
+
+    pub(crate) fn on_mission_item(
+        &mut self,
+        link: Link,
+        src: Peer,
+        raw: &RawMissionItem,
+        now: Instant,
+        vehicle: &mut impl Vehicle,
+    ) {
+        let Some(mut u) = self.upload.filter(|_| self.is_uploader(link, src)) else {
+            return bump(&mut self.links[link.index()].stats.unhandled);
+        };
+        if raw.mission_type != MISSION_TYPE_MISSION {
+            return self.count_ignored(link);
+        }
+        if raw.seq != u.next {
+            // An old item is a duplicate (ignore it); a newer one means ours got lost.
+            if raw.seq > u.next {
+                self.request_next_item(now);
+            }
+            return;
+        }
+        let item =
+            match convert(raw).and_then(|item| vehicle.mission_check_item(raw.seq, &item).map(|()| item)) {
+                Ok(item) => item,
+                Err(e) => return self.abort_upload(e),
+            };
+        if self.staging.push(item).is_err() {
+            return self.abort_upload(MissionError::NoSpace);
+        }
+        u.next += 1;
+        u.retries = 0;
+        if u.next < u.count {
+            self.upload = Some(u);
+            return self.request_next_item(now);
+        }
+        self.upload = None;
+        let r = result(vehicle.mission_accept(&self.staging));
+        self.staging.clear();
+        self.mission_ack(link, src, r, MISSION_TYPE_MISSION);
+    }
+
+    /// Re-request a lost item, or give up on a silent uploader.
+    pub(crate) fn run_mission_timeouts(&mut self, now: Instant) {
+        let Some(mut u) = self.upload else { return };
+        if now.micros_since(u.last_request) < MISSION_RETRY_US {
+            return;
+        }
+        if u.retries >= MISSION_MAX_RETRIES {
+            // No ACK: a late one could be taken as the answer to the peer's next upload.
+            self.upload = None;
+            self.staging.clear();
+            let text = StatusText::new(Severity::Warning, "Mission upload timed out");
+            return self.queue(u.link, &streams::status_text(&text));
+        }
+        u.retries += 1;
+        self.upload = Some(u);
+        self.request_next_item(now);
+    }
+
+    pub(crate) fn on_mission_request_list(
+        &mut self,
+        link: Link,
+        src: Peer,
+        m: &mav::MISSION_REQUEST_LIST_DATA,
+        mission_type: u8,
+        vehicle: &impl Vehicle,
+    ) {
+        if !self.for_us(m.target_system, m.target_component) {
+            return self.count_ignored(link);
+        }
+        let count = if mission_type == MISSION_TYPE_MISSION { vehicle.mission_count() } else { 0 };
+        let reply = wire::mission_count(count, src.system_id, src.component_id, mission_type);
+        self.links[link.index()].push_raw(
+            mav::MISSION_COUNT_DATA::ID,
+            mav::MISSION_COUNT_DATA::EXTRA_CRC,
+            &reply,
+        );
+    }
+
+    pub(crate) fn on_mission_request_int(
+        &mut self,
+        link: Link,
+        src: Peer,
+        m: &mav::MISSION_REQUEST_INT_DATA,
+        mission_type: u8,
+        vehicle: &impl Vehicle,
+    ) {
+        if !self.for_us(m.target_system, m.target_component) {
+            return self.count_ignored(link);
+        }
+        let item = (mission_type == MISSION_TYPE_MISSION).then(|| vehicle.mission_item(m.seq)).flatten();
+        match item {
+            Some(item) => {
+                let current = vehicle.telemetry().mission_current == m.seq;
+                self.queue(link, &item_msg(&item, m.seq, current, src));
+            }
+            None => self.mission_ack(link, src, MavMissionResult::MAV_MISSION_INVALID_SEQUENCE, mission_type),
+        }
+    }
+
+    /// Legacy MISSION_REQUEST: UNSUPPORTED (MAVSDK and QGC then use the INT variant).
+    pub(crate) fn on_mission_request_legacy(
+        &mut self,
+        link: Link,
+        src: Peer,
+        m: &mav::MISSION_REQUEST_DATA,
+        mission_type: u8,
+    ) {
+        if !self.for_us(m.target_system, m.target_component) {
+            return self.count_ignored(link);
+        }
+        self.mission_ack(link, src, MavMissionResult::MAV_MISSION_UNSUPPORTED, mission_type);
+    }
+
+    /// Legacy MISSION_ITEM during an upload: end it as UNSUPPORTED.
+    pub(crate) fn on_mission_item_legacy(&mut self, link: Link, src: Peer, m: &mav::MISSION_ITEM_DATA) {
+        if self.for_us(m.target_system, m.target_component) && self.is_uploader(link, src) {
+            self.abort_upload(MissionError::Unsupported);
+        } else {
+            self.count_ignored(link);
+        }
+    }
+
+    /// MISSION_ACK from the ground: the end of a download (nothing to do), or the uploader
+    /// cancelling.
+    pub(crate) fn on_mission_ack(&mut self, link: Link, src: Peer, m: &mav::MISSION_ACK_DATA) {
+        if self.for_us(m.target_system, m.target_component)
+            && self.is_uploader(link, src)
+            && m.mavtype != MavMissionResult::MAV_MISSION_ACCEPTED
+        {
+            self.upload = None;
+            self.staging.clear();
+        }
+    }
+
+    pub(crate) fn on_mission_clear_all(
+        &mut self,
+        link: Link,
+        src: Peer,
+        m: &mav::MISSION_CLEAR_ALL_DATA,
+        mission_type: u8,
+        vehicle: &mut impl Vehicle,
+    ) {
+        if !self.for_us(m.target_system, m.target_component) {
+            return self.count_ignored(link);
+        }
+        let r = match mission_type {
+            MISSION_TYPE_MISSION | MISSION_TYPE_ALL => {
+                if self.is_uploader(link, src) {
+                    self.upload = None;
+                    self.staging.clear();
+                }
+                result(vehicle.mission_clear())
+            }
+            // Nothing stored: already clear.
+            MISSION_TYPE_FENCE | MISSION_TYPE_RALLY => MavMissionResult::MAV_MISSION_ACCEPTED,
+            _ => MavMissionResult::MAV_MISSION_UNSUPPORTED,
+        };
+        self.mission_ack(link, src, r, mission_type);
+    }
+
+    /// MISSION_SET_CURRENT: answered by MISSION_CURRENT (MAVSDK waits for the new seq), sent on
+    /// every link at once (it is the on-change send too).
+    pub(crate) fn on_mission_set_current(
+        &mut self,
+        link: Link,
+        m: &mav::MISSION_SET_CURRENT_DATA,
+        now: Instant,
+        vehicle: &mut impl Vehicle,
+    ) {
+        if !self.for_us(m.target_system, m.target_component) {
+            return self.count_ignored(link);
+        }
+        if vehicle.mission_set_current(m.seq).is_err() {
+            let text = StatusText::new(Severity::Warning, "Mission: cannot set current item");
+            self.queue_text_all(&text);
+        }
+        let t = vehicle.telemetry();
+        self.send_mission_current(
+            now,
+            (t.mission_current, vehicle.mission_count(), t.mission_state),
+            &vehicle.status(),
+        );
+    }
+}

@@ -1,0 +1,251 @@
+//! The parameter service, protocol v1 with PX4 "bytewise" integers.
+//!
+//! Only MAV_PARAM_TYPE_INT32 and REAL32 are sent. An INT32 travels as its bit pattern in the
+//! float field (`1` is 1.4e-45, `-1` is a NaN), so integers are converted with
+//! `f32::from_bits`/`to_bits`, never arithmetic. A refused PARAM_SET gets PARAM_ERROR (MAVSDK
+//! fails at once instead of retrying for 3 s) followed by the unchanged PARAM_VALUE (QGC and
+//! pymavlink see the old value).
+
+use crate::endpoint::{Endpoint, Link, Peer};
+use crate::vehicle::{ParamKind, ParamSetError, Vehicle};
+use crate::{PARAM_LIST_PERIOD_US, PARAMS_PER_POLL_MAX};
+use mavlink::dialects::common::{self as mav, MavMessage, MavParamError, MavParamType};
+use mavlink::types::CharArray;
+use plumb_hal::Instant;
+
+/// Largest integer magnitude an `f32` holds exactly (the vehicle keeps integers in f32).
+const MAX_EXACT_INT: i64 = 1 << 24;
+
+/// The float field carrying int `v` bytewise.
+pub fn int_to_wire(v: i32) -> f32 {
+    f32::from_bits(v as u32)
+}
+
+/// The int carried bytewise in float field `wire`.
+pub fn wire_to_int(wire: f32) -> i32 {
+    wire.to_bits() as i32
+}
+
+/// A parameter list in progress on one link: next index, and when it is due.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ParamCursor {
+    next: u16,
+    due: Instant,
+}
+
+/// The wire float and type of a parameter value.
+fn encode(kind: ParamKind, value: f32) -> (f32, MavParamType) {
+    match kind {
+        // The value is an exact integer; `as` saturates and maps NaN to 0.
+        ParamKind::Int => (int_to_wire(value as i32), MavParamType::MAV_PARAM_TYPE_INT32),
+        ParamKind::Float => (value, MavParamType::MAV_PARAM_TYPE_REAL32),
+    }
+}
+
+/// The value a PARAM_SET asks for, as the vehicle holds it (integers as exact f32).
+///
+/// The sender's type decides how the float field is read: REAL32 as a float (so pymavlink's
+/// default-typed `param_set_send(name, 1)` works on an integer parameter), any integer type
+/// bytewise at its width. 64-bit types do not fit the 4-byte field.
+fn decode_set(kind: ParamKind, ty: MavParamType, wire: f32) -> Result<f32, ParamSetError> {
+    use MavParamType as T;
+    let bits = wire.to_bits();
+    let int: i64 = match ty {
+        T::MAV_PARAM_TYPE_REAL32 => {
+            if !wire.is_finite() {
+                return Err(ParamSetError::NotFinite);
+            }
+            if kind == ParamKind::Int && libm::truncf(wire) != wire {
+                return Err(ParamSetError::NotInteger);
+            }
+            return Ok(wire);
+        }
+        T::MAV_PARAM_TYPE_INT32 => i64::from(bits as i32),
+        T::MAV_PARAM_TYPE_UINT32 => i64::from(bits),
+        T::MAV_PARAM_TYPE_INT16 => i64::from(bits as u16 as i16),
+        T::MAV_PARAM_TYPE_UINT16 => i64::from(bits as u16),
+        T::MAV_PARAM_TYPE_INT8 => i64::from(bits as u8 as i8),
+        T::MAV_PARAM_TYPE_UINT8 => i64::from(bits as u8),
+        T::MAV_PARAM_TYPE_INT64 | T::MAV_PARAM_TYPE_UINT64 | T::MAV_PARAM_TYPE_REAL64 => {
+            return Err(ParamSetError::TypeUnsupported);
+        }
+    };
+    if int.abs() > MAX_EXACT_INT {
+        return Err(ParamSetError::OutOfRange);
+    }
+    Ok(int as f32)
+}
+
+fn error_code(e: ParamSetError) -> MavParamError {
+    match e {
+        ParamSetError::DoesNotExist => MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST,
+        ParamSetError::OutOfRange | ParamSetError::NotFinite | ParamSetError::NotInteger => {
+            MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE
+        }
+        ParamSetError::PermissionDenied => MavParamError::MAV_PARAM_ERROR_PERMISSION_DENIED,
+        ParamSetError::ReadOnly => MavParamError::MAV_PARAM_ERROR_READ_ONLY,
+        ParamSetError::TypeUnsupported => MavParamError::MAV_PARAM_ERROR_TYPE_UNSUPPORTED,
+    }
+}
+
+/// PARAM_VALUE of parameter `index`.
+fn value_msg(vehicle: &impl Vehicle, index: u16) -> Option<MavMessage> {
+    let p = vehicle.param(index)?;
+    let (param_value, param_type) = encode(p.kind, p.value);
+    Some(MavMessage::PARAM_VALUE(mav::PARAM_VALUE_DATA {
+        param_value,
+        param_count: vehicle.param_count(),
+        param_index: index,
+        // Cut to 16 bytes, NUL-padded (no terminator at 16, as the protocol says).
+        param_id: p.name.into(),
+        param_type,
+    }))
+}
+
+fn error_msg(to: Peer, param_id: CharArray<16>, param_index: i16, e: ParamSetError) -> MavMessage {
+    MavMessage::PARAM_ERROR(mav::PARAM_ERROR_DATA {
+        param_index,
+        target_system: to.system_id,
+        target_component: to.component_id,
+        param_id,
+        error: error_code(e),
+    })
+}
+
+/// The parameter a request names: by index when `index >= 0`, else by name.
+fn lookup(vehicle: &impl Vehicle, index: i16, name: &CharArray<16>) -> Option<u16> {
+    match u16::try_from(index) {
+        Ok(i) => (i < vehicle.param_count()).then_some(i),
+        Err(_) => name.to_str().ok().and_then(|n| vehicle.param_index(n)),
+    }
+}
+
+impl Endpoint {
+    /// PARAM_REQUEST_LIST: (re)start the paced list on the asking link.
+    pub(crate) fn on_param_request_list(&mut self, link: Link, now: Instant) {
+        self.links[link.index()].param_cursor = Some(ParamCursor { next: 0, due: now });
+    }
+
+    /// PARAM_REQUEST_READ: PARAM_VALUE, or PARAM_ERROR(DOES_NOT_EXIST).
+    pub(crate) fn on_param_request_read(
+        &mut self,
+        link: Link,
+        src: Peer,
+        m: &mav::PARAM_REQUEST_READ_DATA,
+        vehicle: &impl Vehicle,
+    ) {
+        let msg = lookup(vehicle, m.param_index, &m.param_id)
+            .and_then(|i| value_msg(vehicle, i))
+            .unwrap_or_else(|| error_msg(src, m.param_id, m.param_index, ParamSetError::DoesNotExist));
+        self.queue(link, &msg);
+    }
+
+    /// PARAM_SET: on success the new value on every link; on refusal PARAM_ERROR and the old
+    /// value to the sender.
+    pub(crate) fn on_param_set(
+        &mut self,
+        link: Link,
+        src: Peer,
+        m: &mav::PARAM_SET_DATA,
+        vehicle: &mut impl Vehicle,
+    ) {
+        let found = m.param_id.to_str().ok().and_then(|n| vehicle.param_index(n));
+        let Some((index, kind)) = found.and_then(|i| vehicle.param(i).map(|p| (i, p.kind))) else {
+            self.queue(link, &error_msg(src, m.param_id, -1, ParamSetError::DoesNotExist));
+            return;
+        };
+        let result = decode_set(kind, m.param_type, m.param_value).and_then(|v| vehicle.param_set(index, v));
+        let echo = value_msg(vehicle, index);
+        match (result, echo) {
+            (Ok(()), Some(echo)) => self.queue_all(&echo),
+            (Ok(()), None) => {}
+            (Err(e), echo) => {
+                let param_index = i16::try_from(index).unwrap_or(-1);
+                self.queue(link, &error_msg(src, m.param_id, param_index, e));
+                if let Some(echo) = echo {
+                    self.queue(link, &echo);
+                }
+            }
+        }
+    }
+
+    /// Send the due part of every link's parameter list: one value per
+    /// [`PARAM_LIST_PERIOD_US`], at most [`PARAMS_PER_POLL_MAX`] per poll.
+    pub(crate) fn run_param_lists(&mut self, now: Instant, vehicle: &impl Vehicle) {
+        let count = vehicle.param_count();
+        for l in &mut self.links {
+            let Some(mut c) = l.param_cursor else { continue };
+            let mut sent = 0;
+            while c.due <= now && sent < PARAMS_PER_POLL_MAX && c.next < count {
+                if let Some(msg) = value_msg(vehicle, c.next) {
+                    l.push(&msg);
+                }
+                c.next += 1;
+                c.due = c.due.add_micros(PARAM_LIST_PERIOD_US);
+                sent += 1;
+            }
+            if c.due < now {
+                c.due = now;
+            }
+            l.param_cursor = (c.next < count).then_some(c);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn bytewise_ints_match_the_wire_observations() {
+        // mavsdk.md §7: COM_RC_IN_MODE=1 arrives as 1.4e-45, -1 as NaN (0xFFFFFFFF).
+        assert_eq!(int_to_wire(1), f32::from_bits(1));
+        assert!((int_to_wire(1) - 1.4e-45).abs() < 1e-45);
+        assert!(int_to_wire(-1).is_nan());
+        assert_eq!(int_to_wire(-1).to_bits(), 0xFFFF_FFFF);
+    }
+
+    #[test]
+    fn set_values_decode_by_the_senders_type() {
+        use MavParamType as T;
+        assert_eq!(decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_INT32, int_to_wire(-1)), Ok(-1.0));
+        assert_eq!(decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_REAL32, 3.0), Ok(3.0));
+        assert_eq!(decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_REAL32, 3.5), Err(ParamSetError::NotInteger));
+        assert_eq!(
+            decode_set(ParamKind::Float, T::MAV_PARAM_TYPE_REAL32, f32::NAN),
+            Err(ParamSetError::NotFinite)
+        );
+        assert_eq!(
+            decode_set(ParamKind::Float, T::MAV_PARAM_TYPE_REAL32, f32::INFINITY),
+            Err(ParamSetError::NotFinite)
+        );
+        assert_eq!(
+            decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_INT32, int_to_wire(1 << 30)),
+            Err(ParamSetError::OutOfRange)
+        );
+        assert_eq!(decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_INT8, f32::from_bits(0xFF)), Ok(-1.0));
+        assert_eq!(decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_UINT8, f32::from_bits(0xFF)), Ok(255.0));
+        assert_eq!(
+            decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_INT64, 0.0),
+            Err(ParamSetError::TypeUnsupported)
+        );
+    }
+
+    proptest! {
+        #[test]
+        fn int_bytewise_round_trip(v: i32) {
+            prop_assert_eq!(wire_to_int(int_to_wire(v)), v);
+            // Through the wire bytes too (as PARAM_VALUE serialises the f32).
+            let bytes = int_to_wire(v).to_le_bytes();
+            prop_assert_eq!(wire_to_int(f32::from_le_bytes(bytes)), v);
+        }
+
+        #[test]
+        fn exact_ints_survive_encode_and_decode(v in -(1i32 << 24)..=(1 << 24)) {
+            let (wire, ty) = encode(ParamKind::Int, v as f32);
+            prop_assert_eq!(ty, MavParamType::MAV_PARAM_TYPE_INT32);
+            prop_assert_eq!(decode_set(ParamKind::Int, ty, wire), Ok(v as f32));
+        }
+    }
+}

@@ -1,0 +1,170 @@
+//! Raw payload layouts for the messages whose typed form cannot carry every value we must
+//! answer: the dialect's enums reject command ids and frames it does not know, yet an unknown
+//! command still needs a COMMAND_ACK (UNSUPPORTED) and an unknown mission command a
+//! MISSION_ACK (UNSUPPORTED). Layouts are MAVLink's wire order (base fields sorted by size,
+//! then the extension fields in declaration order).
+//!
+//! The `mavlink` crate also generates MAVLink 2 extension fields only with its
+//! `mav2-message-extensions` feature, and in 0.21 that feature pulls its std-only code
+//! generator in as a normal dependency, which breaks the no_std build. The extension fields
+//! Plumb needs (`mission_type` of the mission messages, MISSION_CURRENT `total` and
+//! `mission_state`, COMMAND_ACK `target_*`) are therefore read and written here, raw.
+
+use crate::frame::Frame;
+use crate::vehicle::{Command, IntPosition};
+use mavlink::MessageData;
+use mavlink::dialects::common as mav;
+
+/// COMMAND_INT message id.
+pub(crate) const COMMAND_INT_ID: u32 = mav::COMMAND_INT_DATA::ID;
+/// COMMAND_LONG message id.
+pub(crate) const COMMAND_LONG_ID: u32 = mav::COMMAND_LONG_DATA::ID;
+/// COMMAND_ACK message id.
+pub(crate) const COMMAND_ACK_ID: u32 = mav::COMMAND_ACK_DATA::ID;
+/// COMMAND_ACK CRC_EXTRA.
+pub(crate) const COMMAND_ACK_EXTRA_CRC: u8 = mav::COMMAND_ACK_DATA::EXTRA_CRC;
+/// MISSION_ITEM_INT message id.
+pub(crate) const MISSION_ITEM_INT_ID: u32 = mav::MISSION_ITEM_INT_DATA::ID;
+
+/// MAV_MISSION_TYPE_MISSION.
+pub(crate) const MISSION_TYPE_MISSION: u8 = mav::MavMissionType::MAV_MISSION_TYPE_MISSION as u8;
+/// MAV_MISSION_TYPE_FENCE.
+pub(crate) const MISSION_TYPE_FENCE: u8 = mav::MavMissionType::MAV_MISSION_TYPE_FENCE as u8;
+/// MAV_MISSION_TYPE_RALLY.
+pub(crate) const MISSION_TYPE_RALLY: u8 = mav::MavMissionType::MAV_MISSION_TYPE_RALLY as u8;
+/// MAV_MISSION_TYPE_ALL.
+pub(crate) const MISSION_TYPE_ALL: u8 = mav::MavMissionType::MAV_MISSION_TYPE_ALL as u8;
+
+/// The `mission_type` extension field of a mission-protocol message (0, MISSION, when absent
+/// or truncated, as MAVLink 2 defines).
+pub(crate) fn mission_type(frame: &Frame) -> u8 {
+    // Offset = size of the base fields.
+    #[allow(deprecated)] // MISSION_REQUEST: still sent by old ground stations
+    let legacy_request = mav::MISSION_REQUEST_DATA::ID;
+    let at = match frame.msg_id {
+        mav::MISSION_REQUEST_LIST_DATA::ID | mav::MISSION_CLEAR_ALL_DATA::ID => 2,
+        mav::MISSION_ACK_DATA::ID => 3,
+        mav::MISSION_COUNT_DATA::ID | mav::MISSION_REQUEST_INT_DATA::ID => 4,
+        id if id == legacy_request => 4,
+        _ => return MISSION_TYPE_MISSION,
+    };
+    frame.payload().get(at).copied().unwrap_or(MISSION_TYPE_MISSION)
+}
+
+/// MISSION_ACK payload: target sys/comp (0, 1), type (2), mission_type (3), opaque_id (4..8).
+pub(crate) fn mission_ack(target_system: u8, target_component: u8, result: u8, mission_type: u8) -> [u8; 8] {
+    [target_system, target_component, result, mission_type, 0, 0, 0, 0]
+}
+
+/// MISSION_COUNT payload: count (0), target sys/comp (2, 3), mission_type (4), opaque_id (5..9).
+pub(crate) fn mission_count(
+    count: u16,
+    target_system: u8,
+    target_component: u8,
+    mission_type: u8,
+) -> [u8; 9] {
+    let c = count.to_le_bytes();
+    [c[0], c[1], target_system, target_component, mission_type, 0, 0, 0, 0]
+}
+
+/// MISSION_CURRENT payload: seq (0), total (2), mission_state (4), mission_mode (5), then
+/// mission_id, fence_id, rally_points_id (unused, 0).
+pub(crate) fn mission_current(seq: u16, total: u16, mission_state: u8, mission_mode: u8) -> [u8; 18] {
+    let (s, t) = (seq.to_le_bytes(), total.to_le_bytes());
+    let mut p = [0u8; 18];
+    p[..6].copy_from_slice(&[s[0], s[1], t[0], t[1], mission_state, mission_mode]);
+    p
+}
+
+fn f32_at(p: &[u8], at: usize) -> f32 {
+    f32::from_le_bytes([p[at], p[at + 1], p[at + 2], p[at + 3]])
+}
+
+fn i32_at(p: &[u8], at: usize) -> i32 {
+    i32::from_le_bytes([p[at], p[at + 1], p[at + 2], p[at + 3]])
+}
+
+fn u16_at(p: &[u8], at: usize) -> u16 {
+    u16::from_le_bytes([p[at], p[at + 1]])
+}
+
+/// A command with its addressing.
+pub(crate) struct RawCommand {
+    pub cmd: Command,
+    pub target_system: u8,
+    pub target_component: u8,
+}
+
+/// COMMAND_LONG: param1..7 (0..28), command (28), target sys/comp (30, 31), confirmation (32).
+pub(crate) fn command_long(frame: &Frame) -> RawCommand {
+    let p: [u8; 33] = frame.payload_padded();
+    let mut params = [0.0; 7];
+    for (i, v) in params.iter_mut().enumerate() {
+        *v = f32_at(&p, 4 * i);
+    }
+    RawCommand {
+        cmd: Command { command: u16_at(&p, 28), params, int_position: None },
+        target_system: p[30],
+        target_component: p[31],
+    }
+}
+
+/// COMMAND_INT: param1..4 (0..16), x, y (16, 20), z (24), command (28), target sys/comp
+/// (30, 31), frame (32), current (33), autocontinue (34).
+pub(crate) fn command_int(frame: &Frame) -> RawCommand {
+    let p: [u8; 35] = frame.payload_padded();
+    let (x, y) = (i32_at(&p, 16), i32_at(&p, 20));
+    let params =
+        [f32_at(&p, 0), f32_at(&p, 4), f32_at(&p, 8), f32_at(&p, 12), x as f32, y as f32, f32_at(&p, 24)];
+    RawCommand {
+        cmd: Command {
+            command: u16_at(&p, 28),
+            params,
+            int_position: Some(IntPosition { frame: p[32], x, y }),
+        },
+        target_system: p[30],
+        target_component: p[31],
+    }
+}
+
+/// COMMAND_ACK payload: command (0), result (2), progress (3), result_param2 (4), target
+/// sys/comp (8, 9).
+pub(crate) fn command_ack(command: u16, result: u8, target_system: u8, target_component: u8) -> [u8; 10] {
+    let c = command.to_le_bytes();
+    [c[0], c[1], result, 0, 0, 0, 0, 0, target_system, target_component]
+}
+
+/// MISSION_ITEM_INT fields, raw.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct RawMissionItem {
+    pub params: [f32; 4],
+    pub x: i32,
+    pub y: i32,
+    pub z: f32,
+    pub seq: u16,
+    pub command: u16,
+    pub target_system: u8,
+    pub target_component: u8,
+    pub frame: u8,
+    pub autocontinue: u8,
+    pub mission_type: u8,
+}
+
+/// MISSION_ITEM_INT: param1..4 (0..16), x, y (16, 20), z (24), seq (28), command (30),
+/// target sys/comp (32, 33), frame (34), current (35), autocontinue (36), mission_type (37).
+pub(crate) fn mission_item_int(frame: &Frame) -> RawMissionItem {
+    let p: [u8; 38] = frame.payload_padded();
+    RawMissionItem {
+        params: [f32_at(&p, 0), f32_at(&p, 4), f32_at(&p, 8), f32_at(&p, 12)],
+        x: i32_at(&p, 16),
+        y: i32_at(&p, 20),
+        z: f32_at(&p, 24),
+        seq: u16_at(&p, 28),
+        command: u16_at(&p, 30),
+        target_system: p[32],
+        target_component: p[33],
+        frame: p[34],
+        autocontinue: p[36],
+        mission_type: p[37],
+    }
+}
