@@ -32,6 +32,8 @@ pub const CMD_COMPONENT_ARM_DISARM: u16 = 400;
 pub const CMD_SET_MESSAGE_INTERVAL: u16 = 511;
 /// MAV_CMD_REQUEST_MESSAGE.
 pub const CMD_REQUEST_MESSAGE: u16 = 512;
+/// MAV_CMD_REQUEST_PROTOCOL_VERSION.
+pub const CMD_REQUEST_PROTOCOL_VERSION: u16 = 519;
 /// MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES.
 pub const CMD_REQUEST_AUTOPILOT_CAPABILITIES: u16 = 520;
 /// ARM_DISARM param2 that forces arming or disarming.
@@ -66,6 +68,7 @@ fn lon_ok(lon_e7: i32) -> bool {
 }
 
 impl Endpoint {
+    #[allow(deprecated)] // PROTOCOL_VERSION: deprecated 2025-11, still asked for by older QGC
     pub(crate) fn on_command(
         &mut self,
         link: Link,
@@ -122,6 +125,10 @@ impl Endpoint {
             }
             CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
                 follow_up = Some(mav::AUTOPILOT_VERSION_DATA::ID);
+                Outcome::ACCEPTED
+            }
+            CMD_REQUEST_PROTOCOL_VERSION => {
+                follow_up = Some(mav::PROTOCOL_VERSION_DATA::ID);
                 Outcome::ACCEPTED
             }
             _ => vehicle.command(cmd),

@@ -12,9 +12,11 @@
 use crate::frame::{Frame, FrameReader, FrameWriter, MAX_TX_FRAME_LEN, ReaderStats, v2_frame_len};
 use crate::streams::{self, Emit, STREAM_COUNT, STREAMS, Snapshot};
 use crate::vehicle::{
-    Event, MissionList, MissionState, OffboardSetpoint, SetpointFrame, StatusText, Vehicle, VehicleStatus,
+    Event, MissionList, MissionState, OffboardSetpoint, StatusText, Vehicle, VehicleStatus,
 };
-use crate::{COMP_ID, EVENTS_PER_POLL, LINK_COUNT, OUTBOX_BYTES, mission::Upload, params::ParamCursor, wire};
+use crate::{
+    COMP_ID, EVENTS_PER_POLL, LINK_COUNT, OUTBOX_BYTES, mission::Upload, offboard, params::ParamCursor, wire,
+};
 use mavlink::MessageData;
 use mavlink::dialects::common::{self as mav, MavMessage};
 use plumb_hal::Instant;
@@ -519,7 +521,15 @@ impl Endpoint {
             MavMessage::MISSION_SET_CURRENT(m) => self.on_mission_set_current(link, m, now, vehicle),
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(m) => {
                 if self.for_us(m.target_system, m.target_component) {
-                    self.on_setpoint(link, m, now, vehicle);
+                    self.on_setpoint(link, offboard::local_ned(m, now), vehicle);
+                } else {
+                    self.count_ignored(link);
+                }
+            }
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(m) => {
+                if self.for_us(m.target_system, m.target_component) {
+                    let sp = offboard::global_int(m, vehicle.telemetry().home, now);
+                    self.on_setpoint(link, sp, vehicle);
                 } else {
                     self.count_ignored(link);
                 }
@@ -528,77 +538,10 @@ impl Endpoint {
         }
     }
 
-    fn on_setpoint(
-        &mut self,
-        link: Link,
-        m: &mav::SET_POSITION_TARGET_LOCAL_NED_DATA,
-        now: Instant,
-        vehicle: &mut impl Vehicle,
-    ) {
-        match setpoint(m, now) {
+    fn on_setpoint(&mut self, link: Link, sp: Option<OffboardSetpoint>, vehicle: &mut impl Vehicle) {
+        match sp {
             Some(sp) => vehicle.offboard_setpoint(&sp),
             None => bump(&mut self.links[link.index()].stats.rejected),
         }
     }
-}
-
-/// Convert a SET_POSITION_TARGET_LOCAL_NED; `None` for an unsupported frame or a non-finite
-/// value in a field the type mask uses.
-fn setpoint(m: &mav::SET_POSITION_TARGET_LOCAL_NED_DATA, now: Instant) -> Option<OffboardSetpoint> {
-    use mav::MavFrame as F;
-    use mav::PositionTargetTypemask as T;
-    let frame = match m.coordinate_frame {
-        F::MAV_FRAME_LOCAL_NED => SetpointFrame::LocalNed,
-        F::MAV_FRAME_LOCAL_OFFSET_NED => SetpointFrame::LocalOffsetNed,
-        F::MAV_FRAME_BODY_NED => SetpointFrame::BodyNed,
-        F::MAV_FRAME_BODY_OFFSET_NED => SetpointFrame::BodyOffsetNed,
-        _ => return None,
-    };
-    let mask = m.type_mask;
-    let pick = |ignore: T, v: f32| -> Result<Option<f32>, ()> {
-        if mask.contains(ignore) {
-            Ok(None)
-        } else if v.is_finite() {
-            Ok(Some(v))
-        } else {
-            Err(())
-        }
-    };
-    let v3 = |bits: [T; 3], v: [f32; 3]| -> Result<[Option<f32>; 3], ()> {
-        Ok([pick(bits[0], v[0])?, pick(bits[1], v[1])?, pick(bits[2], v[2])?])
-    };
-    let build = || -> Result<OffboardSetpoint, ()> {
-        Ok(OffboardSetpoint {
-            t_received: now,
-            frame,
-            pos_m: v3(
-                [
-                    T::POSITION_TARGET_TYPEMASK_X_IGNORE,
-                    T::POSITION_TARGET_TYPEMASK_Y_IGNORE,
-                    T::POSITION_TARGET_TYPEMASK_Z_IGNORE,
-                ],
-                [m.x, m.y, m.z],
-            )?,
-            vel_m_s: v3(
-                [
-                    T::POSITION_TARGET_TYPEMASK_VX_IGNORE,
-                    T::POSITION_TARGET_TYPEMASK_VY_IGNORE,
-                    T::POSITION_TARGET_TYPEMASK_VZ_IGNORE,
-                ],
-                [m.vx, m.vy, m.vz],
-            )?,
-            acc_m_s2: v3(
-                [
-                    T::POSITION_TARGET_TYPEMASK_AX_IGNORE,
-                    T::POSITION_TARGET_TYPEMASK_AY_IGNORE,
-                    T::POSITION_TARGET_TYPEMASK_AZ_IGNORE,
-                ],
-                [m.afx, m.afy, m.afz],
-            )?,
-            accel_is_force: mask.contains(T::POSITION_TARGET_TYPEMASK_FORCE_SET),
-            yaw_rad: pick(T::POSITION_TARGET_TYPEMASK_YAW_IGNORE, m.yaw)?,
-            yaw_rate_rad_s: pick(T::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE, m.yaw_rate)?,
-        })
-    };
-    build().ok()
 }

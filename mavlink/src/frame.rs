@@ -34,7 +34,7 @@ pub const MAX_RX_FRAME_LEN: usize = V2_HEADER_LEN + MAX_PAYLOAD_LEN + CRC_LEN + 
 pub const MAX_TX_FRAME_LEN: usize = V2_HEADER_LEN + MAX_PAYLOAD_LEN + CRC_LEN;
 
 /// One CRC-checked frame, copied out of the reader (owned, so handlers can borrow freely).
-#[derive(Clone)]
+#[derive(Clone, Debug)]
 pub struct Frame {
     /// Wire version the frame arrived in.
     pub version: MavlinkVersion,

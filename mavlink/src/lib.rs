@@ -64,6 +64,7 @@ mod endpoint;
 pub mod frame;
 pub mod geo;
 mod mission;
+mod offboard;
 mod params;
 pub mod px4;
 mod streams;

@@ -99,14 +99,19 @@ pub(crate) fn needs_home(msg_id: u32) -> bool {
     msg_id == HOME_POSITION_DATA::ID || msg_id == GLOBAL_POSITION_INT_DATA::ID
 }
 
-/// Whether [`build`] knows `msg_id` (streams, plus AUTOPILOT_VERSION on request).
+/// Whether [`build`] knows `msg_id` (streams, plus AUTOPILOT_VERSION and PROTOCOL_VERSION on
+/// request).
+#[allow(deprecated)] // PROTOCOL_VERSION: deprecated 2025-11, still asked for by older QGC
 pub(crate) fn can_build(msg_id: u32) -> bool {
-    stream_index(msg_id).is_some() || msg_id == AUTOPILOT_VERSION_DATA::ID
+    stream_index(msg_id).is_some()
+        || msg_id == AUTOPILOT_VERSION_DATA::ID
+        || msg_id == PROTOCOL_VERSION_DATA::ID
 }
 
 /// Build message `msg_id` from `s`, passing each message (one, or three for
 /// NAMED_VALUE_FLOAT) to `emit`. Emits nothing for unknown ids, or when home is needed but
 /// unknown.
+#[allow(deprecated)] // PROTOCOL_VERSION, see can_build
 pub(crate) fn build(msg_id: u32, s: &Snapshot, emit: &mut impl FnMut(Emit<'_>)) {
     let t = &s.telem;
     let msg = match msg_id {
@@ -187,6 +192,14 @@ pub(crate) fn build(msg_id: u32, s: &Snapshot, emit: &mut impl FnMut(Emit<'_>)) 
             return;
         }
         AUTOPILOT_VERSION_DATA::ID => autopilot_version(&s.cfg),
+        // MAVLink 2 only out, v1 and v2 in (the handshake QGC starts with).
+        PROTOCOL_VERSION_DATA::ID => MavMessage::PROTOCOL_VERSION(PROTOCOL_VERSION_DATA {
+            version: 200,
+            min_version: 100,
+            max_version: 200,
+            spec_version_hash: [0; 8],
+            library_version_hash: [0; 8],
+        }),
         _ => return,
     };
     emit(Emit::Msg(&msg));
@@ -200,6 +213,7 @@ pub fn capabilities() -> MavProtocolCapability {
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
 }
 

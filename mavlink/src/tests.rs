@@ -349,6 +349,13 @@ fn p1(v: f32) -> [f32; 7] {
     [v, NAN, NAN, NAN, NAN, NAN, NAN]
 }
 
+#[test]
+fn the_endpoint_fits_its_documented_budget() {
+    let size = core::mem::size_of::<Endpoint>();
+    std::println!("Endpoint: {size} bytes");
+    assert!(size <= 8 * 1024, "{size} bytes; update the budget in lib.rs if this grows");
+}
+
 // ---------------------------------------------------------------------------------------------
 // HEARTBEAT
 
@@ -577,8 +584,6 @@ fn in_progress_commands_finish_with_a_broadcast_ack() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
-
     /// Whatever command and parameters arrive, there is exactly one ACK and its result is 0..=6.
     #[test]
     fn every_command_gets_one_ack_with_result_0_to_6(
@@ -614,6 +619,7 @@ fn autopilot_versions(out: &Out, link: Link) -> Vec<mav::AUTOPILOT_VERSION_DATA>
 }
 
 #[test]
+#[allow(deprecated)] // PROTOCOL_VERSION
 fn request_message_autopilot_version_advertises_mission_int() {
     let mut rig = Rig::new();
     let cmd = command_long(&mut rig, CMD_REQUEST_MESSAGE, p1(148.0));
@@ -639,6 +645,14 @@ fn request_message_autopilot_version_advertises_mission_int() {
     }
     assert!(!caps.contains(C::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE), "only what is implemented");
     assert_eq!(av[0].flight_sw_version, sw_version(0, 1, 0, FIRMWARE_VERSION_TYPE_DEV));
+
+    // PROTOCOL_VERSION handshake (older QGC): MAVLink 2.
+    let cmd = command_long(&mut rig, CMD_REQUEST_PROTOCOL_VERSION, p1(1.0));
+    let out = rig.bytes(Link::Gcs, &cmd);
+    assert_eq!(out.acks(Link::Gcs), [(CMD_REQUEST_PROTOCOL_VERSION, 0, 245, 190)]);
+    assert!(
+        out.msgs(Link::Gcs).iter().any(|m| matches!(m, MavMessage::PROTOCOL_VERSION(v) if v.version == 200))
+    );
 
     // The legacy request gets the same.
     let cmd = command_long(&mut rig, CMD_REQUEST_AUTOPILOT_CAPABILITIES, p1(1.0));
@@ -942,6 +956,7 @@ fn param_list_sends_every_parameter_paced_over_several_polls() {
     });
     let first = rig.send(Link::Api, &list);
     assert_eq!(param_values(&first, Link::Api).len(), 1, "one per 10 ms, not all at once");
+    assert!(param_values(&first, Link::Gcs).is_empty(), "the list goes to the asking link only");
     let mut got = param_values(&first, Link::Api);
     let mut polls_with_values = 1;
     for _ in 0..50 {
@@ -949,6 +964,7 @@ fn param_list_sends_every_parameter_paced_over_several_polls() {
         let out = rig.poll();
         let v = param_values(&out, Link::Api);
         assert!(v.len() <= 1);
+        assert!(param_values(&out, Link::Gcs).is_empty());
         polls_with_values += usize::from(!v.is_empty());
         got.extend(v);
     }
@@ -975,11 +991,20 @@ fn param_list_sends_every_parameter_paced_over_several_polls() {
     }
     // A 16-character name is sent without a terminator, and read back whole.
     assert!(got.iter().any(|v| v.param_id.to_str() == Ok("A_SIXTEEN_CHARS_")));
-    assert!(param_values(&got_nothing_on(&mut rig, Link::Gcs), Link::Gcs).is_empty());
+    // Done: nothing more follows.
+    assert!(param_values(&rig.run_for(100_000), Link::Api).is_empty());
 }
 
-fn got_nothing_on(rig: &mut Rig, _link: Link) -> Out {
-    rig.run_for(100_000)
+#[test]
+fn slow_polls_send_at_most_params_per_poll_max() {
+    let mut rig = Rig::new();
+    let list = MavMessage::PARAM_REQUEST_LIST(mav::PARAM_REQUEST_LIST_DATA {
+        target_system: SYSID,
+        target_component: COMP_ID,
+    });
+    rig.send(Link::Api, &list);
+    rig.now_us += 100_000; // 10 values due
+    assert_eq!(param_values(&rig.poll(), Link::Api).len(), PARAMS_PER_POLL_MAX);
 }
 
 #[test]
@@ -1516,11 +1541,9 @@ fn v1_frames_are_answered_in_v2() {
 
 /// Message ids the endpoint handles, for CRC-valid fuzz frames (noise alone rarely passes
 /// the CRC, so it would never reach the handlers).
-const HANDLED_IDS: [u32; 18] = [0, 4, 20, 21, 23, 39, 40, 41, 42, 43, 44, 45, 47, 51, 73, 75, 76, 84];
+const HANDLED_IDS: [u32; 19] = [0, 4, 20, 21, 23, 39, 40, 41, 42, 43, 44, 45, 47, 51, 73, 75, 76, 84, 86];
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
-
     #[test]
     fn random_bytes_never_panic_and_the_endpoint_keeps_answering(
         chunks in proptest::collection::vec(proptest::collection::vec(any::<u8>(), 0..300), 1..8),
