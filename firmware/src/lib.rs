@@ -18,6 +18,7 @@
 extern crate std;
 
 pub mod actuator;
+pub mod autopilot;
 pub mod att_ibks;
 pub mod cmd_filter;
 pub mod flight;

@@ -117,6 +117,28 @@ impl NavSample {
     }
 }
 
+/// One sample of a payload sensor (a cable-angle encoder and a load cell, as slung-load rigs
+/// carry): the swing and the payload mass, for telemetry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PayloadSample {
+    /// When the sample is valid.
+    pub t_valid: Instant,
+    /// Swing from the downward vertical, α \[rad\].
+    pub swing_alpha_rad: f32,
+    /// Swing azimuth from North toward East, β \[rad\].
+    pub swing_beta_rad: f32,
+    /// Payload mass \[kg\] (0: none).
+    pub mass_kg: f32,
+}
+
+/// A payload sensor.
+pub trait PayloadSensor {
+    /// The board's error type.
+    type Error: Error;
+    /// The newest sample.
+    fn read(&mut self) -> Result<PayloadSample, Self::Error>;
+}
+
 /// Number of motors of the quad-X airframe.
 pub const MOTOR_COUNT: usize = 4;
 

@@ -1,0 +1,517 @@
+//! The autopilot: the flight core, the navigator and the MAVLink endpoint in one 100 Hz step.
+//!
+//! A board (or the SITL) does three things per period: hands over the bytes each link received
+//! ([`Autopilot::receive`]), runs [`Autopilot::step`] with the navigation sample (motor commands
+//! out), and sends what [`Autopilot::transmit`] produces. Everything here is glue: the
+//! navigator decides modes, missions and setpoints ([`crate::nav`]), the core flies the setpoint
+//! ([`crate::flight`]), and `plumb-mavlink` speaks the protocol; this module maps between their
+//! types and units (MAVLink global positions ↔ local NED about home, PX4 modes ↔ flight modes).
+//!
+//! Switching the controller configuration (`PLB_CTRL`) is accepted while disarmed, or armed in
+//! Hold when hovering (horizontal and vertical speed below [`SWITCH_MAX_SPEED_M_S`]): the new
+//! law starts from the measured state with empty integrators and filters, which is a small step
+//! in a hover and a jerk on the payload in a manoeuvre.
+
+use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use plumb_hal::{Instant, NavSample, PayloadSample};
+use plumb_mavlink::{
+    self as mav, CmdResult, Endpoint, Event, EventQueue, Home, Link, MissionCommand, MissionError, MissionList,
+    Outcome, Px4Mode, Reposition, Severity, SpeedKind, StatusText, Vehicle, VehicleStatus,
+};
+
+use crate::flight::{DEFAULT_GP_BUDGET, FlightCore, Inputs, NAV_TIMEOUT_US, Outputs};
+use crate::math::{e3, euler_zyx};
+use crate::nav::{
+    self, FlightMode, ItemError, LandedState, MissionState, NavConfig, NavEvent, NavRefusal, Navigator,
+    OffboardSetpoint, VehicleState,
+};
+use crate::params::{ParamError, ParamId, ParamKind, Params};
+
+/// `PLB_CTRL` may change while armed only in Hold below this speed \[m/s\].
+pub const SWITCH_MAX_SPEED_M_S: f32 = 0.5;
+
+/// The battery the SITL vehicle reports (no battery model yet): a 12S pack at storage voltage.
+const BATTERY_VOLTAGE_V: f32 = 46.8;
+
+/// The vehicle side of the MAVLink endpoint: the core and the navigator.
+#[derive(Debug, Clone)]
+pub struct AutopilotVehicle<const N: usize> {
+    core: FlightCore<N>,
+    nav: Navigator,
+    home: Home,
+    /// The accepted mission as uploaded, for download (one navigator item per MAVLink item).
+    mission: MissionList,
+    last_nav: Option<NavSample>,
+    payload: Option<PayloadSample>,
+    thrust_0_n: f32,
+    status: VehicleStatus,
+    events: EventQueue,
+    now: Instant,
+}
+
+/// The autopilot of one vehicle.
+pub struct Autopilot<const N: usize = DEFAULT_GP_BUDGET> {
+    endpoint: Endpoint,
+    vehicle: AutopilotVehicle<N>,
+}
+
+fn px4_mode(m: FlightMode) -> Px4Mode {
+    match m {
+        FlightMode::Hold => Px4Mode::AutoLoiter,
+        FlightMode::Takeoff => Px4Mode::AutoTakeoff,
+        FlightMode::Mission => Px4Mode::AutoMission,
+        FlightMode::Rtl => Px4Mode::AutoRtl,
+        FlightMode::Land => Px4Mode::AutoLand,
+        FlightMode::Offboard => Px4Mode::Offboard,
+    }
+}
+
+fn landed(s: LandedState) -> mav::LandedState {
+    match s {
+        LandedState::OnGround => mav::LandedState::OnGround,
+        LandedState::InAir => mav::LandedState::InAir,
+        LandedState::Takeoff => mav::LandedState::Takeoff,
+        LandedState::Landing => mav::LandedState::Landing,
+    }
+}
+
+fn refusal(r: NavRefusal) -> Outcome {
+    let result = if r.mav_result() == 4 { CmdResult::Failed } else { CmdResult::Denied };
+    let severity = if result == CmdResult::Failed { Severity::Critical } else { Severity::Warning };
+    Outcome::with_text(result, severity, r.reason())
+}
+
+fn outcome(r: Result<(), NavRefusal>) -> Outcome {
+    r.map_or_else(refusal, |()| Outcome::ACCEPTED)
+}
+
+fn item_error(e: ItemError) -> MissionError {
+    match e {
+        ItemError::Time => MissionError::InvalidParam(1),
+        ItemError::AcceptRadius | ItemError::Speed => MissionError::InvalidParam(2),
+        ItemError::Yaw => MissionError::InvalidParam(4),
+        ItemError::North => MissionError::InvalidX,
+        ItemError::East => MissionError::InvalidY,
+        ItemError::Altitude => MissionError::InvalidZ,
+        ItemError::NoSpace => MissionError::NoSpace,
+        ItemError::Sequence => MissionError::InvalidSequence,
+    }
+}
+
+fn finite_or_none(v: f32) -> Option<f32> {
+    v.is_finite().then_some(v)
+}
+
+/// A latitude/longitude that is not on Earth cannot be projected.
+fn check_lat_lon(item: &mav::MissionItem) -> Result<(), MissionError> {
+    const LAT_MAX_E7: i32 = 900_000_000;
+    const LON_MAX_E7: i32 = 1_800_000_000;
+    if item.lat_e7.abs() > LAT_MAX_E7 {
+        return Err(MissionError::InvalidX);
+    }
+    if item.lon_e7.abs() > LON_MAX_E7 {
+        return Err(MissionError::InvalidY);
+    }
+    Ok(())
+}
+
+/// The navigator's item for a MAVLink item (one to one, so sequence numbers agree).
+fn nav_item(item: &mav::MissionItem, home: &Home) -> Result<nav::MissionItem, MissionError> {
+    let p = item.params;
+    let pos = || -> Result<Vector3<f32>, MissionError> {
+        check_lat_lon(item)?;
+        item.pos_ned_m(home).map(Vector3::from).ok_or(MissionError::UnsupportedFrame)
+    };
+    let out = match item.command {
+        MissionCommand::Waypoint => nav::MissionItem::Waypoint {
+            pos_ned_m: pos()?,
+            hold_s: finite_or_none(p[0]).unwrap_or(0.0),
+            accept_radius_m: finite_or_none(p[1]).filter(|r| *r > 0.0),
+            yaw_rad: finite_or_none(p[3]).map(f32::to_radians),
+        },
+        MissionCommand::Takeoff => nav::MissionItem::Takeoff { alt_m: -pos()?.z },
+        MissionCommand::Land => {
+            let here = item.lat_e7 == 0 && item.lon_e7 == 0;
+            nav::MissionItem::Land { ne_m: if here { None } else { Some(pos()?.xy()) } }
+        }
+        MissionCommand::ReturnToLaunch => nav::MissionItem::ReturnToLaunch,
+        MissionCommand::ChangeSpeed => nav::MissionItem::ChangeSpeed { speed_m_s: p[1] },
+        MissionCommand::LoiterTime => nav::MissionItem::LoiterTime { time_s: p[0], pos_ned_m: Some(pos()?) },
+        MissionCommand::Delay => nav::MissionItem::LoiterTime { time_s: p[0], pos_ned_m: None },
+        #[allow(unreachable_patterns)]
+        _ => return Err(MissionError::Unsupported),
+    };
+    out.validate().map_err(item_error)?;
+    Ok(out)
+}
+
+impl<const N: usize> AutopilotVehicle<N> {
+    fn push(&mut self, e: Event) {
+        // A full queue drops the oldest: the newest state matters more.
+        if self.events.is_full() {
+            self.events.pop_front();
+        }
+        let _ = self.events.push_back(e);
+    }
+
+    fn text(&mut self, severity: Severity, text: &str) {
+        self.push(Event::StatusText(StatusText::new(severity, text)));
+    }
+
+    fn refresh_status(&mut self) {
+        let armed = self.nav.is_armed();
+        self.status = VehicleStatus {
+            armed,
+            mode: px4_mode(self.nav.mode()),
+            landed: landed(self.nav.landed_state()),
+            state: if armed { mav::SystemState::Active } else { mav::SystemState::Standby },
+        };
+    }
+
+    fn hovering(&self) -> bool {
+        self.nav.mode() == FlightMode::Hold
+            && self.last_nav.is_some_and(|n| n.vel_ned_m_s.norm() < SWITCH_MAX_SPEED_M_S)
+    }
+
+    fn nav_fresh(&self) -> bool {
+        self.last_nav.is_some_and(|n| n.t_valid <= self.now && self.now.micros_since(n.t_valid) <= NAV_TIMEOUT_US)
+    }
+}
+
+impl<const N: usize> Vehicle for AutopilotVehicle<N> {
+    fn status(&self) -> VehicleStatus {
+        self.status
+    }
+
+    fn telemetry(&self) -> mav::Telemetry {
+        let mut t = mav::Telemetry { home: Some(self.home), ..mav::Telemetry::default() };
+        if let Some(n) = &self.last_nav {
+            let q = n.q_frd_to_ned.quaternion();
+            t.pos_ned_m = n.pos_ned_m.into();
+            t.vel_ned_m_s = n.vel_ned_m_s.into();
+            t.q_frd_to_ned = [q.w, q.i, q.j, q.k];
+            t.rates_frd_rad_s = n.gyro_frd_rad_s.into();
+        }
+        let ok = self.nav_fresh();
+        t.health = mav::Health {
+            gyro: ok,
+            accel: ok,
+            mag: ok,
+            baro: ok,
+            gps: ok,
+            ahrs: ok,
+            motors: true,
+            battery: true,
+            rc: None,
+            prearm: ok && !self.nav.is_armed(),
+        };
+        t.gps = mav::Gps {
+            fix: if ok { mav::GpsFix::Fix3d } else { mav::GpsFix::NoFix },
+            satellites: if ok { 14 } else { 0 },
+            hdop: Some(0.7),
+            vdop: Some(1.0),
+        };
+        t.battery = mav::Battery { voltage_v: BATTERY_VOLTAGE_V, current_a: None, remaining: Some(1.0), consumed_ah: None };
+        let progress = self.nav.mission_progress();
+        t.mission_current = progress.current;
+        t.mission_state = match progress.state {
+            MissionState::NoMission => mav::MissionState::NoMission,
+            MissionState::NotStarted => mav::MissionState::NotStarted,
+            MissionState::Active => mav::MissionState::Active,
+            MissionState::Paused => mav::MissionState::Paused,
+            MissionState::Complete => mav::MissionState::Complete,
+        };
+        if let Some(p) = &self.payload {
+            t.payload = mav::Payload {
+                swing_alpha_rad: p.swing_alpha_rad,
+                swing_beta_rad: p.swing_beta_rad,
+                mass_kg: p.mass_kg,
+            };
+        }
+        let max_n = 4.0 * self.core.gains().airframe.f_max_n;
+        t.throttle = if max_n > 0.0 { self.thrust_0_n / max_n } else { 0.0 };
+        t
+    }
+
+    fn arm(&mut self, arm: bool, force: bool) -> Outcome {
+        let r = if arm { self.nav.arm(self.now) } else { self.nav.disarm(force) };
+        outcome(r)
+    }
+
+    fn takeoff(&mut self, alt_amsl_m: Option<f32>) -> Outcome {
+        let alt = alt_amsl_m.map(|a| a - self.home.alt_amsl_m);
+        outcome(self.nav.takeoff(alt))
+    }
+
+    fn land(&mut self) -> Outcome {
+        if !self.nav.is_armed() {
+            return refusal(NavRefusal::NotArmed);
+        }
+        self.nav.land();
+        Outcome::ACCEPTED
+    }
+
+    fn return_to_launch(&mut self) -> Outcome {
+        outcome(self.nav.set_mode(FlightMode::Rtl, self.now))
+    }
+
+    fn set_mode(&mut self, mode: Px4Mode) -> Outcome {
+        let m = match mode {
+            Px4Mode::AutoLoiter => FlightMode::Hold,
+            Px4Mode::AutoTakeoff => FlightMode::Takeoff,
+            Px4Mode::AutoMission => FlightMode::Mission,
+            Px4Mode::AutoRtl => FlightMode::Rtl,
+            Px4Mode::AutoLand => FlightMode::Land,
+            Px4Mode::Offboard => FlightMode::Offboard,
+            _ => return Outcome::denied("Mode not available on Plumb"),
+        };
+        let r = self.nav.set_mode(m, self.now);
+        self.refresh_status();
+        outcome(r)
+    }
+
+    fn mission_start(&mut self, first: u16, _last: Option<u16>) -> Outcome {
+        outcome(self.nav.start_mission(first, self.now))
+    }
+
+    fn reposition(&mut self, target: &Reposition) -> Outcome {
+        let sp = self.nav.setpoint().pos.pos_ned_m;
+        let ne = target.north_east_m.map_or(sp.xy(), Vector2::from);
+        let down = target.down_m.unwrap_or(sp.z);
+        if let Some(v) = target.ground_speed_m_s
+            && let Err(r) = self.nav.change_speed(Some(v))
+        {
+            return refusal(r);
+        }
+        outcome(self.nav.reposition(Vector3::new(ne.x, ne.y, down), target.yaw_rad))
+    }
+
+    fn change_speed(&mut self, kind: SpeedKind, speed_m_s: Option<f32>) -> Outcome {
+        match (kind, speed_m_s) {
+            (_, None) => Outcome::ACCEPTED,
+            (SpeedKind::Air | SpeedKind::Ground, Some(v)) if v == -2.0 => outcome(self.nav.change_speed(None)),
+            (SpeedKind::Air | SpeedKind::Ground, Some(v)) => outcome(self.nav.change_speed(Some(v))),
+            _ => Outcome::UNSUPPORTED,
+        }
+    }
+
+    fn param_count(&self) -> u16 {
+        crate::params::PARAM_COUNT as u16
+    }
+
+    fn param(&self, index: u16) -> Option<mav::Param<'_>> {
+        let id = ParamId::from_index(usize::from(index))?;
+        let info = id.info();
+        let kind = match info.kind {
+            ParamKind::Float => mav::ParamKind::Float,
+            ParamKind::Int => mav::ParamKind::Int,
+        };
+        Some(mav::Param { name: info.name, kind, value: self.core.params().get(id) })
+    }
+
+    fn param_set(&mut self, index: u16, value: f32) -> Result<(), mav::ParamSetError> {
+        let id = ParamId::from_index(usize::from(index)).ok_or(mav::ParamSetError::DoesNotExist)?;
+        if id == ParamId::PLB_CTRL
+            && self.core.params().get(id) != value
+            && self.nav.is_armed()
+            && !(self.nav.is_landed() || self.hovering())
+        {
+            self.text(Severity::Warning, "PLB_CTRL: switch while disarmed or hovering in Hold");
+            return Err(mav::ParamSetError::PermissionDenied);
+        }
+        self.core.set_param(id, value).map_err(|e| match e {
+            ParamError::UnknownName | ParamError::UnknownIndex => mav::ParamSetError::DoesNotExist,
+            ParamError::NotFinite => mav::ParamSetError::NotFinite,
+            ParamError::OutOfRange => mav::ParamSetError::OutOfRange,
+            ParamError::NotInteger => mav::ParamSetError::NotInteger,
+        })?;
+        self.nav.set_config(NavConfig::from_params(self.core.params()));
+        Ok(())
+    }
+
+    fn mission_check_item(&self, _seq: u16, item: &mav::MissionItem) -> Result<(), MissionError> {
+        nav_item(item, &self.home).map(|_| ())
+    }
+
+    fn mission_accept(&mut self, items: &[mav::MissionItem]) -> Result<(), MissionError> {
+        if self.nav.is_armed() && self.nav.mode() == FlightMode::Mission && !self.nav.is_landed() {
+            return Err(MissionError::Denied);
+        }
+        let mut mission = nav::Mission::default();
+        for item in items {
+            mission.push(nav_item(item, &self.home)?).map_err(item_error)?;
+        }
+        let mut copy = MissionList::new();
+        for item in items {
+            copy.push(*item).map_err(|_| MissionError::NoSpace)?;
+        }
+        self.nav.load_mission(&mission);
+        self.mission = copy;
+        Ok(())
+    }
+
+    fn mission_count(&self) -> u16 {
+        self.mission.len() as u16
+    }
+
+    fn mission_item(&self, seq: u16) -> Option<mav::MissionItem> {
+        self.mission.get(usize::from(seq)).copied()
+    }
+
+    fn mission_set_current(&mut self, seq: u16) -> Result<(), MissionError> {
+        self.nav.set_current_mission_item(seq).map_err(item_error)
+    }
+
+    fn mission_clear(&mut self) -> Result<(), MissionError> {
+        if self.nav.is_armed() && self.nav.mode() == FlightMode::Mission && !self.nav.is_landed() {
+            return Err(MissionError::Denied);
+        }
+        self.nav.clear_mission();
+        self.mission.clear();
+        Ok(())
+    }
+
+    fn offboard_setpoint(&mut self, sp: &mav::OffboardSetpoint) {
+        let all = |v: &[Option<f32>; 3]| match v {
+            [Some(x), Some(y), Some(z)] => Some(Vector3::new(*x, *y, *z)),
+            _ => None,
+        };
+        let (mut pos, mut vel, acc) = (all(&sp.pos_m), all(&sp.vel_m_s), all(&sp.acc_m_s2));
+        let here = self.last_nav.map(|n| (n.pos_ned_m, euler_zyx(&n.q_frd_to_ned).z));
+        match (sp.frame, here) {
+            (mav::SetpointFrame::LocalNed, _) => {}
+            (mav::SetpointFrame::LocalOffsetNed, Some((p, _))) => pos = pos.map(|d| p + d),
+            (mav::SetpointFrame::BodyNed | mav::SetpointFrame::BodyOffsetNed, Some((p, yaw))) => {
+                let r = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
+                vel = vel.map(|v| r * v);
+                pos = pos.map(|d| if sp.frame == mav::SetpointFrame::BodyOffsetNed { p + r * d } else { r * d });
+            }
+            _ => return,
+        }
+        let acc = if sp.accel_is_force { None } else { acc };
+        let o = OffboardSetpoint { pos_ned_m: pos, vel_ned_m_s: vel, acc_ned_m_s2: acc, yaw_rad: sp.yaw_rad };
+        // A refused setpoint (non-finite, or neither position nor velocity) is dropped.
+        let _ = self.nav.set_offboard_setpoint(o, sp.t_received);
+    }
+
+    fn next_event(&mut self) -> Option<Event> {
+        self.events.pop_front()
+    }
+}
+
+impl<const N: usize> Autopilot<N> {
+    /// A disarmed autopilot with system id `system_id`, home at `home`.
+    pub fn new(params: Params, system_id: u8, home: Home) -> Self {
+        let nav = Navigator::new(NavConfig::from_params(&params));
+        let mut vehicle = AutopilotVehicle {
+            core: FlightCore::new(params),
+            nav,
+            home,
+            mission: MissionList::new(),
+            last_nav: None,
+            payload: None,
+            thrust_0_n: 0.0,
+            status: VehicleStatus {
+                armed: false,
+                mode: Px4Mode::AutoLoiter,
+                landed: mav::LandedState::OnGround,
+                state: mav::SystemState::Standby,
+            },
+            events: EventQueue::new(),
+            now: Instant::default(),
+        };
+        vehicle.refresh_status();
+        Self { endpoint: Endpoint::new(mav::Config::new(system_id)), vehicle }
+    }
+
+    /// Bytes received on `link`.
+    pub fn receive(&mut self, link: Link, bytes: &[u8], now: Instant) {
+        self.vehicle.now = now;
+        self.endpoint.handle(link, bytes, now, &mut self.vehicle);
+    }
+
+    /// What is due on the links now (streams, replies, events).
+    pub fn transmit(&mut self, now: Instant, sink: &mut impl FnMut(Link, &[u8])) {
+        self.vehicle.now = now;
+        self.endpoint.poll(now, &mut self.vehicle, sink);
+    }
+
+    /// One control period: the navigator, then the core.
+    pub fn step(&mut self, nav_sample: &NavSample, payload: Option<&PayloadSample>, now: Instant) -> Outputs {
+        let v = &mut self.vehicle;
+        v.now = now;
+        v.payload = payload.copied();
+        if nav_sample.is_finite() {
+            v.last_nav = Some(*nav_sample);
+        }
+        let mass = v.core.gains().mass_kg;
+        let state = VehicleState::from_nav(nav_sample, v.thrust_0_n, mass);
+        let out = v.nav.step(&state, now);
+        if out.armed && !v.core.is_armed() {
+            v.core.arm();
+        } else if !out.armed && v.core.is_armed() {
+            v.core.disarm();
+        }
+        v.core.set_on_ground(out.landed_state == LandedState::OnGround);
+        // The navigator's setpoint is always finite, so the core never refuses it.
+        let _ = v.core.set_setpoint(out.setpoint);
+        let o = v.core.step(&Inputs { nav: *nav_sample }, now);
+        v.thrust_0_n = o.telemetry.thrust_0_n;
+        for e in &out.events {
+            match *e {
+                NavEvent::Armed => v.text(Severity::Info, "Armed"),
+                NavEvent::Disarmed(r) => {
+                    let why = match r {
+                        nav::DisarmReason::Command => "Disarmed",
+                        nav::DisarmReason::Forced => "Disarmed (forced)",
+                        nav::DisarmReason::Landed => "Disarmed after landing",
+                        nav::DisarmReason::Preflight => "Disarmed: no takeoff",
+                    };
+                    v.text(Severity::Info, why);
+                }
+                NavEvent::ModeChanged(_) | NavEvent::LandedStateChanged(_) => v.push(Event::StateChanged),
+                NavEvent::Liftoff => v.text(Severity::Info, "Takeoff detected"),
+                NavEvent::Touchdown => v.text(Severity::Info, "Landing detected"),
+                NavEvent::TakeoffComplete => v.text(Severity::Info, "Takeoff complete"),
+                NavEvent::MissionItemReached(seq) => v.push(Event::MissionItemReached(seq)),
+                NavEvent::MissionComplete => v.text(Severity::Info, "Mission finished"),
+                NavEvent::Failsafe(f) => {
+                    let text = match f {
+                        nav::Failsafe::OffboardLoss => "Failsafe: offboard lost, holding",
+                        nav::Failsafe::NavigationLoss => "Failsafe: navigation lost, landing",
+                        nav::Failsafe::External => "Failsafe",
+                    };
+                    v.text(Severity::Critical, text);
+                }
+                NavEvent::RepositionReached | NavEvent::MissionCurrent(_) => {}
+            }
+        }
+        v.refresh_status();
+        o
+    }
+
+    /// The flight core.
+    pub fn core(&self) -> &FlightCore<N> {
+        &self.vehicle.core
+    }
+
+    /// The navigator.
+    pub fn navigator(&self) -> &Navigator {
+        &self.vehicle.nav
+    }
+
+    /// Home.
+    pub fn home(&self) -> &Home {
+        &self.vehicle.home
+    }
+
+    /// The MAVLink endpoint (link statistics).
+    pub fn endpoint(&self) -> &Endpoint {
+        &self.endpoint
+    }
+
+    /// Altitude above home of the last sample \[m\].
+    pub fn altitude_m(&self) -> f32 {
+        self.vehicle.last_nav.map_or(0.0, |n| -(n.pos_ned_m.dot(&e3())))
+    }
+}
