@@ -9,7 +9,9 @@
 // frames, which the dialect marks deprecated; a vehicle must keep answering them.
 #![allow(deprecated)]
 
-use crate::frame::{Frame, FrameReader, FrameWriter, MAX_TX_FRAME_LEN, ReaderStats, v2_frame_len};
+use crate::frame::{
+    Frame, FrameReader, FrameWriter, MAX_PAYLOAD_LEN, MAX_TX_FRAME_LEN, ReaderStats, v2_frame_len,
+};
 use crate::streams::{self, Emit, STREAM_COUNT, STREAMS, Snapshot};
 use crate::vehicle::{
     Event, MissionList, MissionState, OffboardSetpoint, StatusText, Vehicle, VehicleStatus,
@@ -17,8 +19,8 @@ use crate::vehicle::{
 use crate::{
     COMP_ID, EVENTS_PER_POLL, LINK_COUNT, OUTBOX_BYTES, mission::Upload, offboard, params::ParamCursor, wire,
 };
-use mavlink::MessageData;
 use mavlink::dialects::common::{self as mav, MavMessage};
+use mavlink::{MavlinkVersion, MessageData};
 use plumb_hal::Instant;
 
 /// MAVLink FIRMWARE_VERSION_TYPE_DEV.
@@ -113,6 +115,47 @@ pub(crate) fn bump(counter: &mut u32) {
     *counter = counter.saturating_add(1);
 }
 
+/// Serialise one of the messages the endpoint sends: `(id, CRC_EXTRA, payload length)`.
+///
+/// Matching only these (rather than `MavMessage::ser` over the whole dialect) keeps the other
+/// ~200 serialisers out of the firmware (~14 KB of Cortex-M4 code). `None` for anything else,
+/// which the endpoint never builds.
+fn serialize_sent(msg: &MavMessage, payload: &mut [u8; MAX_PAYLOAD_LEN]) -> Option<(u32, u8, usize)> {
+    macro_rules! ser {
+        ($($variant:ident => $data:ident),+ $(,)?) => {
+            match msg {
+                $(MavMessage::$variant(d) => {
+                    Some((mav::$data::ID, mav::$data::EXTRA_CRC, d.ser(MavlinkVersion::V2, payload)))
+                })+
+                _ => None,
+            }
+        };
+    }
+    ser!(
+        HEARTBEAT => HEARTBEAT_DATA,
+        SYS_STATUS => SYS_STATUS_DATA,
+        EXTENDED_SYS_STATE => EXTENDED_SYS_STATE_DATA,
+        ATTITUDE => ATTITUDE_DATA,
+        ATTITUDE_QUATERNION => ATTITUDE_QUATERNION_DATA,
+        LOCAL_POSITION_NED => LOCAL_POSITION_NED_DATA,
+        GLOBAL_POSITION_INT => GLOBAL_POSITION_INT_DATA,
+        GPS_RAW_INT => GPS_RAW_INT_DATA,
+        HOME_POSITION => HOME_POSITION_DATA,
+        BATTERY_STATUS => BATTERY_STATUS_DATA,
+        VFR_HUD => VFR_HUD_DATA,
+        NAMED_VALUE_FLOAT => NAMED_VALUE_FLOAT_DATA,
+        AUTOPILOT_VERSION => AUTOPILOT_VERSION_DATA,
+        PROTOCOL_VERSION => PROTOCOL_VERSION_DATA,
+        STATUSTEXT => STATUSTEXT_DATA,
+        MISSION_ITEM_REACHED => MISSION_ITEM_REACHED_DATA,
+        MISSION_ITEM_INT => MISSION_ITEM_INT_DATA,
+        MISSION_REQUEST_INT => MISSION_REQUEST_INT_DATA,
+        PARAM_VALUE => PARAM_VALUE_DATA,
+        PARAM_ERROR => PARAM_ERROR_DATA,
+        PING => PING_DATA,
+    )
+}
+
 /// A stream's state on one link.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Slot {
@@ -173,9 +216,9 @@ impl LinkState {
 
     /// Queue a typed message.
     pub(crate) fn push(&mut self, msg: &MavMessage) {
-        let mut buf = [0u8; MAX_TX_FRAME_LEN];
-        match self.writer.encode(msg, &mut buf) {
-            Some(n) => self.push_frame(&buf[..n]),
+        let mut payload = [0u8; MAX_PAYLOAD_LEN];
+        match serialize_sent(msg, &mut payload) {
+            Some((msg_id, extra_crc, len)) => self.push_raw(msg_id, extra_crc, &payload[..len]),
             None => bump(&mut self.stats.tx_dropped),
         }
     }
@@ -452,9 +495,10 @@ impl Endpoint {
                     self.count_ignored(link);
                 }
             }
-            _ => match frame.decode() {
-                Ok(msg) => self.on_message(link, src, &msg, wire::mission_type(frame), now, vehicle),
-                Err(_) => bump(&mut self.links[link.index()].stats.parse_errors),
+            _ => match wire::decode_handled(frame) {
+                Some(Ok(msg)) => self.on_message(link, src, &msg, wire::mission_type(frame), now, vehicle),
+                Some(Err(_)) => bump(&mut self.links[link.index()].stats.parse_errors),
+                None => bump(&mut self.links[link.index()].stats.unhandled),
             },
         }
     }

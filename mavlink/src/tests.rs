@@ -755,6 +755,31 @@ fn default_streams_cover_the_minimum_set() {
             assert!(out.count(link, id) >= at_least, "{link:?} msg {id}: {}", out.count(link, id));
         }
     }
+    for link in Link::ALL {
+        assert_eq!(rig.ep.stats(link).tx_dropped, 0, "every message built is serialisable");
+    }
+}
+
+#[test]
+#[allow(deprecated)] // PING
+fn ping_requests_are_answered_and_replies_ignored() {
+    let mut rig = Rig::new();
+    let ping = |target_system, target_component| {
+        MavMessage::PING(mav::PING_DATA { time_usec: 123_456, seq: 7, target_system, target_component })
+    };
+    let out = rig.send(Link::Api, &ping(0, 0));
+    let replies: Vec<_> = out
+        .msgs(Link::Api)
+        .into_iter()
+        .filter_map(|m| match m {
+            MavMessage::PING(p) => Some((p.time_usec, p.seq, p.target_system, p.target_component)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(replies, [(123_456, 7, 245, 190)]);
+    let out = rig.send(Link::Api, &ping(SYSID, COMP_ID));
+    assert_eq!(out.count(Link::Api, 4), 0, "a PING with a target is a reply: not answered");
+    assert_eq!(rig.ep.stats(Link::Api).tx_dropped, 0);
 }
 
 #[test]

@@ -14,6 +14,7 @@ use crate::frame::Frame;
 use crate::vehicle::{Command, IntPosition};
 use mavlink::MessageData;
 use mavlink::dialects::common as mav;
+use mavlink::error::ParserError;
 
 /// COMMAND_INT message id.
 pub(crate) const COMMAND_INT_ID: u32 = mav::COMMAND_INT_DATA::ID;
@@ -86,6 +87,42 @@ fn i32_at(p: &[u8], at: usize) -> i32 {
 
 fn u16_at(p: &[u8], at: usize) -> u16 {
     u16::from_le_bytes([p[at], p[at + 1]])
+}
+
+/// Decode a frame if the endpoint handles its message (`None` otherwise).
+///
+/// Only these messages are parsed, so the firmware links their decoders and not the whole
+/// dialect's (`MavMessage::parse` over every common message is ~70 KB of Cortex-M4 code).
+pub(crate) fn decode_handled(frame: &Frame) -> Option<Result<mav::MavMessage, ParserError>> {
+    macro_rules! decode {
+        ($($data:ident => $variant:ident),+ $(,)?) => {
+            match frame.msg_id {
+                $(mav::$data::ID => {
+                    Some(mav::$data::deser(frame.version, frame.payload()).map(mav::MavMessage::$variant))
+                })+
+                _ => None,
+            }
+        };
+    }
+    #[allow(deprecated)] // PING, MISSION_REQUEST, MISSION_ITEM, MISSION_SET_CURRENT: still in use
+    let decoded = decode!(
+        HEARTBEAT_DATA => HEARTBEAT,
+        PING_DATA => PING,
+        PARAM_REQUEST_LIST_DATA => PARAM_REQUEST_LIST,
+        PARAM_REQUEST_READ_DATA => PARAM_REQUEST_READ,
+        PARAM_SET_DATA => PARAM_SET,
+        MISSION_COUNT_DATA => MISSION_COUNT,
+        MISSION_REQUEST_LIST_DATA => MISSION_REQUEST_LIST,
+        MISSION_REQUEST_INT_DATA => MISSION_REQUEST_INT,
+        MISSION_REQUEST_DATA => MISSION_REQUEST,
+        MISSION_ITEM_DATA => MISSION_ITEM,
+        MISSION_ACK_DATA => MISSION_ACK,
+        MISSION_CLEAR_ALL_DATA => MISSION_CLEAR_ALL,
+        MISSION_SET_CURRENT_DATA => MISSION_SET_CURRENT,
+        SET_POSITION_TARGET_LOCAL_NED_DATA => SET_POSITION_TARGET_LOCAL_NED,
+        SET_POSITION_TARGET_GLOBAL_INT_DATA => SET_POSITION_TARGET_GLOBAL_INT,
+    );
+    decoded
 }
 
 /// A command with its addressing.
