@@ -55,7 +55,14 @@
 //! | [`EVENT_QUEUE_LEN`] | 16 events | the vehicle's queue, drained [`EVENTS_PER_POLL`] per poll |
 //! | streams | [`STREAM_COUNT`] per link | the default set of mavsdk.md §11 |
 //!
-//! The whole [`Endpoint`] is about 7.5 KiB.
+//! The whole [`Endpoint`] is about 7.5 KiB of RAM. Only the ~15 messages it receives and the
+//! ~21 it sends are parsed and serialised, so the firmware does not link the whole dialect:
+//! a monomorphised endpoint is ~35 KB of Cortex-M4 code (opt-level "s", LTO).
+//!
+//! # Known limits
+//!
+//! No message signing, FTP, PARAM_EXT, SET_ATTITUDE_TARGET, geofence or rally points; one
+//! mission upload at a time; STATUSTEXT is cut at 50 bytes (not chunked).
 #![no_std]
 #![forbid(unsafe_code)]
 
