@@ -15,8 +15,8 @@
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use plumb_hal::{Instant, NavSample, PayloadSample};
 use plumb_mavlink::{
-    self as mav, CmdResult, Endpoint, Event, EventQueue, Home, Link, MissionCommand, MissionError, MissionList,
-    Outcome, Px4Mode, Reposition, Severity, SpeedKind, StatusText, Vehicle, VehicleStatus,
+    self as mav, CmdResult, Endpoint, Event, EventQueue, Home, Link, MissionCommand, MissionError,
+    MissionList, Outcome, Px4Mode, Reposition, Severity, SpeedKind, StatusText, Vehicle, VehicleStatus,
 };
 
 use crate::flight::{DEFAULT_GP_BUDGET, FlightCore, Inputs, NAV_TIMEOUT_US, Outputs};
@@ -174,7 +174,8 @@ impl<const N: usize> AutopilotVehicle<N> {
     }
 
     fn nav_fresh(&self) -> bool {
-        self.last_nav.is_some_and(|n| n.t_valid <= self.now && self.now.micros_since(n.t_valid) <= NAV_TIMEOUT_US)
+        self.last_nav
+            .is_some_and(|n| n.t_valid <= self.now && self.now.micros_since(n.t_valid) <= NAV_TIMEOUT_US)
     }
 }
 
@@ -211,7 +212,12 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
             hdop: Some(0.7),
             vdop: Some(1.0),
         };
-        t.battery = mav::Battery { voltage_v: BATTERY_VOLTAGE_V, current_a: None, remaining: Some(1.0), consumed_ah: None };
+        t.battery = mav::Battery {
+            voltage_v: BATTERY_VOLTAGE_V,
+            current_a: None,
+            remaining: Some(1.0),
+            consumed_ah: None,
+        };
         let progress = self.nav.mission_progress();
         t.mission_current = progress.current;
         t.mission_state = match progress.state {
@@ -289,7 +295,9 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
     fn change_speed(&mut self, kind: SpeedKind, speed_m_s: Option<f32>) -> Outcome {
         match (kind, speed_m_s) {
             (_, None) => Outcome::ACCEPTED,
-            (SpeedKind::Air | SpeedKind::Ground, Some(v)) if v == -2.0 => outcome(self.nav.change_speed(None)),
+            (SpeedKind::Air | SpeedKind::Ground, Some(v)) if v == -2.0 => {
+                outcome(self.nav.change_speed(None))
+            }
             (SpeedKind::Air | SpeedKind::Ground, Some(v)) => outcome(self.nav.change_speed(Some(v))),
             _ => Outcome::UNSUPPORTED,
         }
@@ -384,7 +392,8 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
             (mav::SetpointFrame::BodyNed | mav::SetpointFrame::BodyOffsetNed, Some((p, yaw))) => {
                 let r = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
                 vel = vel.map(|v| r * v);
-                pos = pos.map(|d| if sp.frame == mav::SetpointFrame::BodyOffsetNed { p + r * d } else { r * d });
+                pos = pos
+                    .map(|d| if sp.frame == mav::SetpointFrame::BodyOffsetNed { p + r * d } else { r * d });
             }
             _ => return,
         }

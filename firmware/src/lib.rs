@@ -18,8 +18,8 @@
 extern crate std;
 
 pub mod actuator;
-pub mod autopilot;
 pub mod att_ibks;
+pub mod autopilot;
 pub mod cmd_filter;
 pub mod flight;
 pub mod gains;

@@ -3,9 +3,11 @@
 //! `plumb-sitl list` names the scenarios and controllers; `plumb-sitl run` flies one headless;
 //! `plumb-sitl compare` flies all six controllers on one scenario and prints the paper's tables.
 
-use std::io::Write as _;
+use std::io::{IsTerminal as _, Write as _};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::{Parser, Subcommand, ValueEnum};
 use plumb_firmware::Controller;
@@ -15,6 +17,7 @@ use plumb_sitl::report::{compare_table, run_summary};
 use plumb_sitl::runner::{RunOutput, RunSpec, run};
 use plumb_sitl::scenario::ScenarioName;
 use plumb_sitl::sensors::SensorConfig;
+use plumb_sitl::serve::{ServeConfig, banner, serve};
 
 /// Parse a controller name (one of `Controller::ALL`'s names).
 fn controller_parser() -> impl clap::builder::TypedValueParser<Value = Controller> {
@@ -39,11 +42,56 @@ enum SensorPreset {
 #[command(
     name = "plumb-sitl",
     version,
-    about = "Plumb SITL: a quadrotor with a slung payload, flown by the Plumb flight core"
+    about = "Plumb SITL: a quadrotor with a slung payload, flown by the Plumb flight core",
+    long_about = "Plumb SITL: a quadrotor with a slung payload, flown by the Plumb flight core.\n\n\
+                  Without a subcommand it serves the vehicle in real time over MAVLink/UDP with PX4's \
+                  SITL port layout, for QGroundControl, MAVProxy, pymavlink and MAVSDK.",
+    args_conflicts_with_subcommands = true,
+    allow_negative_numbers = true
 )]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
+    #[command(flatten)]
+    serve: ServeArgs,
+}
+
+/// Options of serve mode (no subcommand).
+#[derive(clap::Args, Debug)]
+struct ServeArgs {
+    /// PX4 instance i: GCS link on UDP 18570+i → 14550, API link on 14580+i → 14540+i, system id i+1 (0..9)
+    #[arg(long, default_value_t = 0)]
+    instance: u16,
+    /// Simulated seconds per wall second (e.g. 5 runs five times faster than real time)
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Home as LAT,LON,ALT [deg, deg, m AMSL]; PX4_HOME_LAT/LON/ALT are read if it is not given
+    #[arg(long)]
+    home: Option<String>,
+    /// Payload mass [kg] (0: none)
+    #[arg(long, default_value_t = 10.0)]
+    payload_kg: f64,
+    /// Cable length [m]
+    #[arg(long, default_value_t = 0.5)]
+    cable_m: f64,
+    /// Controller configuration at boot (the parameter PLB_CTRL)
+    #[arg(long, value_parser = controller_parser(), default_value = "ibks-sogp")]
+    controller: Controller,
+    /// Steady wind as SPEED[,FROM] [m/s, deg from North the wind blows from, as PX4's SIM_WIND_DIR]
+    #[arg(long)]
+    wind: Option<String>,
+    /// Sensor model
+    #[arg(long, value_enum, default_value_t = SensorPreset::Ideal)]
+    sensors: SensorPreset,
+    /// Write the per-step CSV log into this directory (flushed at Ctrl-C)
+    #[arg(long)]
+    log: Option<PathBuf>,
+    /// Stop after this much simulated time [s] (default: run until Ctrl-C)
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Print the loop timing (lateness against the deadlines) as JSON when stopping
+    #[arg(long)]
+    stats: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -185,15 +233,7 @@ fn main() -> ExitCode {
 
 fn execute(cli: Cli) -> Result<(), String> {
     match cli.command {
-        None => {
-            println!("plumb-sitl: the Plumb flight core flying a quadrotor with a slung payload.\n");
-            println!("  plumb-sitl list                                     scenarios and controllers");
-            println!("  plumb-sitl run --scenario spraying --controller ibks-sogp");
-            println!("  plumb-sitl compare --scenario payload-step-z        the paper's Table 2/4 layout\n");
-            println!("Real-time serving to QGroundControl/MAVSDK arrives with the MAVLink services.");
-            println!("Try `plumb-sitl --help`.");
-            Ok(())
-        }
+        None => serve_mode(&cli.serve),
         Some(Command::List) => {
             println!("scenarios:");
             for s in ScenarioName::ALL {
@@ -258,4 +298,88 @@ fn execute(cli: Cli) -> Result<(), String> {
             Ok(())
         }
     }
+}
+
+/// PX4's default home (Zurich), as `PX4_HOME_LAT/LON/ALT`.
+const DEFAULT_HOME: (f64, f64, f32) = (47.397742, 8.545594, 488.0);
+
+fn parse_home(arg: Option<&str>) -> Result<(f64, f64, f32), String> {
+    let text = match arg {
+        Some(t) => t.to_string(),
+        None => match (
+            std::env::var("PX4_HOME_LAT"),
+            std::env::var("PX4_HOME_LON"),
+            std::env::var("PX4_HOME_ALT"),
+        ) {
+            (Ok(a), Ok(b), c) => format!("{a},{b},{}", c.unwrap_or_else(|_| DEFAULT_HOME.2.to_string())),
+            _ => return Ok(DEFAULT_HOME),
+        },
+    };
+    let bad = || {
+        format!("--home {text:?}: expected LAT,LON,ALT in degrees and metres, e.g. 47.397742,8.545594,488")
+    };
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    let [la, lo, al] = parts.as_slice() else { return Err(bad()) };
+    match (la.parse::<f64>(), lo.parse::<f64>(), al.parse::<f32>()) {
+        (Ok(a), Ok(b), Ok(c)) => Ok((a, b, c)),
+        _ => Err(bad()),
+    }
+}
+
+fn parse_wind(arg: Option<&str>) -> Result<[f64; 3], String> {
+    let Some(text) = arg else { return Ok([0.0; 3]) };
+    let bad = || format!("--wind {text:?}: expected SPEED[,FROM] in m/s and degrees, e.g. 3,270");
+    let parts: Vec<f64> =
+        text.split(',').map(|p| p.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| bad())?;
+    let (speed, from_deg) = match parts.as_slice() {
+        [s] => (*s, 0.0),
+        [s, d] => (*s, *d),
+        _ => return Err(bad()),
+    };
+    if !(speed.is_finite() && speed >= 0.0 && from_deg.is_finite()) {
+        return Err(bad());
+    }
+    // The air moves toward the opposite of where it comes from.
+    let to = (from_deg + 180.0).to_radians();
+    Ok([speed * to.cos(), speed * to.sin(), 0.0])
+}
+
+fn serve_mode(a: &ServeArgs) -> Result<(), String> {
+    let plant = plumb_sitl::plant::PlantParams {
+        payload_kg: a.payload_kg,
+        payload_min_kg: plumb_sitl::scenario::SPRAY_RESIDUAL_KG.min(a.payload_kg.max(0.0)),
+        cable_m: a.cable_m,
+        ..Default::default()
+    };
+    let cfg = ServeConfig {
+        instance: a.instance,
+        speed: a.speed,
+        home: parse_home(a.home.as_deref())?,
+        plant,
+        controller: a.controller,
+        wind_ned_m_s: parse_wind(a.wind.as_deref())?,
+        sensors: match a.sensors {
+            SensorPreset::Ideal => SensorConfig::default(),
+            SensorPreset::Realistic => SensorConfig::realistic(),
+        },
+        log_dir: a.log.clone(),
+        duration_s: a.duration,
+        status_line: std::io::stdout().is_terminal(),
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+        .map_err(|e| format!("cannot catch Ctrl-C: {e}"))?;
+    println!("{}", banner(&cfg));
+    let _ = std::io::stdout().flush();
+    let summary = serve(&cfg, stop)?;
+    let t = summary.timing;
+    println!(
+        "plumb-sitl: stopped after {:.1} s simulated; tick lateness p50 {} µs, p99 {} µs, max {} µs, {} missed deadlines of {} ticks",
+        summary.sim_time_s, t.p50_us, t.p99_us, t.max_us, t.missed_deadlines, t.ticks
+    );
+    if a.stats {
+        println!("{}", serde_json::to_string(&summary).map_err(|e| format!("JSON: {e}"))?);
+    }
+    Ok(())
 }

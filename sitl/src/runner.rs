@@ -12,7 +12,7 @@ use plumb_firmware::math::GRAVITY_M_S2;
 use plumb_firmware::params::ParamId;
 use plumb_firmware::pos_ibks::PosRef;
 use plumb_firmware::timing::{LOOP_RATE_HZ, PERIOD_US};
-use plumb_firmware::{Controller, FlightCore, Inputs, Params, Setpoint};
+use plumb_firmware::{Controller, FlightCore, Inputs, Outputs, Params, Setpoint};
 use plumb_hal::{Instant, Motors, NavSample, NavSource};
 
 use crate::board::SimBoard;
@@ -164,7 +164,8 @@ pub struct RunOutput {
     pub summary: Summary,
 }
 
-fn v3(v: &nalgebra::Vector3<f32>) -> [f64; 3] {
+/// An f32 vector as f64 components.
+pub fn v3(v: &nalgebra::Vector3<f32>) -> [f64; 3] {
     [v.x as f64, v.y as f64, v.z as f64]
 }
 
@@ -225,30 +226,7 @@ pub fn run(spec: &RunSpec) -> Result<RunOutput, RunError> {
         if spec.controller.sogp() {
             gp_last = Some(tel.gp);
         }
-        let plant = &board.plant;
-        let s = &plant.state;
-        let euler = s.q_frd_to_ned.euler_angles();
-        let (alpha, beta) = plant.swing_angles();
-        rows.push(Row {
-            t_s: t,
-            pos_ned_m: s.pos_ned_m.into(),
-            vel_ned_m_s: s.vel_ned_m_s.into(),
-            euler_rad: [euler.0, euler.1, euler.2],
-            omega_frd_rad_s: s.omega_frd_rad_s.into(),
-            cmd_ned_m: wp,
-            setpoint_ned_m: v3(&sp.pos_ned_m),
-            thrust_cmd_n: tel.thrust_cmd_n as f64,
-            euler_cmd_rad: v3(&tel.att.euler_cmd_rad),
-            motor_cmd: out.motors.speed.map(f64::from),
-            rotor_rad_s: s.rotor_omega_rad_s,
-            alpha_rad: alpha,
-            beta_rad: beta,
-            payload_kg: if s.payload_attached { s.payload_kg } else { 0.0 },
-            tension_n: plant.cable_tension_n(&board.inputs),
-            gp_corr_m_s2: v3(&tel.gp_correction_m_s2),
-            gp_eff: v3(&tel.gp_effectiveness),
-            gp_basis: tel.gp.basis,
-        });
+        rows.push(log_row(t, &board, wp, v3(&sp.pos_ned_m), &out));
         // The core never commands a non-finite speed; if it did, the board keeps the last one.
         let _ = board.write(&out.motors);
         board.inputs.flow_kg_s = sc.flow_kg_s(t);
@@ -258,6 +236,41 @@ pub fn run(spec: &RunSpec) -> Result<RunOutput, RunError> {
     let sim_time_s = Instant::from_micros(steps * PERIOD_US).as_secs_f64();
     let summary = summarise(spec, &rows, sim_time_s, wall_s, gp_last, &board.plant);
     Ok(RunOutput { rows, summary })
+}
+
+/// The log row of one control step: the plant's state at `t` and what the core commanded.
+pub fn log_row(
+    t_s: f64,
+    board: &SimBoard,
+    cmd_ned_m: [f64; 3],
+    setpoint_ned_m: [f64; 3],
+    out: &Outputs,
+) -> Row {
+    let plant = &board.plant;
+    let s = &plant.state;
+    let tel = &out.telemetry;
+    let euler = s.q_frd_to_ned.euler_angles();
+    let (alpha, beta) = plant.swing_angles();
+    Row {
+        t_s,
+        pos_ned_m: s.pos_ned_m.into(),
+        vel_ned_m_s: s.vel_ned_m_s.into(),
+        euler_rad: [euler.0, euler.1, euler.2],
+        omega_frd_rad_s: s.omega_frd_rad_s.into(),
+        cmd_ned_m,
+        setpoint_ned_m,
+        thrust_cmd_n: tel.thrust_cmd_n as f64,
+        euler_cmd_rad: v3(&tel.att.euler_cmd_rad),
+        motor_cmd: out.motors.speed.map(f64::from),
+        rotor_rad_s: s.rotor_omega_rad_s,
+        alpha_rad: alpha,
+        beta_rad: beta,
+        payload_kg: if s.payload_attached { s.payload_kg } else { 0.0 },
+        tension_n: plant.cable_tension_n(&board.inputs),
+        gp_corr_m_s2: v3(&tel.gp_correction_m_s2),
+        gp_eff: v3(&tel.gp_effectiveness),
+        gp_basis: tel.gp.basis,
+    }
 }
 
 fn summarise(

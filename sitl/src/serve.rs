@@ -1,0 +1,241 @@
+//! Serve mode: the vehicle in real time (or `--speed` times faster), on the ground at home,
+//! speaking MAVLink over UDP with PX4's SITL port layout, for QGroundControl, MAVProxy,
+//! pymavlink and MAVSDK.
+//!
+//! One tick per 10 ms of simulated time: read every datagram both links received, hand them to
+//! the autopilot, step it with the sensor sample, apply its motor commands to the plant for
+//! 10 ms, send what the autopilot has to send, then wait for the tick's wall-clock deadline
+//! (`deadline += period / speed`). Simulated time only advances by ticks, so what the vehicle
+//! does does not depend on how busy the host is; only the pacing does.
+
+use std::io::Write as _;
+use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant as WallClock};
+
+use plumb_firmware::autopilot::Autopilot;
+use plumb_firmware::params::ParamId;
+use plumb_firmware::timing::PERIOD_US;
+use plumb_firmware::{Controller, Params};
+use plumb_hal::{ByteLink, Instant, Motors, NavSource, PayloadSample};
+use plumb_mavlink::{Home, Link};
+
+use crate::board::SimBoard;
+use crate::ground::Ground;
+use crate::log::{Row, csv_header};
+use crate::pacer::{LatenessStats, Pacer};
+use crate::plant::{Plant, PlantParams};
+use crate::runner::{GP_BUDGET, log_row, v3};
+use crate::sensors::{SensorConfig, Sensors};
+use crate::udp::{MAX_DATAGRAM, UdpLink};
+
+/// PX4 SITL ports (`px4-rc.mavlink`): the vehicle's GCS link binds 18570+i and sends to 14550;
+/// its API/offboard link binds 14580+i and sends to 14540+i.
+pub const GCS_LOCAL_BASE: u16 = 18570;
+/// Where QGroundControl and MAVProxy listen.
+pub const GCS_REMOTE: u16 = 14550;
+/// Base of the API link's local port.
+pub const API_LOCAL_BASE: u16 = 14580;
+/// Base of the API link's remote port (MAVSDK's default 14540).
+pub const API_REMOTE_BASE: u16 = 14540;
+
+/// The control period in f64 seconds.
+const PERIOD_S: f64 = PERIOD_US as f64 / 1e6;
+/// Plant steps per control period (RK4 at 1 kHz, as the headless runner).
+const PLANT_SUBSTEPS: u32 = crate::runner::PLANT_SUBSTEPS;
+
+/// Everything serve mode needs.
+#[derive(Debug, Clone)]
+pub struct ServeConfig {
+    /// PX4 instance number i: ports 18570+i, 14580+i → 14540+i; system id i+1.
+    pub instance: u16,
+    /// Simulated seconds per wall second.
+    pub speed: f64,
+    /// Home latitude \[deg\], longitude \[deg\], altitude AMSL \[m\].
+    pub home: (f64, f64, f32),
+    /// The vehicle.
+    pub plant: PlantParams,
+    /// The controller configuration at boot (`PLB_CTRL`).
+    pub controller: Controller,
+    /// Steady wind \[m/s, NED\] (the velocity of the air).
+    pub wind_ned_m_s: [f64; 3],
+    /// Sensor model.
+    pub sensors: SensorConfig,
+    /// Directory for the per-step CSV log.
+    pub log_dir: Option<PathBuf>,
+    /// Stop after this much simulated time \[s\] (None: until Ctrl-C).
+    pub duration_s: Option<f64>,
+    /// Print the live status line.
+    pub status_line: bool,
+}
+
+/// What a serve run reports when it ends.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ServeSummary {
+    /// Simulated time \[s\].
+    pub sim_time_s: f64,
+    /// Tick lateness against the wall-clock deadlines.
+    pub timing: LatenessStats,
+}
+
+/// The system id of instance `i` (PX4: i + 1).
+pub fn system_id(instance: u16) -> u8 {
+    u8::try_from(instance + 1).unwrap_or(u8::MAX)
+}
+
+fn addr(port: u16, any: bool) -> SocketAddr {
+    let ip = if any { Ipv4Addr::UNSPECIFIED } else { Ipv4Addr::LOCALHOST };
+    SocketAddr::V4(SocketAddrV4::new(ip, port))
+}
+
+/// The banner: where to connect.
+pub fn banner(cfg: &ServeConfig) -> String {
+    let i = cfg.instance;
+    format!(
+        "plumb-sitl: instance {i} (system id {sid}), {ctrl}, payload {kg} kg on {l} m, speed {sp}x, home {la:.6},{lo:.6},{al}\n\
+         \x20 QGroundControl  listens on UDP {gcs} by default (vehicle link {gl})\n\
+         \x20 MAVProxy        mavproxy.py --master=udpin:0.0.0.0:{gcs}\n\
+         \x20 MAVSDK          udpin://0.0.0.0:{api} (vehicle link {al2})\n\
+         \x20 pymavlink       mavutil.mavlink_connection('udpin:0.0.0.0:{api}')\n\
+         \x20 Ctrl-C stops the vehicle.",
+        sid = system_id(i),
+        ctrl = cfg.controller.name(),
+        kg = cfg.plant.payload_kg,
+        l = cfg.plant.cable_m,
+        sp = cfg.speed,
+        la = cfg.home.0,
+        lo = cfg.home.1,
+        al = cfg.home.2,
+        gcs = GCS_REMOTE,
+        gl = GCS_LOCAL_BASE + i,
+        api = API_REMOTE_BASE + i,
+        al2 = API_LOCAL_BASE + i,
+    )
+}
+
+/// Run the vehicle until `stop` is set (Ctrl-C) or the duration has passed.
+pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, String> {
+    if !(cfg.speed.is_finite() && cfg.speed > 0.0) {
+        return Err(format!(
+            "--speed {}: must be a positive number of simulated seconds per second",
+            cfg.speed
+        ));
+    }
+    let (lat, lon, alt) = cfg.home;
+    if !(lat.is_finite() && lon.is_finite() && alt.is_finite() && lat.abs() <= 90.0 && lon.abs() <= 180.0) {
+        return Err(format!(
+            "--home {lat},{lon},{alt}: latitude must be within ±90°, longitude within ±180°"
+        ));
+    }
+    cfg.plant.validate().map_err(|e| e.to_string())?;
+    cfg.sensors.validate()?;
+    let i = cfg.instance;
+    if i > 9 {
+        return Err(format!("--instance {i}: PX4's layout allows 0 to 9 (API port 14540+i ≤ 14549)"));
+    }
+    let bind = |local: u16, remote: u16| {
+        UdpLink::bind(addr(local, true), addr(remote, false)).map_err(|e| {
+            format!("cannot bind UDP port {local}: {e} (is another plumb-sitl on --instance {i}?)")
+        })
+    };
+    let mut links = [bind(GCS_LOCAL_BASE + i, GCS_REMOTE)?, bind(API_LOCAL_BASE + i, API_REMOTE_BASE + i)?];
+    let mut log = match &cfg.log_dir {
+        Some(dir) => {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| format!("cannot create --log {}: {e}", dir.display()))?;
+            let path = dir.join(format!("plumb-sitl-{i}.csv"));
+            let f =
+                std::fs::File::create(&path).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+            let mut w = std::io::BufWriter::new(f);
+            writeln!(w, "{}", csv_header()).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+            Some(w)
+        }
+        None => None,
+    };
+
+    let mut params = Params::new();
+    params.set(ParamId::PLB_CTRL, cfg.controller.param_value()).map_err(|e| format!("PLB_CTRL: {e:?}"))?;
+    let home = Home::from_degrees(lat, lon, alt);
+    let mut ap: Box<Autopilot<GP_BUDGET>> = Box::new(Autopilot::new(params, system_id(i), home));
+
+    // On the ground at home, motors stopped.
+    let mut initial = Plant::hover_state(&cfg.plant, false);
+    initial.rotor_omega_rad_s = [0.0; 4];
+    let plant = Plant::new(cfg.plant, initial).map_err(|e| e.to_string())?;
+    let mut board = SimBoard::new(plant, Sensors::new(cfg.sensors, 0));
+    board.ground = Some(Ground { z_ned_m: 0.0 });
+    board.on_ground = true;
+    board.inputs.wind_ned_m_s = nalgebra::Vector3::from(cfg.wind_ned_m_s);
+
+    let period = Duration::from_secs_f64(PERIOD_S / cfg.speed);
+    let mut pacer = Pacer::new(period);
+    let mut buf = [0u8; MAX_DATAGRAM];
+    let mut last_status = WallClock::now();
+    let max_ticks = cfg.duration_s.map(|d| (d / PERIOD_S).round() as u64);
+    let mut k: u64 = 0;
+    let mut last_nav = plumb_hal::NavSample::at_rest(Instant::default(), plumb_firmware::math::GRAVITY_M_S2);
+    while !stop.load(Ordering::Relaxed) && max_ticks.is_none_or(|m| k < m) {
+        let now = Instant::from_micros(k * PERIOD_US);
+        for (link, udp) in Link::ALL.iter().zip(links.iter_mut()) {
+            // Everything that arrived since the last tick; a read error counts as nothing read.
+            while let Ok(n @ 1..) = udp.read(&mut buf) {
+                ap.receive(*link, buf.get(..n).unwrap_or(&[]), now);
+            }
+        }
+        board.set_time(now);
+        // The simulated board's read cannot fail; if it did, the autopilot would get the
+        // previous sample again and refuse it once stale, as on a board.
+        let nav = board.read().unwrap_or(last_nav);
+        last_nav = nav;
+        let (alpha, beta) = board.plant.swing_angles();
+        let payload = PayloadSample {
+            t_valid: now,
+            swing_alpha_rad: alpha as f32,
+            swing_beta_rad: beta as f32,
+            mass_kg: if board.plant.state.payload_attached {
+                board.plant.state.payload_kg as f32
+            } else {
+                0.0
+            },
+        };
+        let out = ap.step(&nav, Some(&payload), now);
+        if let Some(w) = log.as_mut() {
+            let sp = v3(&ap.navigator().setpoint().pos.pos_ned_m);
+            let row: Row = log_row(now.as_secs_f64(), &board, sp, sp, &out);
+            // A full disk must not stop the vehicle: the log is best effort.
+            let _ = writeln!(w, "{}", row.csv_line());
+        }
+        let _ = board.write(&out.motors);
+        board.advance(PLANT_SUBSTEPS, PERIOD_S / PLANT_SUBSTEPS as f64);
+        ap.transmit(now, &mut |link, frame| {
+            if let Some(udp) = links.get_mut(link.index()) {
+                let _ = udp.write(frame);
+            }
+        });
+        if cfg.status_line && last_status.elapsed() >= Duration::from_millis(500) {
+            last_status = WallClock::now();
+            let nav_state = ap.navigator();
+            print!(
+                "\r t {:7.1} s  {:<9} {:<8} alt {:6.2} m  swing {:5.1}°  payload {:5.2} kg ",
+                now.as_secs_f64(),
+                nav_state.mode().name(),
+                if nav_state.is_armed() { "ARMED" } else { "disarmed" },
+                ap.altitude_m(),
+                alpha.to_degrees(),
+                payload.mass_kg
+            );
+            let _ = std::io::stdout().flush();
+        }
+        k += 1;
+        pacer.wait();
+    }
+    if let Some(mut w) = log {
+        w.flush().map_err(|e| format!("cannot flush the log: {e}"))?;
+    }
+    if cfg.status_line {
+        println!();
+    }
+    Ok(ServeSummary { sim_time_s: Instant::from_micros(k * PERIOD_US).as_secs_f64(), timing: pacer.stats() })
+}
