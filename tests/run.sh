@@ -30,4 +30,13 @@ PROPTEST_CASES="${PROPTEST_CASES:-1000}" cargo test --workspace --locked
 step "cross-build for $MCU_TARGET (no_std)"
 cargo build --locked --release --target "$MCU_TARGET" -p plumb-firmware -p plumb-hal -p plumb-mavlink
 
+step "end-to-end: pymavlink and MAVSDK against the real plumb-sitl"
+cargo build --locked --release -p plumb-sitl
+VENV=tests/.venv
+if [ ! -x "$VENV/bin/python" ]; then
+  python3 -m venv "$VENV"
+fi
+"$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r tests/requirements.txt
+(cd tests/e2e && PLUMB_SITL="$PWD/../../target/release/plumb-sitl" ../.venv/bin/python -m pytest -q -p no:cacheprovider)
+
 step "all tests passed"

@@ -30,6 +30,9 @@ use crate::params::{ParamError, ParamId, ParamKind, Params};
 /// `PLB_CTRL` may change while armed only in Hold below this speed \[m/s\].
 pub const SWITCH_MAX_SPEED_M_S: f32 = 0.5;
 
+/// DO_CHANGE_SPEED's "return to the default speed" value.
+const DEFAULT_SPEED: f32 = -2.0;
+
 /// The battery the SITL vehicle reports (no battery model yet): a 12S pack at storage voltage.
 const BATTERY_VOLTAGE_V: f32 = 46.8;
 
@@ -295,10 +298,10 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
     fn change_speed(&mut self, kind: SpeedKind, speed_m_s: Option<f32>) -> Outcome {
         match (kind, speed_m_s) {
             (_, None) => Outcome::ACCEPTED,
-            (SpeedKind::Air | SpeedKind::Ground, Some(v)) if v == -2.0 => {
-                outcome(self.nav.change_speed(None))
+            // DEFAULT_SPEED on the wire: back to the default cruise speed.
+            (SpeedKind::Air | SpeedKind::Ground, Some(v)) => {
+                outcome(self.nav.change_speed(if v == DEFAULT_SPEED { None } else { Some(v) }))
             }
-            (SpeedKind::Air | SpeedKind::Ground, Some(v)) => outcome(self.nav.change_speed(Some(v))),
             _ => Outcome::UNSUPPORTED,
         }
     }

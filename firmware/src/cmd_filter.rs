@@ -13,8 +13,8 @@
 //! `S_M` clamps to `±mag_limit` and `S_R` to `±rate_limit`. Without active limits the filter is
 //! `ω_n² / (s² + 2ζω_n s + ω_n²)` with unit DC gain.
 //!
-//! What is wrong in the paper: eq. 48 repeats the output vector `\[x_c, ẋ_c\]` on its left-hand
-//! side; it must be the state derivative `\[q̇1, q̇2\]` (eq. 47 is the output map). The paper's
+//! What is wrong in the paper: eq. 48 repeats the output vector `[x_c, ẋ_c]` on its left-hand
+//! side; it must be the state derivative `[q̇1, q̇2]` (eq. 47 is the output map). The paper's
 //! `ω_n² / (2ξω_n)` is `ω_n / (2ζ)`, and its damping symbol ξ collides with other states, so here the
 //! damping ratio is `zeta` and ξ is kept for the compensation signal.
 //!
@@ -249,7 +249,7 @@ impl CommandFilter3 {
         Vector3::new(self.axes[0].q2, self.axes[1].q2, self.axes[2].q2)
     }
 
-    /// [`CommandFilter::step`] on each axis `i` with `cfg\[i\]`, over one period `dt_s` \[s\].
+    /// [`CommandFilter::step`] on each axis `i` with `cfg[i]`, over one period `dt_s` \[s\].
     pub fn step(&mut self, x_raw: &Vector3<f32>, cfg: &[FilterConfig; 3], dt_s: f32) -> Filtered3 {
         let mut out = Filtered3 { value: Vector3::zeros(), rate: Vector3::zeros(), raw: Vector3::zeros() };
         for i in 0..3 {

@@ -20,7 +20,7 @@
 //!   eq. 54 (`u = u₀ + y_GP`) expressed before the thrust/attitude conversion.
 //! - **Effectiveness** (paper eq. 52–53, sheet (3.13)–(3.14)): `ζ = Δa₀/Δa_T,0`, accepted only
 //!   when `|Δa_T,0| > ε_u` (eq. 53 with the absolute value). The GP learns `ζ − 1` (so that its
-//!   zero prior is the nominal effectiveness) and `Ĝ = 1 + μ`, clamped to `\[0.3, 3\]`, divides the
+//!   zero prior is the nominal effectiveness) and `Ĝ = 1 + μ`, clamped to `[0.3, 3]`, divides the
 //!   increment of the IBKS law or the command of PID/IBS. For IBKS this is the GP's proper role:
 //!   the incremental law already cancels the residual through `a₀`, so a residual correction on
 //!   top of it would count the disturbance twice (sheet §2.3, §3.5).

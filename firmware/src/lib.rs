@@ -6,7 +6,7 @@
 //! Slung Payload"; equation numbers in the docs are the paper's ("eq. 41") and those of the
 //! project's corrected equation sheet ("(2.9)", `shared/notes/math.md`).
 //!
-//! `#!\[no_std\]`, no allocation, no panics on the loop path. The one entry point of a board is
+//! `#![no_std]`, no allocation, no panics on the loop path. The one entry point of a board is
 //! [`flight::FlightCore::step`]: a deterministic 100 Hz step, sensors in, motor commands out,
 //! time passed in. Each law is a pure module: state, command and gains in, output out.
 //!

@@ -2,24 +2,24 @@
 //!
 //! Conventions (sheet §0): world NED, body FRD, `v_ned = R v_frd` with `R = R(q_frd_to_ned)`.
 //! Euler angles: ZYX intrinsic (yaw ψ, pitch θ, roll φ), `R = Rz(ψ) Ry(θ) Rx(φ)`, as in MAVLink
-//! ATTITUDE; stored as `Vector3 \[φ, θ, ψ\]`.
+//! ATTITUDE; stored as `Vector3 [φ, θ, ψ]`.
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 /// Standard gravity \[m/s^2\].
 pub const GRAVITY_M_S2: f32 = 9.80665;
 
-/// `e3 = \[0, 0, 1\]`: points down in NED.
+/// `e3 = [0, 0, 1]`: points down in NED.
 pub fn e3() -> Vector3<f32> {
     Vector3::new(0.0, 0.0, 1.0)
 }
 
-/// Clamp `x` to `\[-a, a\]`. NaN in gives NaN out; never panics (unlike `f32::clamp` with bad bounds).
+/// Clamp `x` to `[-a, a]`. NaN in gives NaN out; never panics (unlike `f32::clamp` with bad bounds).
 pub fn sat(x: f32, a: f32) -> f32 {
     x.max(-a).min(a)
 }
 
-/// Clamp `x` to `\[lo, hi\]` without the panic of `f32::clamp` when `lo > hi` or a bound is NaN.
+/// Clamp `x` to `[lo, hi]` without the panic of `f32::clamp` when `lo > hi` or a bound is NaN.
 pub fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
     x.max(lo).min(hi)
 }
@@ -48,7 +48,7 @@ pub fn wrap_pi(a: f32) -> f32 {
     if w <= -PI { w + 2.0 * PI } else { w }
 }
 
-/// Euler angles `\[φ, θ, ψ\]` (ZYX) of `q_frd_to_ned`, sheet (1.4).
+/// Euler angles `[φ, θ, ψ]` (ZYX) of `q_frd_to_ned`, sheet (1.4).
 pub fn euler_zyx(q_frd_to_ned: &UnitQuaternion<f32>) -> Vector3<f32> {
     let r = q_frd_to_ned.to_rotation_matrix();
     let m = r.matrix();
@@ -58,7 +58,7 @@ pub fn euler_zyx(q_frd_to_ned: &UnitQuaternion<f32>) -> Vector3<f32> {
     Vector3::new(phi, theta, psi)
 }
 
-/// The attitude with Euler angles `\[φ, θ, ψ\]` (ZYX).
+/// The attitude with Euler angles `[φ, θ, ψ]` (ZYX).
 pub fn quat_from_euler(eta: &Vector3<f32>) -> UnitQuaternion<f32> {
     // nalgebra's from_euler_angles(roll, pitch, yaw) is R = Rz(yaw) Ry(pitch) Rx(roll).
     UnitQuaternion::from_euler_angles(eta.x, eta.y, eta.z)

@@ -127,9 +127,9 @@ impl Saturation {
 /// Result of [`mix`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MixOutput {
-    /// Rotor thrusts f_i \[N\], each in `\[f_min_n, f_max_n\]`.
+    /// Rotor thrusts f_i \[N\], each in `[f_min_n, f_max_n]`.
     pub thrust_n: [f32; 4],
-    /// Normalised speed commands `ω_cmd,i/ω_max = √(f_i/f_max)` in `\[0, 1\]` (1.23).
+    /// Normalised speed commands `ω_cmd,i/ω_max = √(f_i/f_max)` in `[0, 1]` (1.23).
     pub speed_cmd: [f32; 4],
     /// Wrench of the final thrusts, `B f` (1.21).
     pub achieved: Wrench,
@@ -186,11 +186,11 @@ fn min4(x: &[f32; 4]) -> f32 {
 /// 1. `f = T/4 + roll/pitch part of B⁻¹ u` (1.22), without τ_z.
 /// 2. If the roll/pitch spread `max − min` exceeds `f_max − f_min`, scale the roll/pitch part down
 ///    to fit (direction of `(τ_x, τ_y)` kept; flag `roll_pitch`).
-/// 3. Shift all f_i by one common offset to fit `\[f_min, f_max\]`: T is given up, τ_x, τ_y are not
+/// 3. Shift all f_i by one common offset to fit `[f_min, f_max]`: T is given up, τ_x, τ_y are not
 ///    (flag `thrust`).
-/// 4. Add the largest fraction `λ ∈ \[0, 1\]` of the yaw part that keeps every f_i in the limits
+/// 4. Add the largest fraction `λ ∈ [0, 1]` of the yaw part that keeps every f_i in the limits
 ///    (flag `yaw` if λ < 1). Thrust is not traded for yaw.
-/// 5. Clip to `\[f_min, f_max\]` as a last resort (rounding only, after steps 2–4).
+/// 5. Clip to `[f_min, f_max]` as a last resort (rounding only, after steps 2–4).
 ///
 /// `achieved` is `B f` of the final thrusts. Non-finite wrench input: all rotors at `f_min`
 /// (idle, not off, so the vehicle keeps attitude authority on the next valid command) with every

@@ -47,7 +47,7 @@ pub enum ParamError {
     UnknownIndex,
     /// The value is NaN or infinite.
     NotFinite,
-    /// The value is outside `\[min, max\]`.
+    /// The value is outside `[min, max]`.
     OutOfRange,
     /// An integer parameter was given a fractional value.
     NotInteger,

@@ -14,8 +14,8 @@
 //!
 //! # State, budget and memory
 //!
-//! `N` basis vectors of dimension `D`: BV `[\[f64; D\]; N]` (normalised inputs), `α: \[f64; N\]`,
-//! `C, Q: [\[f64; N\]; N]` (`Q = K_BV⁻¹`), and the active count `n ≤ N`; every routine works on the
+//! `N` basis vectors of dimension `D`: BV `[[f64; D]; N]` (normalised inputs), `α: [f64; N]`,
+//! `C, Q: [[f64; N]; N]` (`Q = K_BV⁻¹`), and the active count `n ≤ N`; every routine works on the
 //! leading `n × n` block. Memory is `8·(2N² + N·D + N)` bytes: N = 50, D = 6 gives
 //! 2·50²·8 B = 40 KB for C and Q, about 42.8 KB in all. There is no rollback copy (it would double
 //! that): the scalars (γ, σ², η, r) are validated before an update is applied and the result
@@ -34,8 +34,8 @@
 //! # Safeguards (sheet §3.3)
 //!
 //! * Cancellation-free variance (3.3): `γ = clamp(k* − kᵀQk, 0, k*)`,
-//!   `σ² = γ + max(0, kᵀ(ê + Ck))`, clamped to `\[γ, k*\]`; so `η ≥ 1` is finite and
-//!   `r ∈ \[−1/σ0², −1/(σ0² + k*)\]`.
+//!   `σ² = γ + max(0, kᵀ(ê + Ck))`, clamped to `[γ, k*]`; so `η ≥ 1` is finite and
+//!   `r ∈ [−1/σ0², −1/(σ0² + k*)]`.
 //! * C and Q are updated on one triangle and mirrored, so they stay exactly symmetric.
 //! * Non-finite `x` or `y` is refused before any state is touched; so is an outlier
 //!   `|y − m| > outlier_sigmas · sqrt(σ0² + σ²)`.
@@ -90,12 +90,12 @@ pub enum ConfigError {
     NoveltyTol,
     /// `outlier_sigmas` NaN or ≤ 0 (`f64::INFINITY` is allowed).
     OutlierSigmas,
-    /// `offset\[dim\]` not finite.
+    /// `offset[dim]` not finite.
     Offset {
         /// Offending input dimension.
         dim: usize,
     },
-    /// `scale\[dim\]` not finite and > 0.
+    /// `scale[dim]` not finite and > 0.
     Scale {
         /// Offending input dimension.
         dim: usize,
@@ -143,7 +143,7 @@ impl<const D: usize> SogpConfig<D> {
 pub struct Prediction {
     /// Posterior mean `μ(x) = k_xᵀ α`, in output units.
     pub mean: f64,
-    /// Posterior variance of `f(x)` (without σ0²), in `\[0, σ_f²\]`, output units squared.
+    /// Posterior variance of `f(x)` (without σ0²), in `[0, σ_f²]`, output units squared.
     pub var: f64,
 }
 
@@ -237,7 +237,7 @@ impl<const N: usize> Grown<N> {
         }
     }
 
-    /// `C' = [\[C + r Ck Ckᵀ, r Ck\], \[r Ckᵀ, r\]]`, symmetric by construction.
+    /// `C' = [[C + r Ck Ckᵀ, r Ck], [r Ckᵀ, r]]`, symmetric by construction.
     fn c(&self, c: &[[f64; N]; N], a: usize, b: usize) -> f64 {
         let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
         match (self.ck.get(lo), self.ck.get(hi)) {
@@ -247,7 +247,7 @@ impl<const N: usize> Grown<N> {
         }
     }
 
-    /// `Q' = [\[Q + ê êᵀ/γ, −ê/γ\], \[−êᵀ/γ, 1/γ\]]`, symmetric by construction.
+    /// `Q' = [[Q + ê êᵀ/γ, −ê/γ], [−êᵀ/γ, 1/γ]]`, symmetric by construction.
     fn qm(&self, qm: &[[f64; N]; N], a: usize, b: usize) -> f64 {
         let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
         match (self.e.get(lo), self.e.get(hi)) {
@@ -264,7 +264,7 @@ struct Moments {
     mean: f64,
     /// `γ = clamp(k* − kᵀQk, 0, k*)`.
     gamma: f64,
-    /// `σ² = γ + max(0, kᵀ(ê + Ck))`, clamped to `\[γ, k*\]`.
+    /// `σ² = γ + max(0, kᵀ(ê + Ck))`, clamped to `[γ, k*]`.
     var: f64,
 }
 
@@ -593,8 +593,8 @@ impl<const N: usize, const D: usize> Sogp<N, D> {
         }
     }
 
-    /// (3.5) into the free slot `n < N`: `s = \[Ck; 1\]`, `α ← \[α; 0\] + s q`,
-    /// `C ← [\[C, 0\], \[0, 0\]] + r s sᵀ`, `Q ← [\[Q, 0\], \[0, 0\]] + \[ê; −1\]\[ê; −1\]ᵀ/γ`.
+    /// (3.5) into the free slot `n < N`: `s = [Ck; 1]`, `α ← [α; 0] + s q`,
+    /// `C ← [[C, 0], [0, 0]] + r s sᵀ`, `Q ← [[Q, 0], [0, 0]] + [ê; −1][ê; −1]ᵀ/γ`.
     #[allow(clippy::too_many_arguments)]
     fn add(&mut self, n: usize, xt: &[f64; D], ck: &[f64; N], e: &[f64; N], q: f64, r: f64, inv_gamma: f64) {
         if n >= N {

@@ -3,7 +3,7 @@
 //! Sheet (2.20)–(2.24), replacing the use of paper eq. 31–34. In: the specific-thrust command
 //! `f_d` (NED, m/s², the acceleration the rotors must produce: hover is `-g e3`), the yaw command
 //! ψ_d and the measured `R33 = cos φ cos θ`. Out: total thrust `T_d` \[N\] and Euler angles
-//! `\[φ_d, θ_d, ψ_d\]` \[rad\], with `R_d e3 = -f_d / |f_d|` before the tilt limit.
+//! `[φ_d, θ_d, ψ_d]` \[rad\], with `R_d e3 = -f_d / |f_d|` before the tilt limit.
 
 use nalgebra::Vector3;
 
@@ -27,7 +27,7 @@ pub struct ThrustAttLimits {
 pub struct ThrustAttCmd {
     /// Total thrust command \[N\].
     pub thrust_n: f32,
-    /// Attitude command `\[φ_d, θ_d, ψ_d\]` \[rad\].
+    /// Attitude command `[φ_d, θ_d, ψ_d]` \[rad\].
     pub euler_rad: Vector3<f32>,
     /// The tilt limit cut roll or pitch.
     pub tilt_limited: bool,

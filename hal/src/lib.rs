@@ -143,10 +143,10 @@ pub trait PayloadSensor {
 pub const MOTOR_COUNT: usize = 4;
 
 /// Motor commands, PX4 quad-X order (1 front-right CCW, 2 rear-left CCW, 3 front-left CW,
-/// 4 rear-right CW), each the commanded rotor speed as a fraction of the maximum, in `\[0, 1\]`.
+/// 4 rear-right CW), each the commanded rotor speed as a fraction of the maximum, in `[0, 1]`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct MotorCommands {
-    /// Rotor speed command per motor, `omega_cmd / omega_max`, in `\[0, 1\]`.
+    /// Rotor speed command per motor, `omega_cmd / omega_max`, in `[0, 1]`.
     pub speed: [f32; MOTOR_COUNT],
 }
 

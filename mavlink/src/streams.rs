@@ -229,7 +229,7 @@ pub fn euler_zyx(q: [f32; 4]) -> [f32; 3] {
     [roll, pitch, yaw]
 }
 
-/// Heading in `\[0, 360)` degrees from a yaw \[rad\].
+/// Heading in `[0, 360)` degrees from a yaw \[rad\].
 fn heading_deg(yaw_rad: f32) -> f32 {
     let d = yaw_rad.to_degrees() % 360.0;
     if d < 0.0 { d + 360.0 } else { d }

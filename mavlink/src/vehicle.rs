@@ -259,7 +259,7 @@ pub struct Battery {
     pub voltage_v: f32,
     /// Current drawn \[A\], if measured.
     pub current_a: Option<f32>,
-    /// Remaining charge as a fraction in `\[0, 1\]`, if estimated.
+    /// Remaining charge as a fraction in `[0, 1]`, if estimated.
     pub remaining: Option<f32>,
     /// Charge consumed since boot \[A h\], if measured.
     pub consumed_ah: Option<f32>,
@@ -347,7 +347,7 @@ pub struct Telemetry {
     pub payload: Payload,
     /// Subsystem health.
     pub health: Health,
-    /// Collective thrust command as a fraction in `\[0, 1\]` (VFR_HUD throttle).
+    /// Collective thrust command as a fraction in `[0, 1]` (VFR_HUD throttle).
     pub throttle: f32,
 }
 

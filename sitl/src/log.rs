@@ -2,7 +2,7 @@
 
 use serde::Serialize;
 
-/// Signals of one 10 ms control step, all SI, world NED / body FRD (altitude is `-pos_ned_m\[2\]`).
+/// Signals of one 10 ms control step, all SI, world NED / body FRD (altitude is `-pos_ned_m[2]`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
 pub struct Row {
     /// Simulated time \[s\].

@@ -361,7 +361,7 @@ fn first_crossing(ts: &[f64], ys: &[f64], value: impl Fn(f64) -> f64, level: f64
 }
 
 /// Time at which the line through `(t_a, v_a)` and `(t_b, v_b)` reaches `level`, clamped to
-/// `\[t_a, t_b\]`; `t_b` if the slope overflows.
+/// `[t_a, t_b]`; `t_b` if the slope overflows.
 fn interpolate(t_a: f64, t_b: f64, v_a: f64, v_b: f64, level: f64) -> f64 {
     let frac = (level - v_a) / (v_b - v_a);
     let frac = if frac.is_finite() { frac.clamp(0.0, 1.0) } else { 1.0 };

@@ -24,7 +24,7 @@ const fn a(rms_m: f64, os: f64, us: f64, rise: f64) -> PaperAxis {
 /// Controllers in the tables' column order.
 pub const COLUMNS: [&str; 6] = ["pid", "pid-sogp", "ibs", "ibs-sogp", "ibks", "ibks-sogp"];
 
-/// Table 2 (5 m steps with the payload): `\[axis\]\[controller\]`, axes X, Y, Z. The paper ran one
+/// Table 2 (5 m steps with the payload): `[axis][controller]`, axes X, Y, Z. The paper ran one
 /// axis per simulation; each row is the run on that axis.
 pub const TABLE_2: [[PaperAxis; 6]; 3] = [
     [
@@ -53,7 +53,7 @@ pub const TABLE_2: [[PaperAxis; 6]; 3] = [
     ],
 ];
 
-/// Table 4 (spraying): `\[axis\]\[controller\]`.
+/// Table 4 (spraying): `[axis][controller]`.
 pub const TABLE_4: [[PaperAxis; 6]; 3] = [
     [
         a(3.524, 0.690, 2.203, 3.223),

@@ -29,7 +29,7 @@
 //! times per 10 ms control period, holding the motor command.
 //!
 //! # Non-finite input
-//! [`Plant::step`] never panics. A non-finite `speed_cmd\[i\]` keeps that motor's previous valid
+//! [`Plant::step`] never panics. A non-finite `speed_cmd[i]` keeps that motor's previous valid
 //! command; a non-finite or negative `flow_kg_s` is treated as 0; a wind vector with any
 //! non-finite component is treated as zero wind. Each such input is counted in
 //! [`Plant::nonfinite_inputs`]. A step with a non-finite or non-positive `h_s`, or whose result
@@ -198,7 +198,7 @@ impl PlantParams {
         (mass_kg * self.gravity_m_s2 / (4.0 * self.k_f)).sqrt()
     }
 
-    /// Mixer matrix `B` of (1.21): `\[T, τ_x, τ_y, τ_z\]^T = B f` (PX4 quad-X order).
+    /// Mixer matrix `B` of (1.21): `[T, τ_x, τ_y, τ_z]^T = B f` (PX4 quad-X order).
     pub fn mixer_matrix(&self) -> Matrix4<f64> {
         let mut b = Matrix4::zeros();
         for (i, ((xs, ys), s)) in ROTOR_POS_SIGN.iter().zip(ROTOR_SPIN).enumerate() {
@@ -244,7 +244,7 @@ pub struct PlantState {
     pub vel_ned_m_s: Vector3<f64>,
     /// Attitude, body FRD to world NED.
     pub q_frd_to_ned: UnitQuaternion<f64>,
-    /// Body rates `\[p, q, r\]` \[rad/s, FRD\].
+    /// Body rates `[p, q, r]` \[rad/s, FRD\].
     pub omega_frd_rad_s: Vector3<f64>,
     /// Cable unit vector `q` from the vehicle CG to the payload \[NED\]; hover = `e3`.
     pub cable_dir_ned: Vector3<f64>,
@@ -290,7 +290,7 @@ pub struct StateDerivative {
     pub pos_dot_ned_m_s: Vector3<f64>,
     /// `v_dot` (1.8) \[m/s², NED\].
     pub vel_dot_ned_m_s2: Vector3<f64>,
-    /// `qt_dot = ½ qt ⊗ \[0, ω\]` (1.1) \[1/s\].
+    /// `qt_dot = ½ qt ⊗ [0, ω]` (1.1) \[1/s\].
     pub q_dot_frd_to_ned: Quaternion<f64>,
     /// `ω_dot` (1.2) \[rad/s², FRD\].
     pub omega_dot_frd_rad_s2: Vector3<f64>,

@@ -51,6 +51,12 @@ class Link:
         assert ack is not None, f"no COMMAND_ACK for {cmd}"
         return ack.result
 
+    def pump(self, wall_s):
+        """Keep reading for `wall_s` (sleeping instead would let the socket buffer overflow)."""
+        end = time.monotonic() + wall_s
+        while time.monotonic() < end:
+            self.m.recv_match(blocking=True, timeout=0.05)
+
     def heartbeat(self):
         self.m.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
 
@@ -129,12 +135,15 @@ def test_arm_takeoff_hold_land_and_auto_disarm(vehicle_factory):
     assert link.recv("HEARTBEAT", 5, cond=lambda h: h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
     nan = float("nan")
     assert link.command(M.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, nan) == M.MAV_RESULT_ACCEPTED
+    link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_TAKEOFF, timeout_s=10)
     link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_LOITER, timeout_s=60)
-    alt = link.altitude_m()
-    assert abs(alt - TAKEOFF_ALT_M) < ALT_TOL_M, f"hold at {alt} m"
-    # Hold keeps it there.
-    time.sleep(link.v.wall_seconds(3))
-    assert abs(link.altitude_m() - TAKEOFF_ALT_M) < ALT_TOL_M
+    # AUTO.TAKEOFF hands over to Hold near the altitude; Hold settles on it and keeps it there.
+    wait_for(lambda: abs(link.altitude_m() - TAKEOFF_ALT_M) < ALT_TOL_M, link.v.wall_seconds(15), "takeoff altitude")
+    for _ in range(5):
+        link.pump(link.v.wall_seconds(1))
+        alt = link.altitude_m()
+        assert abs(alt - TAKEOFF_ALT_M) < ALT_TOL_M, f"hold at {alt} m"
+
     assert link.command(M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_ACCEPTED
     ess = link.recv("EXTENDED_SYS_STATE", 90, cond=lambda e: e.landed_state == M.MAV_LANDED_STATE_ON_GROUND)
     assert ess is not None, "never landed"
@@ -220,10 +229,13 @@ def test_random_bytes_and_corrupted_frames_leave_the_vehicle_flying_and_answerin
     assert link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
     nan = float("nan")
     assert link.command(M.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, nan) == M.MAV_RESULT_ACCEPTED
+    link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_TAKEOFF, timeout_s=10)
     link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_LOITER, timeout_s=60)
+    wait_for(lambda: abs(link.altitude_m() - TAKEOFF_ALT_M) < ALT_TOL_M, link.v.wall_seconds(15), "takeoff altitude")
     rng = random.Random(7)
     port = link.m.port
-    dest = link.m.last_address
+    # The vehicle's API link (it sends to our port from 14580+i).
+    dest = ("127.0.0.1", 14580 + link.v.instance)
     good = link.m.mav.command_long_encode(link.v.sysid, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0).pack(link.m.mav)
     for i in range(300):
         junk = bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 300)))
