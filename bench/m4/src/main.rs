@@ -1,0 +1,389 @@
+//! Cortex-M instruction counts of the Plumb flight core, on QEMU's `mps2-an386` (Cortex-M4F) or
+//! `mps2-an500` (Cortex-M7), a board-less image that reports over semihosting.
+//!
+//! It flies the canned flight (`bench/canned.rs`, shared with the host benchmarks) with each of
+//! the six configurations in closed loop and counts the instructions of every
+//! `FlightCore::step`, then counts the SOGP alone at its worst case (full budget, add + delete),
+//! and the cost of single floating-point operations (the M4's FPU is single precision: every f64
+//! operation is a call into compiler-builtins).
+//!
+//! How it counts: QEMU does not model the DWT cycle counter, so `bench/run.sh` runs QEMU with
+//! `-icount shift=7`: every guest instruction advances the virtual clock by exactly 2^7 ns. The
+//! CMSDK APB timer 0 (0x4000_0000) counts down at the 25 MHz peripheral clock of that virtual
+//! clock, 3.2 ticks per instruction, so an instruction count is `ticks / 3.2` rounded — exact to
+//! the instruction (a tick is less than half an instruction). The ratio is not assumed: it is
+//! calibrated at start-up on a loop of known length (two instructions per iteration), and the
+//! cost of reading the timer is subtracted. These are instructions, not cycles: a real M4 takes
+//! about 1–1.5 cycles per instruction on this code (more with flash wait states).
+//!
+//! Output: one JSON object per line (`"kind"`: meta, step, sogp, flop, size, end), which
+//! `bench/run.sh` collects. With the `profile` feature it samples the program counter instead
+//! (see [`profile`]) and prints the samples.
+#![no_std]
+#![no_main]
+// The profile image uses only part of the counting image.
+#![cfg_attr(feature = "profile", allow(dead_code))]
+
+use core::hint::black_box;
+use core::mem::{MaybeUninit, size_of};
+use core::ptr::{addr_of, addr_of_mut, read_volatile, write_volatile};
+use core::sync::atomic::{Ordering, compiler_fence};
+
+use cortex_m_rt::{ExceptionFrame, entry, exception};
+use cortex_m_semihosting::{debug, hprintln};
+use plumb_firmware::gp_obs::GP_INPUTS;
+use plumb_firmware::sogp::{Sogp, Update};
+use plumb_firmware::{Controller, FlightCore};
+
+#[path = "../../canned.rs"]
+mod canned;
+
+#[cfg(feature = "profile")]
+mod profile;
+
+#[cfg(any(
+    all(feature = "budget-16", feature = "budget-32"),
+    all(feature = "budget-16", feature = "budget-100"),
+    all(feature = "budget-32", feature = "budget-100")
+))]
+compile_error!("choose at most one budget-* feature");
+
+/// The SOGP budget of this image.
+#[cfg(feature = "budget-16")]
+const N: usize = 16;
+#[cfg(feature = "budget-32")]
+const N: usize = 32;
+#[cfg(feature = "budget-100")]
+const N: usize = 100;
+#[cfg(not(any(feature = "budget-16", feature = "budget-32", feature = "budget-100")))]
+const N: usize = plumb_firmware::flight::DEFAULT_GP_BUDGET;
+
+/// CMSDK APB timer 0 of the MPS2 FPGA images: CTRL, VALUE, RELOAD.
+const TIMER0_CTRL: *mut u32 = 0x4000_0000 as *mut u32;
+const TIMER0_VALUE: *mut u32 = 0x4000_0004 as *mut u32;
+const TIMER0_RELOAD: *mut u32 = 0x4000_0008 as *mut u32;
+/// System control block CPUID.
+const CPUID: *const u32 = 0xE000_ED00 as *const u32;
+/// Stack paint, to find the deepest stack use of the step.
+const PAINT: u32 = 0xA5C3_5A3C;
+
+/// Instructions of the calibration loop: 100 000 iterations of `subs` + `bne`.
+const CAL_INSNS: u64 = 200_000;
+
+/// The flight core of this image: a static (three N = 100 GPs are ~480 KB), written in place.
+static mut CORE: MaybeUninit<FlightCore<N>> = MaybeUninit::uninit();
+/// Per-step counts of the current configuration.
+static mut COUNTS: [u32; canned::STEPS] = [0; canned::STEPS];
+/// The full SOGP of the worst case, and room for the copy that a measured update consumes.
+static mut FULL: MaybeUninit<canned::FullSogp<N>> = MaybeUninit::uninit();
+static mut SCRATCH: MaybeUninit<Sogp<N, GP_INPUTS>> = MaybeUninit::uninit();
+
+unsafe extern "C" {
+    // From cortex-m-rt's link.x.
+    static __stext: u32;
+    static __etext: u32;
+    static __srodata: u32;
+    static __erodata: u32;
+    static __sdata: u32;
+    static __edata: u32;
+    static __sbss: u32;
+    static __ebss: u32;
+    static __suninit: u32;
+    static __euninit: u32;
+    static _stack_end: u32;
+    static _stack_start: u32;
+}
+
+fn addr(p: *const u32) -> usize {
+    p as usize
+}
+
+/// The timer's down-counter.
+#[inline(always)]
+fn ticks() -> u32 {
+    compiler_fence(Ordering::SeqCst);
+    // SAFETY: a read of a device register of the MPS2 images, no memory is touched.
+    let v = unsafe { read_volatile(TIMER0_VALUE) };
+    compiler_fence(Ordering::SeqCst);
+    v
+}
+
+/// Exactly `2 n` instructions (n ≥ 1).
+#[inline(never)]
+fn spin(n: u32) {
+    // SAFETY: register-only loop.
+    unsafe {
+        core::arch::asm!("2:", "subs {0}, {0}, #1", "bne 2b", inout(reg) n => _, options(nomem, nostack));
+    }
+}
+
+/// Ticks → instructions, calibrated.
+#[derive(Clone, Copy)]
+struct Meter {
+    /// Ticks of [`CAL_INSNS`] instructions.
+    cal_ticks: u64,
+    /// Instructions of an empty measurement.
+    overhead: u64,
+}
+
+impl Meter {
+    fn calibrate() -> Self {
+        let ta = Self::raw(|| spin(1_000));
+        let tb = Self::raw(|| spin(101_000));
+        let mut m = Meter { cal_ticks: u64::from(tb - ta), overhead: 0 };
+        m.overhead = m.insns_of_ticks(Self::raw(|| ()));
+        m
+    }
+
+    #[inline(always)]
+    fn raw(f: impl FnOnce()) -> u32 {
+        let t0 = ticks();
+        f();
+        let t1 = ticks();
+        t0.wrapping_sub(t1)
+    }
+
+    fn insns_of_ticks(&self, t: u32) -> u64 {
+        (u64::from(t) * CAL_INSNS + self.cal_ticks / 2) / self.cal_ticks
+    }
+
+    /// Instructions executed by `f` (the call included, the timer reads excluded).
+    #[inline(always)]
+    fn count<R>(&self, f: impl FnOnce() -> R) -> (R, u64) {
+        let t0 = ticks();
+        let r = f();
+        let t1 = ticks();
+        (r, self.insns_of_ticks(t0.wrapping_sub(t1)).saturating_sub(self.overhead))
+    }
+}
+
+fn cpu_name() -> &'static str {
+    // SAFETY: a read of the CPUID register.
+    let id = unsafe { read_volatile(CPUID) };
+    match (id >> 4) & 0xFFF {
+        0xC24 => "cortex-m4",
+        0xC27 => "cortex-m7",
+        _ => "unknown",
+    }
+}
+
+/// Paint the free stack below the caller's stack pointer (inlined, so that is the caller's
+/// frame); returns the painted top. What a non-inlined callee then uses is measured to within the
+/// 16-byte margin.
+#[inline(always)]
+fn paint_stack() -> usize {
+    let lo = addr(addr_of!(_stack_end));
+    let top = cortex_m::register::msp::read() as usize - 16;
+    let mut a = lo;
+    while a < top {
+        // SAFETY: [lo, top) is the unused part of the stack (below the live frames).
+        unsafe { write_volatile(a as *mut u32, PAINT) };
+        a += 4;
+    }
+    top
+}
+
+/// Bytes of stack used below `top` since [`paint_stack`].
+fn stack_used(top: usize) -> usize {
+    let mut a = addr(addr_of!(_stack_end));
+    // SAFETY: reads of the painted region.
+    while a < top && unsafe { read_volatile(a as *const u32) } == PAINT {
+        a += 4;
+    }
+    top - a
+}
+
+/// One step, as a board's loop calls it (not inlined, so its stack use is measurable).
+#[inline(never)]
+fn step_once(
+    core: &mut FlightCore<N>,
+    inputs: &plumb_firmware::Inputs,
+    now: plumb_hal::Instant,
+) -> plumb_firmware::Outputs {
+    core.step(inputs, now)
+}
+
+fn fly(meter: &Meter, c: Controller) {
+    // SAFETY: single-threaded; CORE is only reached through this one reference.
+    let core = unsafe { (*addr_of_mut!(CORE)).write(FlightCore::new(canned::params(c))) };
+    // SAFETY: as above.
+    let counts = unsafe { &mut *addr_of_mut!(COUNTS) };
+    core.arm_in_hover();
+    let mut sim = canned::CannedFlight::new(core.gains());
+    let top = paint_stack();
+    let mut gp = plumb_firmware::gp_obs::GpStats::default();
+    for k in 0..canned::STEPS {
+        let _ = core.set_setpoint(canned::setpoint(k));
+        let inputs = sim.inputs();
+        let now = canned::time(k);
+        let (out, n) = meter.count(|| step_once(core, &inputs, now));
+        counts[k] = n as u32;
+        gp = out.telemetry.gp;
+        sim.advance(&out.motors);
+    }
+    let stack = stack_used(top);
+    let sum: u64 = counts.iter().map(|&n| u64::from(n)).sum();
+    let (worst_k, worst) =
+        counts.iter().enumerate().fold((0, 0), |b, (k, &n)| if n > b.1 { (k, n) } else { b });
+    let hover: u64 = counts[..canned::FIRST_STEP_AT].iter().map(|&n| u64::from(n)).sum();
+    counts.sort_unstable();
+    let pct = |p: usize| counts[(canned::STEPS - 1) * p / 100];
+    hprintln!(
+        "{{\"kind\":\"step\",\"controller\":\"{}\",\"steps\":{},\"mean\":{},\"hover_mean\":{},\"p50\":{},\"p99\":{},\"worst\":{},\"worst_k\":{},\"best\":{},\"stack_bytes\":{},\"basis\":{:?},\"updates\":{}}}",
+        c.name(),
+        canned::STEPS,
+        sum / canned::STEPS as u64,
+        hover / canned::FIRST_STEP_AT as u64,
+        pct(50),
+        pct(99),
+        worst,
+        worst_k,
+        counts[0],
+        stack,
+        gp.basis,
+        gp.updates
+    );
+}
+
+fn sogp(meter: &Meter) {
+    // SAFETY: single-threaded; each static is reached through one reference.
+    let full = unsafe {
+        (*addr_of_mut!(FULL)).write(canned::FullSogp {
+            gp: canned::empty_sogp(),
+            x: [0.0; GP_INPUTS],
+            y: 0.0,
+        })
+    };
+    // SAFETY: as above.
+    let scratch = unsafe { (*addr_of_mut!(SCRATCH)).write(canned::empty_sogp()) };
+    canned::fill_sogp(full, scratch);
+    let (_, predict) = meter.count(|| black_box(full.gp.predict(black_box(&full.x))));
+    scratch.clone_from(&full.gp);
+    let top = paint_stack();
+    let (r, update) = meter.count(|| black_box(scratch.update(black_box(&full.x), full.y)));
+    let stack = stack_used(top);
+    let worst = matches!(r, Ok(Update::AddedAndDeleted { deleted }) if deleted < N);
+    hprintln!(
+        "{{\"kind\":\"sogp\",\"n\":{},\"predict\":{},\"update_worst\":{},\"is_add_delete\":{},\"update_stack_bytes\":{}}}",
+        N,
+        predict,
+        update,
+        worst,
+        stack
+    );
+}
+
+/// Instructions per operation of a chain of 64 dependent operations (loop included).
+fn flops(meter: &Meter) {
+    const K: u64 = 64;
+    let a = black_box(1.000_1f64);
+    let b = black_box(0.25f64);
+    let af = black_box(1.000_1f32);
+    let bf = black_box(0.25f32);
+    let report = |op: &str, n: u64| {
+        hprintln!("{{\"kind\":\"flop\",\"op\":\"{}\",\"insns_x10\":{}}}", op, n * 10 / K);
+    };
+    macro_rules! chain {
+        ($name:expr, $x0:expr, |$x:ident| $e:expr) => {{
+            let (_, n) = meter.count(|| {
+                let mut $x = $x0;
+                for _ in 0..K {
+                    $x = black_box($e);
+                }
+                $x
+            });
+            report($name, n);
+        }};
+    }
+    chain!("f32_add", af, |x| x + bf);
+    chain!("f32_mul", af, |x| x * af);
+    chain!("f32_div", af, |x| x / af);
+    chain!("f32_sqrt", af, |x| libm::sqrtf(x + bf));
+    chain!("f32_exp", bf, |x| libm::expf(-x));
+    chain!("f64_add", a, |x| x + b);
+    chain!("f64_mul", a, |x| x * a);
+    chain!("f64_div", a, |x| x / a);
+    chain!("f64_sqrt", a, |x| libm::sqrt(x + b));
+    chain!("f64_exp", b, |x| libm::exp(-x));
+}
+
+fn sizes() {
+    let span = |a: *const u32, b: *const u32| addr(b) - addr(a);
+    let text = span(addr_of!(__stext), addr_of!(__etext));
+    let rodata = span(addr_of!(__srodata), addr_of!(__erodata));
+    let data = span(addr_of!(__sdata), addr_of!(__edata));
+    let bss = span(addr_of!(__sbss), addr_of!(__ebss));
+    let uninit = span(addr_of!(__suninit), addr_of!(__euninit));
+    let ram = span(addr_of!(__sdata), addr_of!(_stack_start));
+    hprintln!(
+        "{{\"kind\":\"size\",\"n\":{},\"vector_table\":{},\"text\":{},\"rodata\":{},\"data\":{},\"bss\":{},\"uninit\":{},\"ram_total\":{},\"core_bytes\":{},\"sogp_bytes\":{},\"bench_statics_bytes\":{}}}",
+        N,
+        addr(addr_of!(__stext)),
+        text,
+        rodata,
+        data,
+        bss,
+        uninit,
+        ram,
+        size_of::<FlightCore<N>>(),
+        size_of::<Sogp<N, GP_INPUTS>>(),
+        size_of::<canned::FullSogp<N>>()
+            + size_of::<Sogp<N, GP_INPUTS>>()
+            + size_of::<[u32; canned::STEPS]>()
+    );
+}
+
+#[entry]
+fn main() -> ! {
+    // SAFETY: device registers of the MPS2 timer: free-running down-counter from 2^32 − 1.
+    unsafe {
+        write_volatile(TIMER0_RELOAD, u32::MAX);
+        write_volatile(TIMER0_VALUE, u32::MAX);
+        write_volatile(TIMER0_CTRL, 1);
+    }
+    let meter = Meter::calibrate();
+    let (_, spin_check) = meter.count(|| spin(1_000));
+    hprintln!(
+        "{{\"kind\":\"meta\",\"cpu\":\"{}\",\"n\":{},\"steps\":{},\"cal_ticks_per_200k\":{},\"overhead\":{},\"spin_2000_check\":{}}}",
+        cpu_name(),
+        N,
+        canned::STEPS,
+        meter.cal_ticks,
+        meter.overhead,
+        spin_check
+    );
+    #[cfg(feature = "profile")]
+    profile::run();
+    #[cfg(not(feature = "profile"))]
+    {
+        for c in Controller::ALL {
+            fly(&meter, c);
+        }
+        sogp(&meter);
+        flops(&meter);
+        sizes();
+    }
+    hprintln!("{{\"kind\":\"end\"}}");
+    debug::exit(debug::EXIT_SUCCESS);
+    loop {
+        cortex_m::asm::bkpt();
+    }
+}
+
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    hprintln!("{{\"kind\":\"panic\",\"msg\":\"{}\"}}", info);
+    debug::exit(debug::EXIT_FAILURE);
+    loop {
+        cortex_m::asm::bkpt();
+    }
+}
+
+#[exception]
+unsafe fn HardFault(ef: &ExceptionFrame) -> ! {
+    hprintln!("{{\"kind\":\"panic\",\"msg\":\"hard fault at pc {:#x}\"}}", ef.pc());
+    debug::exit(debug::EXIT_FAILURE);
+    loop {
+        cortex_m::asm::bkpt();
+    }
+}

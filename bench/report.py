@@ -1,0 +1,551 @@
+#!/usr/bin/env python3
+"""Collects the raw outputs of bench/run.sh into bench/results/ (JSON + Markdown).
+
+Subcommands (all called by bench/run.sh):
+  machine                         JSON facts of this machine and toolchain, on stdout
+  profile ELF JSONL               the M4 PC-sampling profile mapped to functions, on stdout
+  symbols ELF                     bytes of code and data of an image by crate, on stdout
+  check RAW BASELINE MARGIN_PCT   the regression check of tests/run.sh (exit 1 on a regression)
+  baseline RAW BASELINE           write BASELINE from RAW (callgrind counts)
+  assemble RAW_DIR RESULTS_DIR README FULL
+                                  results.json, results.md, the README section; prints the table
+"""
+
+import bisect
+import collections
+import datetime
+import json
+import math
+import os
+import platform
+import re
+import statistics
+import subprocess
+import sys
+
+CONTROLLERS = ["pid", "pid-sogp", "ibs", "ibs-sogp", "ibks", "ibks-sogp"]
+BUDGETS = [16, 32, 50, 100]
+PERIOD_S = 0.01  # 100 Hz: the flight core's period (firmware/src/timing.rs)
+M4_HZ = 168e6
+M4_BUDGET = int(M4_HZ * PERIOD_S)  # instructions in one period at one instruction per cycle
+TARGET_STEP_SOGP = 84_000  # 5 % of M4_BUDGET
+TARGET_CASCADE = 15_000
+TARGET_WORST_OVER_MEAN = 1.5
+TARGET_GROWTH = (3.5, 4.5)  # per doubling of N
+TARGET_RTF = 1000.0
+README_BEGIN = "<!-- loop-timing:begin (bench/run.sh writes this section) -->"
+README_END = "<!-- loop-timing:end -->"
+
+
+def run(cmd):
+    try:
+        return subprocess.run(cmd, capture_output=True, text=True, check=False).stdout.strip()
+    except OSError:
+        return ""
+
+
+def jsonl(path):
+    with open(path) as f:
+        return [json.loads(line) for line in f if line.strip().startswith("{")]
+
+
+def fmt(n):
+    return f"{int(round(n)):,}"
+
+
+def pct(n, of):
+    return f"{100.0 * n / of:.1f} %"
+
+
+# ---------------------------------------------------------------------------------------------
+def machine():
+    cpu = ""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    commit = run(["git", "rev-parse", "--short", "HEAD"])
+    dirty = run(["git", "status", "--porcelain", "--untracked-files=no"])
+    print(json.dumps({
+        "date_utc": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M"),
+        "commit": commit + ("+changes" if dirty else ""),
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "os": platform.platform(),
+        "rustc": run(["rustc", "-V"]),
+        "qemu": run(["qemu-system-arm", "--version"]).splitlines()[0] if run(["qemu-system-arm", "--version"]) else "",
+        "valgrind": run(["valgrind", "--version"]),
+    }, indent=1))
+
+
+# ---------------------------------------------------------------------------------------------
+def elf_symbols(elf):
+    """(address, size, demangled name, type) of the image's functions and objects."""
+    out = run(["readelf", "-sW", "-C", elf])
+    syms = []
+    for line in out.splitlines():
+        p = line.split(None, 7)
+        if len(p) >= 8 and p[3] in ("FUNC", "OBJECT") and p[1] != "00000000":
+            try:
+                syms.append((int(p[1], 16) & ~1, int(p[2]), p[7], p[3]))
+            except ValueError:
+                continue
+    syms.sort()
+    return syms
+
+
+def is_softfloat(name):
+    return (name.startswith("compiler_builtins::float") or name.startswith("__aeabi_d")
+            or name.startswith("__aeabi_f2d") or name in ("fmin", "fmax", "fminf", "fmaxf")
+            or name.startswith("compiler_builtins::math"))
+
+
+def is_f64_softfloat(name):
+    return is_softfloat(name) and name not in ("fminf", "fmaxf")
+
+
+def short(name):
+    name = re.sub(r"<(_,)*_>", "", name)
+    for prefix in ("plumb_firmware::", "compiler_builtins::float::", "libm::math::", "plumb_bench_m4::"):
+        name = name.replace(prefix, "")
+    return name
+
+
+def profile(elf, path):
+    funcs = [s for s in elf_symbols(elf) if s[3] == "FUNC"]
+    starts = [s[0] for s in funcs]
+
+    def fn(a):
+        i = bisect.bisect_right(starts, a) - 1
+        if i >= 0 and a < funcs[i][0] + max(funcs[i][1], 2):
+            return funcs[i][2]
+        return "(outside .text)" if a == 0 else "?"
+
+    res, cur = {}, None
+    for d in jsonl(path):
+        if d["kind"] == "profile":
+            cur = {"samples": d["samples"], "lost": d["lost"], "self": collections.Counter(),
+                   "f64_callers": collections.Counter()}
+            res[d["controller"]] = cur
+        elif d["kind"] == "pair" and cur is not None:
+            f = fn(d["pc"])
+            cur["self"][f] += d["n"]
+            if is_f64_softfloat(f):
+                caller = fn(d["lr"])
+                cur["f64_callers"][caller if not is_softfloat(caller) else f + " (nested)"] += d["n"]
+    out = {}
+    for c, r in res.items():
+        tot = sum(r["self"].values()) or 1
+        soft = sum(v for k, v in r["self"].items() if is_f64_softfloat(k))
+        minmax = sum(v for k, v in r["self"].items() if k in ("fminf", "fmaxf"))
+        out[c] = {
+            "samples": r["samples"],
+            "lost": r["lost"],
+            "f64_softfloat_share": soft / tot,
+            "f32_minmax_libcall_share": minmax / tot,
+            "self": [[short(k), v / tot] for k, v in r["self"].most_common(12)],
+            "f64_by_caller": [[short(k), v / tot] for k, v in r["f64_callers"].most_common(8)],
+        }
+    print(json.dumps(out, indent=1))
+
+
+def symbols(elf):
+    by = collections.Counter()
+    for addr, size, name, _ in elf_symbols(elf):
+        n = name.lstrip("<")
+        if n.startswith("__aeabi") or n.startswith("compiler_builtins") or n in ("fmin", "fmax", "fminf", "fmaxf"):
+            crate = "soft float (compiler_builtins)"
+        elif n.startswith("plumb_firmware"):
+            crate = "plumb_firmware"
+        elif n.startswith("nalgebra"):
+            crate = "nalgebra"
+        elif n.startswith("libm"):
+            crate = "libm"
+        elif n.startswith("plumb_bench_m4"):
+            crate = "benchmark harness + canned model"
+        elif n.startswith("core::") or n.startswith("&") or n.startswith("cortex_m"):
+            crate = "core::fmt, cortex-m, semihosting"
+        else:
+            crate = "other"
+        if addr < 0x2000_0000:
+            by[crate] += size
+    print(json.dumps(dict(by.most_common()), indent=1))
+
+
+# ---------------------------------------------------------------------------------------------
+def per_call(raw):
+    return {d["case"]: d["ir"] / d["calls"] for d in jsonl(raw)}
+
+
+def baseline(raw, path):
+    cur = per_call(raw)
+    data = {
+        "what": "callgrind instructions (Ir) per call of each case of firmware/benches/icount.rs, "
+                "bench profile; tests/run.sh fails when a case grows past its figure by more than "
+                "margin_pct. Regenerate with bench/run.sh --update-baseline after a deliberate change.",
+        "margin_pct": 10,
+        "rustc": run(["rustc", "-V"]),
+        "cases": {k: round(v) for k, v in cur.items()},
+    }
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "w") as f:
+        json.dump(data, f, indent=1)
+        f.write("\n")
+    print(f"wrote {path} ({len(cur)} cases)")
+
+
+def check(raw, path, margin_pct):
+    margin = float(margin_pct)
+    with open(path) as f:
+        base = json.load(f)
+    cur = per_call(raw)
+    failed = []
+    print(f"{'case':<28} {'baseline Ir':>14} {'now Ir':>14} {'change':>8}")
+    for case, b in base["cases"].items():
+        now = cur.get(case)
+        if now is None:
+            print(f"{case:<28} {fmt(b):>14} {'missing':>14}")
+            failed.append(case)
+            continue
+        ch = 100.0 * (now - b) / b
+        flag = " REGRESSION" if ch > margin else (" (cheaper: consider --update-baseline)" if ch < -margin else "")
+        print(f"{case:<28} {fmt(b):>14} {fmt(now):>14} {ch:+7.1f}%{flag}")
+        if ch > margin:
+            failed.append(case)
+    for case in sorted(set(cur) - set(base["cases"])):
+        print(f"{case:<28} {'(new)':>14} {fmt(cur[case]):>14}")
+    if base.get("rustc") and base["rustc"] != run(["rustc", "-V"]):
+        print(f"note: the baseline was taken with {base['rustc']}; counts move a little with the compiler")
+    if failed:
+        print(f"instruction counts grew by more than {margin:g} % over {path}: {', '.join(failed)}")
+        print("If the growth is deliberate, rerun `bench/run.sh --update-baseline` and commit the baseline.")
+        sys.exit(1)
+    print(f"instruction counts within +{margin:g} % of the baseline ({len(base['cases'])} cases)")
+
+
+# ---------------------------------------------------------------------------------------------
+def load_m4(raw_dir):
+    m = {}
+    for cpu in ("m4", "m7"):
+        for n in BUDGETS:
+            p = os.path.join(raw_dir, "m4", f"{cpu}-n{n}.jsonl")
+            if not os.path.exists(p):
+                continue
+            rec = {"steps": {}, "flops": {}}
+            for d in jsonl(p):
+                k = d["kind"]
+                if k == "meta":
+                    rec["meta"] = d
+                elif k == "step":
+                    rec["steps"][d["controller"]] = d
+                elif k == "sogp":
+                    rec["sogp"] = d
+                elif k == "flop":
+                    rec["flops"][d["op"]] = d["insns_x10"] / 10.0
+                elif k == "size":
+                    sz = dict(d)
+                    sz["flash"] = d["vector_table"] + d["text"] + d["rodata"] + d["data"]
+                    sz["ram_static"] = d["data"] + d["bss"] + d["uninit"]
+                    sz["ram_static_core"] = sz["ram_static"] - d["bench_statics_bytes"]
+                    rec["size"] = sz
+            m[f"{cpu}-n{n}"] = rec
+    return m
+
+
+def criterion_medians(root="target/criterion"):
+    out = {}
+    for dirpath, _, files in os.walk(root):
+        if dirpath.endswith(os.sep + "new") and "estimates.json" in files:
+            with open(os.path.join(dirpath, "estimates.json")) as f:
+                est = json.load(f)
+            case = os.path.relpath(os.path.dirname(dirpath), root).replace(os.sep, "/")
+            out[case] = {"median_ns": est["median"]["point_estimate"],
+                         "ci95_ns": [est["median"]["confidence_interval"]["lower_bound"],
+                                     est["median"]["confidence_interval"]["upper_bound"]]}
+    return dict(sorted(out.items()))
+
+
+def growth(a, b, na, nb):
+    """Cost factor per doubling of N between budgets na < nb."""
+    return (b / a) ** (1.0 / math.log2(nb / na))
+
+
+def assemble(raw_dir, results_dir, readme, full):
+    mach = json.load(open(os.path.join(raw_dir, "machine.json")))
+    host = per_call(os.path.join(raw_dir, "host-icount.jsonl"))
+    m4 = load_m4(raw_dir)
+    prof = json.load(open(os.path.join(raw_dir, "m4", "profile.json")))
+    syms = json.load(open(os.path.join(raw_dir, "m4", "symbols.json")))
+    sitl = collections.defaultdict(list)
+    for d in jsonl(os.path.join(raw_dir, "sitl.jsonl")):
+        sitl[(d["scenario"], d["controller"])].append(d["realtime_factor"])
+    rtf = {f"{s}/{c}": statistics.median(v) for (s, c), v in sitl.items()}
+    scenarios = list(dict.fromkeys(s for s, _ in sitl))
+
+    prev_path = os.path.join(results_dir, "results.json")
+    prev = json.load(open(prev_path)) if os.path.exists(prev_path) else {}
+    if full == "1":
+        crit = {"from": mach["date_utc"] + " " + mach["commit"], "cases": criterion_medians()}
+    else:
+        crit = prev.get("criterion", {"from": None, "cases": {}})
+
+    m50 = m4["m4-n50"]
+    steps = m50["steps"]
+    cascade = steps["ibks"]
+    targets = []
+
+    def target(name, value, limit, unit, lower_is_better=True, why=""):
+        ok = value <= limit if lower_is_better else value >= limit
+        if ok:
+            by = "met"
+        elif lower_is_better:
+            by = f"missed by {value / limit:.1f}× ({fmt(value - limit)} {unit} over)" if value / limit >= 2 else \
+                f"missed by {100 * (value / limit - 1):.0f} % ({fmt(value - limit)} {unit} over)"
+        else:
+            by = f"missed: {value:,.0f} < {limit:,.0f}"
+        targets.append({"target": name, "value": value, "limit": limit, "unit": unit, "met": ok,
+                        "verdict": by, "why": "" if ok else why})
+
+    pr_ibks = prof.get("ibks", {})
+    pr_sogp = prof.get("ibks-sogp", {})
+    why_cascade = (f"f64 soft float inside the f32 cascade: {100 * pr_ibks.get('f64_softfloat_share', 0):.0f} % of its "
+                   f"instructions (libm's sinf/cosf/rem_pio2f evaluate their polynomials in f64), and "
+                   f"{100 * pr_ibks.get('f32_minmax_libcall_share', 0):.0f} % in fminf/fmaxf calls (f32::max/min "
+                   f"are library calls on ARMv7E-M)")
+    why_sogp = (f"the SOGP's f64 arithmetic in software: {100 * pr_sogp.get('f64_softfloat_share', 0):.0f} % of the "
+                f"step's instructions are in compiler_builtins' __adddf3/__muldf3 (≈ "
+                f"{m50['flops'].get('f64_add', 0):.0f}/{m50['flops'].get('f64_mul', 0):.0f} instructions per "
+                f"f64 add/mul against ≈ {m50['flops'].get('f32_add', 0):.0f} for f32), called from the O(N²) loops "
+                f"(Sogp::moments: Qk and Ck; add_and_delete; project)")
+    for c in ("pid-sogp", "ibs-sogp", "ibks-sogp"):
+        target(f"{c} step, N = 50, mean (M4 instructions)", steps[c]["mean"], TARGET_STEP_SOGP, "instructions",
+               why=why_sogp)
+        target(f"{c} step, N = 50, worst (M4 instructions)", steps[c]["worst"], TARGET_STEP_SOGP, "instructions",
+               why=why_sogp)
+    target("cascade alone (ibks) mean (M4 instructions)", cascade["mean"], TARGET_CASCADE, "instructions",
+           why=why_cascade)
+    target("cascade alone (ibks) worst (M4 instructions)", cascade["worst"], TARGET_CASCADE, "instructions",
+           why=why_cascade)
+    for c in CONTROLLERS:
+        s = steps[c]
+        target(f"{c} worst/mean step (M4)", s["worst"] / s["mean"], TARGET_WORST_OVER_MEAN, "",
+               why="SOGP training is intermittent: steps that add a basis vector (and, with a full set, "
+                   "delete one) cost several times a predict-only step" if "sogp" in c else
+                   "hover steps are cheaper than manoeuvring ones (limits, filters)")
+    gr = []
+    for kind in ("update_worst", "predict"):
+        vals = {n: m4[f"m4-n{n}"]["sogp"][kind] for n in BUDGETS if f"m4-n{n}" in m4}
+        for a, b in zip(BUDGETS, BUDGETS[1:]):
+            if a in vals and b in vals:
+                g = growth(vals[a], vals[b], a, b)
+                gr.append({"kind": kind, "from": a, "to": b, "per_doubling": g})
+                ok = TARGET_GROWTH[0] <= g <= TARGET_GROWTH[1]
+                targets.append({"target": f"SOGP {kind} growth per doubling of N, {a}→{b} (M4)", "value": g,
+                                "limit": TARGET_GROWTH, "unit": "×", "met": ok,
+                                "verdict": "met" if ok else f"{g:.2f}× is outside {TARGET_GROWTH[0]}–{TARGET_GROWTH[1]}×",
+                                "why": "" if ok else "the O(N) terms (kernel vector: one f64 exp per basis vector, "
+                                                     "≈ " + f"{m50['flops'].get('f64_exp', 0):.0f} instructions each) "
+                                                     "still weigh at small N"})
+    sogp_rtf = [v for k, v in rtf.items() if k.endswith("-sogp")]
+    if sogp_rtf:
+        worst_key = min((k for k in rtf if k.endswith("-sogp")), key=lambda k: rtf[k])
+        target(f"headless SITL real-time factor with SOGP (slowest: {worst_key})", rtf[worst_key], TARGET_RTF, "×",
+               lower_is_better=False,
+               why="the RK4 plant at 1 kHz (ten steps per control period) and the per-step log rows weigh as "
+                   "much as the step")
+
+    results = {
+        "machine": mach,
+        "budgets": {"period_s": PERIOD_S, "m4_hz": M4_HZ, "m4_instructions_per_period": M4_BUDGET,
+                    "target_step_sogp": TARGET_STEP_SOGP, "target_cascade": TARGET_CASCADE},
+        "method": {
+            "cortex_m": "QEMU 'mps2-an386' (Cortex-M4F) and 'mps2-an500' (Cortex-M7), -icount shift=7: "
+                        "every instruction advances virtual time by 128 ns; the CMSDK APB timer (25 MHz) "
+                        "is read around each FlightCore::step and ticks/3.2 gives the count, calibrated "
+                        "at start-up on a loop of known length; exact to the instruction. Instructions, "
+                        "not cycles.",
+            "host": "valgrind --tool=callgrind, Ir collected only inside plumb_icount_region (inclusive), "
+                    "divided by the number of calls; bench profile (opt-level 3, thin LTO).",
+            "canned_flight": "bench/canned.rs: 9 s closed-loop flight of a small f32 model with a 10 kg "
+                             "payload on a 0.5 m elastic cable; hover 1 s, then steps N 3 m, up 2 m, E 2 m, "
+                             "back home.",
+        },
+        "m4": m4,
+        "m4_profile": prof,
+        "m4_image_code_by_crate": syms,
+        "sogp_growth": gr,
+        "host_callgrind_ir_per_call": {k: round(v) for k, v in host.items()},
+        "criterion": crit,
+        "sitl_realtime_factor": rtf,
+        "skipped": {
+            "mavlink_encode_decode": "plumb-mavlink's telemetry set is being written in parallel: not benchmarked yet",
+            "serve_loop": "plumb-sitl has no real-time serve mode yet (MAVLink services issue): skipped in bench/run.sh",
+        },
+        "targets": targets,
+    }
+    os.makedirs(results_dir, exist_ok=True)
+    with open(os.path.join(results_dir, "results.json"), "w") as f:
+        json.dump(results, f, indent=1)
+        f.write("\n")
+
+    md = markdown(results, scenarios)
+    with open(os.path.join(results_dir, "results.md"), "w") as f:
+        f.write(md["full"])
+    if readme and os.path.exists(readme):
+        text = open(readme).read()
+        block = README_BEGIN + "\n" + md["summary"] + README_END
+        if README_BEGIN in text and README_END in text:
+            a = text.index(README_BEGIN)
+            b = text.index(README_END) + len(README_END)
+            text = text[:a] + block + text[b:]
+        else:
+            text = text.rstrip("\n") + "\n\n## Loop timing\n\n" + block + "\n"
+        with open(readme, "w") as f:
+            f.write(text)
+    print(md["full"])
+
+
+def markdown(r, scenarios):
+    m4, mach = r["m4"], r["machine"]
+    m50 = m4["m4-n50"]
+    B = M4_BUDGET
+    s = []
+    s.append(f"Measured {mach['date_utc']} UTC at {mach['commit']}, {mach['rustc']}; host {mach['cpu']}. "
+             f"Regenerate: `bench/run.sh` (add `--full` for the criterion wall-clock figures).\n")
+    s.append(f"**Cortex-M4F, instructions per 100 Hz step** (QEMU mps2-an386, `-icount`; canned 9 s flight, "
+             f"SOGP budget N = 50). Budget: {fmt(B)} instructions per 10 ms at 168 MHz and one instruction "
+             f"per cycle; target for the full step {fmt(TARGET_STEP_SOGP)} (5 %), cascade alone {fmt(TARGET_CASCADE)}.\n")
+    s.append("| configuration | mean | p99 | worst | worst/mean | mean, % of 10 ms | worst, % of 10 ms |")
+    s.append("|---|---:|---:|---:|---:|---:|---:|")
+    for c in CONTROLLERS:
+        d = m50["steps"][c]
+        s.append(f"| {c} | {fmt(d['mean'])} | {fmt(d['p99'])} | {fmt(d['worst'])} | {d['worst'] / d['mean']:.2f} | "
+                 f"{pct(d['mean'], B)} | {pct(d['worst'], B)} |")
+    s.append("")
+    s.append("**SOGP budget N** (Cortex-M4F; `ibks-sogp` step on the canned flight; SOGP alone: one GP at a full "
+             "budget, the worst-case update adds a point and deletes another; bound = cascade worst + 3 × "
+             "(predict + worst update), the step in which all three axes do the worst case):\n")
+    s.append("| N | step mean | step worst | SOGP predict | SOGP update, worst | worst-case bound | bound, % of 10 ms | "
+             "flash | static RAM (core) | step stack |")
+    s.append("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for n in BUDGETS:
+        k = f"m4-n{n}"
+        if k not in m4:
+            continue
+        d, g, z = m4[k]["steps"]["ibks-sogp"], m4[k]["sogp"], m4[k]["size"]
+        bound = m4[k]["steps"]["ibks"]["worst"] + 3 * (g["predict"] + g["update_worst"])
+        s.append(f"| {n} | {fmt(d['mean'])} | {fmt(d['worst'])} | {fmt(g['predict'])} | {fmt(g['update_worst'])} | "
+                 f"{fmt(bound)} | {pct(bound, B)} | {z['flash'] / 1024:.1f} KiB | {z['ram_static_core'] / 1024:.1f} KiB "
+                 f"({z['core_bytes'] / 1024:.1f}) | {d['stack_bytes'] / 1024:.1f} KiB |")
+    s.append("")
+    gr = r["sogp_growth"]
+    if gr:
+        s.append("SOGP cost per doubling of N (M4; target × 3.5–4.5): " + "; ".join(
+            f"{g['kind']} {g['from']}→{g['to']}: × {g['per_doubling']:.2f}" for g in gr) + ".\n")
+    s.append("**f64 on the M4 against the M7** (mps2-an500, built with `-C target-cpu=cortex-m7`: double-precision "
+             "FPU). The SOGP keeps its state in f64; the M4's FPU is single precision.\n")
+    s.append("| N | ibks-sogp mean, M4 | M7 | M4/M7 | worst, M4 | M7 | SOGP worst update, M4 | M7 | M4/M7 |")
+    s.append("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for n in BUDGETS:
+        a, b = m4.get(f"m4-n{n}"), m4.get(f"m7-n{n}")
+        if not (a and b):
+            continue
+        sa, sb = a["steps"]["ibks-sogp"], b["steps"]["ibks-sogp"]
+        ua, ub = a["sogp"]["update_worst"], b["sogp"]["update_worst"]
+        s.append(f"| {n} | {fmt(sa['mean'])} | {fmt(sb['mean'])} | {sa['mean'] / sb['mean']:.1f} | {fmt(sa['worst'])} | "
+                 f"{fmt(sb['worst'])} | {fmt(ua)} | {fmt(ub)} | {ua / ub:.1f} |")
+    if "m7-n50" in m4:
+        c4, c7 = m50["steps"]["ibks"], m4["m7-n50"]["steps"]["ibks"]
+        s.append(f"\nCascade alone (ibks), mean: M4 {fmt(c4['mean'])}, M7 {fmt(c7['mean'])} instructions.\n")
+    s.append("**Targets** (reported, not gated):\n")
+    for t in r["targets"]:
+        v = t["value"]
+        vs = f"{v:.2f}" if isinstance(v, float) and v < 100 else fmt(v)
+        s.append(f"- {t['target']}: {vs} — **{t['verdict']}**" + (f". Cost: {t['why']}." if t["why"] else ""))
+    s.append("")
+    rtf = r["sitl_realtime_factor"]
+    s.append(f"**SITL speed**: headless `plumb-sitl run`, real-time factor (median of 3; target ≥ {TARGET_RTF:.0f}× with SOGP):\n")
+    s.append("| scenario | " + " | ".join(CONTROLLERS) + " |")
+    s.append("|---|" + "---:|" * len(CONTROLLERS))
+    for sc in scenarios:
+        s.append(f"| {sc} | " + " | ".join(f"{rtf.get(f'{sc}/{c}', float('nan')):,.0f}×" for c in CONTROLLERS) + " |")
+    s.append("")
+    summary = "\n".join(s) + "\n"
+
+    f = list(s)
+    f.append("**Cortex-M4 instruction profile** (deterministic PC sampling every 997 timer ticks inside the step, "
+             "canned flight, N = 50; share of the step's instructions):\n")
+    for c, p in r["m4_profile"].items():
+        f.append(f"- `{c}` ({p['samples']:,} samples): f64 soft float {100 * p['f64_softfloat_share']:.1f} %, "
+                 f"fminf/fmaxf calls {100 * p['f32_minmax_libcall_share']:.1f} %.")
+        f.append("  - by function: " + "; ".join(f"`{n}` {100 * v:.1f} %" for n, v in p["self"][:10]))
+        f.append("  - f64 soft float by caller: " + "; ".join(f"`{n}` {100 * v:.1f} %" for n, v in p["f64_by_caller"][:6]))
+    f.append("")
+    f.append("**Operation costs** (instructions per operation in a dependent chain, loop and a spill included):\n")
+    f.append("| op | M4 | M7 |")
+    f.append("|---|---:|---:|")
+    for op, v in m50["flops"].items():
+        m7 = m4.get("m7-n50", {}).get("flops", {}).get(op, float("nan"))
+        f.append(f"| {op} | {v:.1f} | {m7:.1f} |")
+    f.append("")
+    z = m50["size"]
+    f.append(f"**M4 image, N = 50**: flash {fmt(z['flash'])} B (vector table {fmt(z['vector_table'])}, .text "
+             f"{fmt(z['text'])}, .rodata {fmt(z['rodata'])}); static RAM {fmt(z['ram_static'])} B, of which the "
+             f"benchmark's own buffers {fmt(z['bench_statics_bytes'])} B and `FlightCore<50>` {fmt(z['core_bytes'])} B "
+             f"(one `Sogp<50, 5>`: {fmt(z['sogp_bytes'])} B). Code by crate (bytes): "
+             + ", ".join(f"{k} {fmt(v)}" for k, v in r["m4_image_code_by_crate"].items()) + ".\n")
+    f.append("The step's stack includes a frame of about twice `FlightCore<N>`: `refresh_gains` (inlined into "
+             "`step`) can rebuild the `GpObserver`, and its temporaries are reserved in the frame on every call.\n")
+    f.append("**Host instruction counts** (callgrind Ir per call; bench profile; the regression baseline is "
+             "`bench/baseline/host-icount.json`):\n")
+    f.append("| case | Ir |")
+    f.append("|---|---:|")
+    for k, v in r["host_callgrind_ir_per_call"].items():
+        f.append(f"| {k} | {fmt(v)} |")
+    f.append("")
+    crit = r["criterion"]
+    if crit.get("cases"):
+        f.append(f"**Host wall clock** (criterion medians, {crit['from']}; budget 10 ms):\n")
+        f.append("| case | median | % of 10 ms |")
+        f.append("|---|---:|---:|")
+        for k, v in crit["cases"].items():
+            ns = v["median_ns"]
+            t = f"{ns / 1000:.2f} µs" if ns >= 1000 else f"{ns:.1f} ns"
+            f.append(f"| {k} | {t} | {100 * ns / (PERIOD_S * 1e9):.4f} % |")
+        f.append("")
+    else:
+        f.append("**Host wall clock**: not measured yet (`bench/run.sh --full`).\n")
+    f.append("**Skipped**: " + "; ".join(f"{k}: {v}" for k, v in r["skipped"].items()) + ".\n")
+    f.append("**Method.** " + " ".join(f"{k}: {v}" for k, v in r["method"].items()) + "\n")
+    return {"summary": summary, "full": "\n".join(f) + "\n"}
+
+
+def main(argv):
+    if len(argv) < 2:
+        print(__doc__)
+        return 2
+    cmd, args = argv[1], argv[2:]
+    if cmd == "machine":
+        machine()
+    elif cmd == "profile":
+        profile(*args)
+    elif cmd == "symbols":
+        symbols(*args)
+    elif cmd == "check":
+        check(*args)
+    elif cmd == "baseline":
+        baseline(*args)
+    elif cmd == "assemble":
+        assemble(*args)
+    else:
+        print(__doc__)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

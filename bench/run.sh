@@ -1,0 +1,209 @@
+#!/usr/bin/env bash
+# Loop-timing benchmarks of the Plumb flight core: what one 100 Hz step costs.
+#
+#   bench/run.sh                  host callgrind counts, Cortex-M4/M7 counts under QEMU, SITL speed
+#   bench/run.sh --full           the same plus the criterion wall-clock benchmarks (a few minutes)
+#   bench/run.sh --check          the instruction-count regression check of tests/run.sh: callgrind
+#                                 counts against bench/baseline/host-icount.json (+10 % fails)
+#   bench/run.sh --update-baseline  rewrite that baseline from the current counts
+#
+# Writes bench/results/results.json and results.md, prints the table, and refreshes the
+# "Loop timing" section of README.md. Raw outputs go to target/bench/. On a fresh machine it
+# installs what it needs: the thumbv7em target (rustup), qemu-system-arm and valgrind (apt-get).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+MCU_TARGET=thumbv7em-none-eabihf
+RAW=target/bench
+RESULTS=bench/results
+BASELINE=bench/baseline/host-icount.json
+# A count may grow by this much over the baseline before --check fails [%].
+MARGIN_PCT=10
+# QEMU: one instruction = 2^7 ns of virtual time, so the 25 MHz timer ticks 3.2 times per
+# instruction and counts are exact (see bench/m4/src/main.rs).
+QEMU_ICOUNT="shift=7,align=off,sleep=off"
+SITL_REPEATS=3
+BUDGETS=(16 32 50 100)
+
+FULL=0
+CHECK=0
+UPDATE_BASELINE=0
+for arg in "$@"; do
+  case "$arg" in
+    --full) FULL=1 ;;
+    --check) CHECK=1 ;;
+    --update-baseline) UPDATE_BASELINE=1 ;;
+    -h | --help)
+      sed -n '2,13p' "$0"
+      exit 0
+      ;;
+    *)
+      echo "bench/run.sh: unknown option $arg (try --help)" >&2
+      exit 2
+      ;;
+  esac
+done
+
+step() { printf '\n==> %s\n' "$*"; }
+
+apt_install() {
+  # Fresh CI machines: install Debian's package once, quietly.
+  if [ -z "${APT_UPDATED:-}" ]; then
+    apt-get update -qq
+    APT_UPDATED=1
+  fi
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$@" >/dev/null
+}
+
+need_valgrind() {
+  command -v valgrind >/dev/null || apt_install valgrind
+}
+
+need_qemu() {
+  command -v qemu-system-arm >/dev/null || apt_install qemu-system-arm
+  if ! rustup target list --installed | grep -qx "$MCU_TARGET"; then
+    rustup target add "$MCU_TARGET"
+  fi
+}
+
+# Path of a bench executable, built with the bench profile (as `cargo bench` runs it).
+bench_exe() {
+  local pkg=$1 bench=$2
+  cargo bench --locked -p "$pkg" --bench "$bench" --no-run --message-format=json 2>/dev/null |
+    python3 -c 'import json,sys
+for line in sys.stdin:
+    m = json.loads(line)
+    if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["name"] == sys.argv[1]:
+        print(m["executable"])' "$bench"
+}
+
+# Instructions (callgrind Ir) of one case: callgrind counts inside plumb_icount_region only.
+callgrind_case() {
+  local exe=$1 case=$2 log calls ir
+  log=$(mktemp)
+  calls=$(valgrind --tool=callgrind --collect-atstart=no --toggle-collect='*plumb_icount_region*' \
+    --callgrind-out-file=/dev/null --log-file="$log" "$exe" "$case" |
+    python3 -c 'import json,sys; print(json.load(sys.stdin)["calls"])')
+  ir=$(sed -n 's/.*Collected : \([0-9]*\).*/\1/p' "$log")
+  rm -f "$log"
+  printf '{"case": "%s", "calls": %s, "ir": %s}\n' "$case" "$calls" "$ir"
+}
+
+host_icount() {
+  local out=$1 subset=${2:-all} exe case
+  need_valgrind
+  exe=$(bench_exe plumb-firmware icount)
+  : >"$out"
+  for case in $("$exe" list); do
+    callgrind_case "$exe" "$case" >>"$out"
+  done
+  if [ "$subset" = all ]; then
+    exe=$(bench_exe plumb-sitl plant_icount)
+    callgrind_case "$exe" plant/rk4_step >>"$out"
+  fi
+}
+
+if [ "$CHECK" = 1 ] || [ "$UPDATE_BASELINE" = 1 ]; then
+  mkdir -p "$RAW"
+  need_valgrind || true
+  if ! command -v valgrind >/dev/null; then
+    echo "!!! SKIPPED: instruction-count check: valgrind is missing and apt-get could not install it !!!"
+    exit 0
+  fi
+  step "callgrind instruction counts of the flight core (host)"
+  host_icount "$RAW/host-icount-check.jsonl" firmware
+  if [ "$UPDATE_BASELINE" = 1 ]; then
+    python3 bench/report.py baseline "$RAW/host-icount-check.jsonl" "$BASELINE"
+  else
+    python3 bench/report.py check "$RAW/host-icount-check.jsonl" "$BASELINE" "$MARGIN_PCT"
+  fi
+  exit 0
+fi
+
+mkdir -p "$RAW/m4" "$RESULTS"
+
+step "machine"
+python3 bench/report.py machine >"$RAW/machine.json"
+cat "$RAW/machine.json"
+
+step "2. host instruction counts (callgrind)"
+host_icount "$RAW/host-icount.jsonl"
+cat "$RAW/host-icount.jsonl"
+
+step "3. Cortex-M4 / Cortex-M7 instruction counts (qemu-system-arm -icount)"
+need_qemu
+qemu() {
+  local machine=$1 elf=$2
+  timeout 1800 qemu-system-arm -machine "$machine" -display none -monitor none -serial none \
+    -semihosting-config enable=on,target=native -icount "$QEMU_ICOUNT" -kernel "$elf"
+}
+m4_build() {
+  # $1: cpu (m4|m7), $2: cargo features ("" for N = 50)
+  local cpu=$1 features=$2 dir=bench/m4
+  if [ "$cpu" = m7 ]; then
+    (cd "$dir" && RUSTFLAGS="-C link-arg=-Tlink.x -C target-cpu=cortex-m7" \
+      cargo build --locked --release --quiet --target-dir target/m7 ${features:+--features "$features"})
+    echo "$dir/target/m7/$MCU_TARGET/release/plumb-bench-m4"
+  else
+    (cd "$dir" && cargo build --locked --release --quiet ${features:+--features "$features"})
+    echo "$dir/target/$MCU_TARGET/release/plumb-bench-m4"
+  fi
+}
+for cpu in m4 m7; do
+  machine=mps2-an386
+  [ "$cpu" = m7 ] && machine=mps2-an500
+  for n in "${BUDGETS[@]}"; do
+    features=""
+    [ "$n" != 50 ] && features="budget-$n"
+    elf=$(m4_build "$cpu" "$features")
+    cp "$elf" "$RAW/m4/$cpu-n$n.elf"
+    echo "--- $cpu ($machine), N = $n"
+    qemu "$machine" "$RAW/m4/$cpu-n$n.elf" | tee "$RAW/m4/$cpu-n$n.jsonl" | grep -E '"kind":"(step|sogp|panic)"' || true
+    grep -q '"kind":"end"' "$RAW/m4/$cpu-n$n.jsonl" || {
+      echo "bench/run.sh: the $cpu N = $n image did not finish" >&2
+      exit 1
+    }
+  done
+done
+echo "--- instruction profile (PC sampling), Cortex-M4, N = 50"
+elf=$(m4_build m4 profile)
+cp "$elf" "$RAW/m4/m4-n50-profile.elf"
+qemu mps2-an386 "$RAW/m4/m4-n50-profile.elf" >"$RAW/m4/m4-n50-profile.jsonl"
+grep -q '"kind":"end"' "$RAW/m4/m4-n50-profile.jsonl"
+python3 bench/report.py profile "$RAW/m4/m4-n50-profile.elf" "$RAW/m4/m4-n50-profile.jsonl" >"$RAW/m4/profile.json"
+# The image's own code, by crate (the step's code is plumb_firmware + nalgebra + libm + soft float).
+python3 bench/report.py symbols "$RAW/m4/m4-n50.elf" >"$RAW/m4/symbols.json"
+
+step "4. SITL speed: headless plumb-sitl run, real-time factor"
+cargo build --locked --release --quiet -p plumb-sitl
+SITL=target/release/plumb-sitl
+: >"$RAW/sitl.jsonl"
+scenarios=$("$SITL" list | awk '/^scenarios:/{s=1; next} /^controllers:/{s=0} s{print $1}')
+controllers=$("$SITL" list | awk '/^controllers:/{s=1; next} s{print $1}')
+for sc in $scenarios; do
+  for c in $controllers; do
+    for rep in $(seq "$SITL_REPEATS"); do
+      "$SITL" run --scenario "$sc" --controller "$c" --json |
+        python3 -c 'import json,sys
+d = json.load(sys.stdin)
+print(json.dumps({"scenario": d["scenario"], "controller": d["controller"], "rep": int(sys.argv[1]),
+                  "sim_time_s": d["sim_time_s"], "realtime_factor": d["realtime_factor"]}))' "$rep" >>"$RAW/sitl.jsonl"
+    done
+  done
+  echo "  $sc done"
+done
+
+step "5. real-time serve loop"
+echo "SKIPPED: plumb-sitl has no serve mode yet (it arrives with the MAVLink services); nothing to time."
+
+if [ "$FULL" = 1 ]; then
+  step "1. host wall clock (criterion)"
+  rm -rf target/criterion
+  cargo bench --locked -p plumb-firmware --bench core
+  cargo bench --locked -p plumb-sitl --bench plant
+else
+  step "1. host wall clock (criterion): not run (bench/run.sh --full); the last --full figures are kept"
+fi
+
+step "results"
+python3 bench/report.py assemble "$RAW" "$RESULTS" README.md "$FULL"
