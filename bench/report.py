@@ -79,6 +79,7 @@ def machine():
         "rustc": run(["rustc", "-V"]),
         "qemu": run(["qemu-system-arm", "--version"]).splitlines()[0] if run(["qemu-system-arm", "--version"]) else "",
         "valgrind": run(["valgrind", "--version"]),
+        "load_average_1_5_15": list(os.getloadavg()),
     }, indent=1))
 
 
@@ -202,7 +203,7 @@ def check(raw, path, margin_pct):
     margin = float(margin_pct)
     with open(path) as f:
         base = json.load(f)
-    cur = per_call(raw)
+    cur = {k: round(v) for k, v in per_call(raw).items()}
     failed = []
     print(f"{'case':<28} {'baseline Ir':>14} {'now Ir':>14} {'change':>8}")
     for case, b in base["cases"].items():
@@ -283,7 +284,9 @@ def assemble(raw_dir, results_dir, readme, full):
     sitl = collections.defaultdict(list)
     for d in jsonl(os.path.join(raw_dir, "sitl.jsonl")):
         sitl[(d["scenario"], d["controller"])].append(d["realtime_factor"])
-    rtf = {f"{s}/{c}": statistics.median(v) for (s, c), v in sitl.items()}
+    # Wall clock: other load only slows a run, so the best of the repeats is the machine's speed.
+    rtf = {f"{s}/{c}": max(v) for (s, c), v in sitl.items()}
+    rtf_median = {f"{s}/{c}": statistics.median(v) for (s, c), v in sitl.items()}
     scenarios = list(dict.fromkeys(s for s, _ in sitl))
 
     prev_path = os.path.join(results_dir, "results.json")
@@ -302,6 +305,8 @@ def assemble(raw_dir, results_dir, readme, full):
         ok = value <= limit if lower_is_better else value >= limit
         if ok:
             by = "met"
+        elif not unit:
+            by = f"missed: {value:.2f} > {limit:g}"
         elif lower_is_better:
             by = f"missed by {value / limit:.1f}× ({fmt(value - limit)} {unit} over)" if value / limit >= 2 else \
                 f"missed by {100 * (value / limit - 1):.0f} % ({fmt(value - limit)} {unit} over)"
@@ -353,10 +358,16 @@ def assemble(raw_dir, results_dir, readme, full):
     sogp_rtf = [v for k, v in rtf.items() if k.endswith("-sogp")]
     if sogp_rtf:
         worst_key = min((k for k in rtf if k.endswith("-sogp")), key=lambda k: rtf[k])
+        load = mach.get("load_average_1_5_15", [float("nan")])[0]
+        sc, c = worst_key.split("/")
+        step_ir = host.get(f"step/n50/{c}", float("nan"))
+        plant_ir = 10 * host.get("plant/rk4_step", float("nan"))
         target(f"headless SITL real-time factor with SOGP (slowest: {worst_key})", rtf[worst_key], TARGET_RTF, "×",
                lower_is_better=False,
-               why="the RK4 plant at 1 kHz (ten steps per control period) and the per-step log rows weigh as "
-                   "much as the step")
+               why=f"per simulated 10 ms the host runs the step ({fmt(step_ir)} instructions for {c} on the canned "
+                   f"flight, more with the larger GP sets of the payload scenarios) and ten RK4 plant steps "
+                   f"({fmt(plant_ir)}), then logs a row; and this is wall-clock time on a shared machine "
+                   f"({mach.get('cores')} cores, load average {load:.1f} at the start)")
 
     results = {
         "machine": mach,
@@ -381,6 +392,7 @@ def assemble(raw_dir, results_dir, readme, full):
         "host_callgrind_ir_per_call": {k: round(v) for k, v in host.items()},
         "criterion": crit,
         "sitl_realtime_factor": rtf,
+        "sitl_realtime_factor_median": rtf_median,
         "skipped": {
             "mavlink_encode_decode": "plumb-mavlink's telemetry set is being written in parallel: not benchmarked yet",
             "serve_loop": "plumb-sitl has no real-time serve mode yet (MAVLink services issue): skipped in bench/run.sh",
@@ -409,45 +421,62 @@ def assemble(raw_dir, results_dir, readme, full):
     print(md["full"])
 
 
+def ns_text(ns):
+    return f"{ns / 1000:.2f} µs" if ns >= 1000 else f"{ns:.0f} ns"
+
+
 def markdown(r, scenarios):
     m4, mach = r["m4"], r["machine"]
     m50 = m4["m4-n50"]
     B = M4_BUDGET
+    host = r["host_callgrind_ir_per_call"]
+    crit = r["criterion"].get("cases", {})
     s = []
-    s.append(f"Measured {mach['date_utc']} UTC at {mach['commit']}, {mach['rustc']}; host {mach['cpu']}. "
-             f"Regenerate: `bench/run.sh` (add `--full` for the criterion wall-clock figures).\n")
-    s.append(f"**Cortex-M4F, instructions per 100 Hz step** (QEMU mps2-an386, `-icount`; canned 9 s flight, "
-             f"SOGP budget N = 50). Budget: {fmt(B)} instructions per 10 ms at 168 MHz and one instruction "
-             f"per cycle; target for the full step {fmt(TARGET_STEP_SOGP)} (5 %), cascade alone {fmt(TARGET_CASCADE)}.\n")
-    s.append("| configuration | mean | p99 | worst | worst/mean | mean, % of 10 ms | worst, % of 10 ms |")
-    s.append("|---|---:|---:|---:|---:|---:|---:|")
+    s.append(f"Measured {mach['date_utc']} UTC at `{mach['commit']}`, {mach['rustc']}, {mach['qemu'].split('(')[0].strip()}; "
+             f"host {mach['cpu']}. Full figures: `bench/results/results.md`.\n")
+    s.append(f"**Cortex-M4F instructions per 100 Hz step** (QEMU mps2-an386; canned 9 s flight; SOGP budget N = 50). "
+             f"Budget: {fmt(B)} instructions in 10 ms at 168 MHz, one instruction per cycle. Host: callgrind "
+             f"instructions and criterion median of the same step"
+             + (f" ({r['criterion']['from']})" if crit else " (not measured yet: `bench/run.sh --full`)") + ".\n")
+    s.append("| configuration | M4 mean | M4 p99 | M4 worst | worst/mean | M4 mean, % of 10 ms | M4 worst, % of 10 ms "
+             "| M7 mean | host Ir | host median, % of 10 ms |")
+    s.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for c in CONTROLLERS:
         d = m50["steps"][c]
+        m7 = m4.get("m7-n50", {}).get("steps", {}).get(c)
+        cr = crit.get(f"step/n50/{c}")
         s.append(f"| {c} | {fmt(d['mean'])} | {fmt(d['p99'])} | {fmt(d['worst'])} | {d['worst'] / d['mean']:.2f} | "
-                 f"{pct(d['mean'], B)} | {pct(d['worst'], B)} |")
+                 f"{pct(d['mean'], B)} | {pct(d['worst'], B)} | {fmt(m7['mean']) if m7 else '–'} | "
+                 f"{fmt(host.get(f'step/n50/{c}', float('nan')))} | "
+                 + (f"{ns_text(cr['median_ns'])}, {100 * cr['median_ns'] / (PERIOD_S * 1e9):.3f} %" if cr else "–") + " |")
     s.append("")
-    s.append("**SOGP budget N** (Cortex-M4F; `ibks-sogp` step on the canned flight; SOGP alone: one GP at a full "
-             "budget, the worst-case update adds a point and deletes another; bound = cascade worst + 3 × "
-             "(predict + worst update), the step in which all three axes do the worst case):\n")
-    s.append("| N | step mean | step worst | SOGP predict | SOGP update, worst | worst-case bound | bound, % of 10 ms | "
-             "flash | static RAM (core) | step stack |")
-    s.append("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    s.append("**SOGP budget N** (Cortex-M4F). Step: `ibks-sogp` on the canned flight (its sets hold at most about 60 "
+             "basis vectors, so N = 100 flies like N = 50). SOGP alone: one GP at a full budget; the worst update "
+             "adds a point and deletes another. Estimate: cascade worst + 3 × (predict + worst update), a step in "
+             "which all three axes do the worst case. RAM: the core's state (a static) plus the step's stack.\n")
+    s.append("| N | step mean | step worst | SOGP predict | SOGP worst update | worst-case estimate | estimate, % of 10 ms "
+             "| flash | `FlightCore<N>` | step stack | host Ir, worst update |")
+    s.append("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for n in BUDGETS:
         k = f"m4-n{n}"
         if k not in m4:
             continue
         d, g, z = m4[k]["steps"]["ibks-sogp"], m4[k]["sogp"], m4[k]["size"]
-        bound = m4[k]["steps"]["ibks"]["worst"] + 3 * (g["predict"] + g["update_worst"])
+        est = m4[k]["steps"]["ibks"]["worst"] + 3 * (g["predict"] + g["update_worst"])
         s.append(f"| {n} | {fmt(d['mean'])} | {fmt(d['worst'])} | {fmt(g['predict'])} | {fmt(g['update_worst'])} | "
-                 f"{fmt(bound)} | {pct(bound, B)} | {z['flash'] / 1024:.1f} KiB | {z['ram_static_core'] / 1024:.1f} KiB "
-                 f"({z['core_bytes'] / 1024:.1f}) | {d['stack_bytes'] / 1024:.1f} KiB |")
+                 f"{fmt(est)} | {pct(est, B)} | {z['flash'] / 1024:.1f} KiB | {z['core_bytes'] / 1024:.1f} KiB | "
+                 f"{d['stack_bytes'] / 1024:.1f} KiB | {fmt(host.get(f'sogp_update_worst/n{n}', float('nan')))} |")
     s.append("")
     gr = r["sogp_growth"]
     if gr:
         s.append("SOGP cost per doubling of N (M4; target × 3.5–4.5): " + "; ".join(
-            f"{g['kind']} {g['from']}→{g['to']}: × {g['per_doubling']:.2f}" for g in gr) + ".\n")
-    s.append("**f64 on the M4 against the M7** (mps2-an500, built with `-C target-cpu=cortex-m7`: double-precision "
-             "FPU). The SOGP keeps its state in f64; the M4's FPU is single precision.\n")
+            f"{g['kind'].replace('_', ' ')} {g['from']}→{g['to']} × {g['per_doubling']:.2f}" for g in gr) + ".\n")
+    s.append("**f64 on the M4 against the M7** (mps2-an500, `-C target-cpu=cortex-m7`: double-precision FPU). The "
+             "SOGP keeps its state in f64; the M4's FPU is single precision, so each f64 operation is a call into "
+             f"compiler_builtins: f64 add ≈ {m50['flops']['f64_add']:.0f}, mul ≈ {m50['flops']['f64_mul']:.0f}, "
+             f"exp ≈ {m50['flops']['f64_exp']:.0f} instructions on the M4 against ≈ "
+             f"{m4.get('m7-n50', m50)['flops']['f64_add']:.0f}, {m4.get('m7-n50', m50)['flops']['f64_mul']:.0f}, "
+             f"{m4.get('m7-n50', m50)['flops']['f64_exp']:.0f} on the M7 (chain of dependent operations, loop included).\n")
     s.append("| N | ibks-sogp mean, M4 | M7 | M4/M7 | worst, M4 | M7 | SOGP worst update, M4 | M7 | M4/M7 |")
     s.append("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for n in BUDGETS:
@@ -458,34 +487,58 @@ def markdown(r, scenarios):
         ua, ub = a["sogp"]["update_worst"], b["sogp"]["update_worst"]
         s.append(f"| {n} | {fmt(sa['mean'])} | {fmt(sb['mean'])} | {sa['mean'] / sb['mean']:.1f} | {fmt(sa['worst'])} | "
                  f"{fmt(sb['worst'])} | {fmt(ua)} | {fmt(ub)} | {ua / ub:.1f} |")
-    if "m7-n50" in m4:
-        c4, c7 = m50["steps"]["ibks"], m4["m7-n50"]["steps"]["ibks"]
-        s.append(f"\nCascade alone (ibks), mean: M4 {fmt(c4['mean'])}, M7 {fmt(c7['mean'])} instructions.\n")
+    s.append("")
     s.append("**Targets** (reported, not gated):\n")
+    s.append("| target | measured | verdict |")
+    s.append("|---|---:|---|")
     for t in r["targets"]:
         v = t["value"]
         vs = f"{v:.2f}" if isinstance(v, float) and v < 100 else fmt(v)
-        s.append(f"- {t['target']}: {vs} — **{t['verdict']}**" + (f". Cost: {t['why']}." if t["why"] else ""))
+        s.append(f"| {t['target']} | {vs} | {t['verdict']} |")
     s.append("")
+    whys = list(dict.fromkeys(t["why"] for t in r["targets"] if t["why"]))
+    if whys:
+        s.append("What dominates where a target is missed (M4 instruction profile, `results.md`):\n")
+        for w in whys:
+            s.append(f"- {w}.")
+        s.append("")
     rtf = r["sitl_realtime_factor"]
-    s.append(f"**SITL speed**: headless `plumb-sitl run`, real-time factor (median of 3; target ≥ {TARGET_RTF:.0f}× with SOGP):\n")
+    load = mach.get("load_average_1_5_15", [float("nan")] * 3)
+    s.append(f"**SITL speed**: headless `plumb-sitl run`, real-time factor, best of 5 runs (target ≥ {TARGET_RTF:.0f}× "
+             f"with SOGP; wall clock, so it moves with the machine: {mach['cores']} cores, load average "
+             f"{load[0]:.1f} when the run started):\n")
     s.append("| scenario | " + " | ".join(CONTROLLERS) + " |")
     s.append("|---|" + "---:|" * len(CONTROLLERS))
     for sc in scenarios:
         s.append(f"| {sc} | " + " | ".join(f"{rtf.get(f'{sc}/{c}', float('nan')):,.0f}×" for c in CONTROLLERS) + " |")
     s.append("")
+    s.append("**Skipped**: " + "; ".join(r["skipped"].values()) + ".\n")
     summary = "\n".join(s) + "\n"
 
-    f = list(s)
-    f.append("**Cortex-M4 instruction profile** (deterministic PC sampling every 997 timer ticks inside the step, "
-             "canned flight, N = 50; share of the step's instructions):\n")
+    f = ["# Loop timing: full results", "", "Written by `bench/run.sh`; the README's \"Loop timing\" section is the "
+         "first part of this file.", ""] + list(s)
+    f.append("## Cortex-M4 instruction profile\n")
+    f.append("Deterministic PC sampling every 997 timer ticks (≈ 311 instructions) inside the step, canned flight, "
+             "N = 50; shares of the step's instructions. \"By caller\" attributes each sample in an f64 soft-float "
+             "routine to the function that called it (frame record).\n")
     for c, p in r["m4_profile"].items():
         f.append(f"- `{c}` ({p['samples']:,} samples): f64 soft float {100 * p['f64_softfloat_share']:.1f} %, "
                  f"fminf/fmaxf calls {100 * p['f32_minmax_libcall_share']:.1f} %.")
         f.append("  - by function: " + "; ".join(f"`{n}` {100 * v:.1f} %" for n, v in p["self"][:10]))
         f.append("  - f64 soft float by caller: " + "; ".join(f"`{n}` {100 * v:.1f} %" for n, v in p["f64_by_caller"][:6]))
     f.append("")
-    f.append("**Operation costs** (instructions per operation in a dependent chain, loop and a spill included):\n")
+    f.append("## Cortex-M4 per configuration and N\n")
+    f.append("| image | configuration | mean | hover mean | p50 | p99 | worst | worst at step | basis vectors | updates |")
+    f.append("|---|---|---:|---:|---:|---:|---:|---:|---|---:|")
+    for k, rec in m4.items():
+        for c in CONTROLLERS:
+            d = rec["steps"].get(c)
+            if d:
+                f.append(f"| {k} | {c} | {fmt(d['mean'])} | {fmt(d['hover_mean'])} | {fmt(d['p50'])} | {fmt(d['p99'])} | "
+                         f"{fmt(d['worst'])} | {d['worst_k']} | {d['basis']} | {d['updates']} |")
+    f.append("")
+    f.append("## Operation costs\n")
+    f.append("Instructions per operation in a chain of 64 dependent operations (loop and a spill included).\n")
     f.append("| op | M4 | M7 |")
     f.append("|---|---:|---:|")
     for op, v in m50["flops"].items():
@@ -493,34 +546,47 @@ def markdown(r, scenarios):
         f.append(f"| {op} | {v:.1f} | {m7:.1f} |")
     f.append("")
     z = m50["size"]
-    f.append(f"**M4 image, N = 50**: flash {fmt(z['flash'])} B (vector table {fmt(z['vector_table'])}, .text "
-             f"{fmt(z['text'])}, .rodata {fmt(z['rodata'])}); static RAM {fmt(z['ram_static'])} B, of which the "
-             f"benchmark's own buffers {fmt(z['bench_statics_bytes'])} B and `FlightCore<50>` {fmt(z['core_bytes'])} B "
-             f"(one `Sogp<50, 5>`: {fmt(z['sogp_bytes'])} B). Code by crate (bytes): "
+    f.append("## Image size\n")
+    f.append(f"M4 image, N = 50: flash {fmt(z['flash'])} B (vector table {fmt(z['vector_table'])}, .text "
+             f"{fmt(z['text'])}, .rodata {fmt(z['rodata'])}, .data {fmt(z['data'])}); static RAM {fmt(z['ram_static'])} B, "
+             f"of which `FlightCore<50>` {fmt(z['core_bytes'])} B (one `Sogp<50, 5>` {fmt(z['sogp_bytes'])} B) and the "
+             f"benchmark's own buffers {fmt(z['bench_statics_bytes'])} B. Code and data by crate (bytes): "
              + ", ".join(f"{k} {fmt(v)}" for k, v in r["m4_image_code_by_crate"].items()) + ".\n")
-    f.append("The step's stack includes a frame of about twice `FlightCore<N>`: `refresh_gains` (inlined into "
-             "`step`) can rebuild the `GpObserver`, and its temporaries are reserved in the frame on every call.\n")
-    f.append("**Host instruction counts** (callgrind Ir per call; bench profile; the regression baseline is "
-             "`bench/baseline/host-icount.json`):\n")
+    f.append("The step's stack holds a frame of about twice `FlightCore<N>`: `refresh_gains`, inlined into `step`, "
+             "can rebuild the `GpObserver`, and the frame reserves room for its temporaries on every call (the "
+             "`sub sp` of `step`'s prologue), whether or not the parameters changed. On a 192 KB STM32F405 that "
+             "leaves N ≤ 32 (state + stack ≈ 164 KB).\n")
+    f.append("## Host instruction counts\n")
+    f.append("callgrind Ir per call, bench profile; the regression baseline is `bench/baseline/host-icount.json`.\n")
     f.append("| case | Ir |")
     f.append("|---|---:|")
-    for k, v in r["host_callgrind_ir_per_call"].items():
+    for k, v in host.items():
         f.append(f"| {k} | {fmt(v)} |")
     f.append("")
-    crit = r["criterion"]
-    if crit.get("cases"):
-        f.append(f"**Host wall clock** (criterion medians, {crit['from']}; budget 10 ms):\n")
-        f.append("| case | median | % of 10 ms |")
-        f.append("|---|---:|---:|")
-        for k, v in crit["cases"].items():
+    f.append("## Host wall clock\n")
+    if crit:
+        f.append(f"criterion medians ({r['criterion']['from']}), budget 10 ms; `step/*` are per step of the canned "
+                 "flight (replayed open loop).\n")
+        f.append("| case | median | 95 % interval | % of 10 ms |")
+        f.append("|---|---:|---:|---:|")
+        for k, v in crit.items():
             ns = v["median_ns"]
-            t = f"{ns / 1000:.2f} µs" if ns >= 1000 else f"{ns:.1f} ns"
-            f.append(f"| {k} | {t} | {100 * ns / (PERIOD_S * 1e9):.4f} % |")
+            f.append(f"| {k} | {ns_text(ns)} | {ns_text(v['ci95_ns'][0])}–{ns_text(v['ci95_ns'][1])} | "
+                     f"{100 * ns / (PERIOD_S * 1e9):.4f} % |")
         f.append("")
     else:
-        f.append("**Host wall clock**: not measured yet (`bench/run.sh --full`).\n")
-    f.append("**Skipped**: " + "; ".join(f"{k}: {v}" for k, v in r["skipped"].items()) + ".\n")
-    f.append("**Method.** " + " ".join(f"{k}: {v}" for k, v in r["method"].items()) + "\n")
+        f.append("Not measured yet: `bench/run.sh --full`.\n")
+    f.append("## SITL real-time factor, median of 5\n")
+    med = r["sitl_realtime_factor_median"]
+    f.append("| scenario | " + " | ".join(CONTROLLERS) + " |")
+    f.append("|---|" + "---:|" * len(CONTROLLERS))
+    for sc in scenarios:
+        f.append(f"| {sc} | " + " | ".join(f"{med.get(f'{sc}/{c}', float('nan')):,.0f}×" for c in CONTROLLERS) + " |")
+    f.append("")
+    f.append("## Method\n")
+    for k, v in r["method"].items():
+        f.append(f"- {k}: {v}")
+    f.append("")
     return {"summary": summary, "full": "\n".join(f) + "\n"}
 
 

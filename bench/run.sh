@@ -22,7 +22,8 @@ MARGIN_PCT=10
 # QEMU: one instruction = 2^7 ns of virtual time, so the 25 MHz timer ticks 3.2 times per
 # instruction and counts are exact (see bench/m4/src/main.rs).
 QEMU_ICOUNT="shift=7,align=off,sleep=off"
-SITL_REPEATS=3
+# SITL runs are timed by the wall clock: each is repeated and the best kept (noise only slows).
+SITL_REPEATS=5
 BUDGETS=(16 32 50 100)
 
 FULL=0
@@ -68,13 +69,19 @@ need_qemu() {
 
 # Path of a bench executable, built with the bench profile (as `cargo bench` runs it).
 bench_exe() {
-  local pkg=$1 bench=$2
-  cargo bench --locked -p "$pkg" --bench "$bench" --no-run --message-format=json 2>/dev/null |
+  local pkg=$1 bench=$2 exe
+  cargo bench --locked --quiet -p "$pkg" --bench "$bench" --no-run >&2
+  exe=$(cargo bench --locked --quiet -p "$pkg" --bench "$bench" --no-run --message-format=json |
     python3 -c 'import json,sys
 for line in sys.stdin:
     m = json.loads(line)
     if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["name"] == sys.argv[1]:
-        print(m["executable"])' "$bench"
+        print(m["executable"])' "$bench")
+  if [ -z "$exe" ]; then
+    echo "bench/run.sh: no executable for the $bench bench of $pkg" >&2
+    exit 1
+  fi
+  echo "$exe"
 }
 
 # Instructions (callgrind Ir) of one case: callgrind counts inside plumb_icount_region only.

@@ -30,4 +30,9 @@ PROPTEST_CASES="${PROPTEST_CASES:-1000}" cargo test --workspace --locked
 step "cross-build for $MCU_TARGET (no_std)"
 cargo build --locked --release --target "$MCU_TARGET" -p plumb-firmware -p plumb-hal -p plumb-mavlink
 
+step "instruction-count regression check (callgrind; fails past +10 % of bench/baseline/host-icount.json)"
+# Counts, not seconds: the same binary gives the same count on a loaded machine. Installs valgrind
+# if it is missing; if it cannot, the check says so loudly and is skipped.
+bench/run.sh --check
+
 step "all tests passed"

@@ -2,9 +2,11 @@
 //!
 //! SysTick interrupts the step every [`PERIOD_TICKS`] processor-clock ticks of QEMU's `-icount`
 //! virtual clock (about every 311 instructions, a prime number of ticks so that no loop beats
-//! with it); the handler reads the interrupted PC and LR from the exception frame and counts the
-//! pair of 4-byte `.text` bins. LR is the return address of a leaf routine, so the pairs also say
-//! who called a soft-float routine (`__muldf3` from `sinf`, say). Interrupts are enabled only
+//! with it); the handler reads the interrupted PC from the exception frame and the interrupted
+//! function's return address from its frame record (`[r7 + 4]`: the thumbv7em targets keep
+//! frame pointers, and every function, compiler_builtins' included, starts with
+//! `push {…, r7, lr}; add r7, sp, #…`), and counts the pair of 4-byte `.text` bins. So the pairs
+//! also say who called a soft-float routine (`__muldf3` from `sinf`, say). Interrupts are enabled only
 //! inside the step, so the histogram is the step's alone. `bench/report.py` maps the bins to
 //! functions with the image's symbol table. Sampling adds the handler's instructions to the run,
 //! so this mode reports shares, not counts.
@@ -40,8 +42,11 @@ static mut HITS: [u32; SLOTS] = [0; SLOTS];
 /// Samples that found the table full (reported; none expected).
 static mut LOST: u32 = 0;
 
-// SysTick: pass the stacked PC (word 6 of the exception frame, basic or extended) to the Rust
-// side. The step runs on the main stack (no RTOS here), so MSP holds the frame.
+// SysTick: pass the stacked PC (word 6 of the exception frame, basic or extended) and the return
+// address in the interrupted function's frame record to the Rust side. The step runs on the main
+// stack (no RTOS here), so MSP holds the frame; r7 is the interrupted code's frame pointer (the
+// hardware does not stack it, and nothing here has touched it). It is dereferenced only if it
+// points into RAM (0x2000_0000..0x2040_0000).
 core::arch::global_asm!(
     ".section .text.SysTick,\"ax\",%progbits",
     ".global SysTick",
@@ -50,7 +55,15 @@ core::arch::global_asm!(
     "SysTick:",
     "mrs r2, msp",
     "ldr r0, [r2, #24]",
-    "ldr r1, [r2, #20]",
+    "movs r1, #0",
+    "mov.w r3, #0x20000000",
+    "cmp r7, r3",
+    "blo 1f",
+    "add.w r3, r3, #0x400000",
+    "cmp r7, r3",
+    "bhs 1f",
+    "ldr r1, [r7, #4]",
+    "1:",
     "b plumb_profile_sample",
 );
 
@@ -61,7 +74,7 @@ fn bin(a: u32) -> u32 {
     if a >= lo && a < hi { (a - lo) / 4 } else { NO_BIN }
 }
 
-/// Count one sample: interrupted `pc`, and `lr` at that moment.
+/// Count one sample: interrupted `pc`, and `lr`, the return address of the function it is in.
 #[unsafe(no_mangle)]
 extern "C" fn plumb_profile_sample(pc: u32, lr: u32) {
     let key = ((bin(pc) << 16) | bin(lr)).wrapping_add(1);
