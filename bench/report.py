@@ -317,15 +317,19 @@ def assemble(raw_dir, results_dir, readme, full):
 
     pr_ibks = prof.get("ibks", {})
     pr_sogp = prof.get("ibks-sogp", {})
+    def callers(p, k=3):
+        return ", ".join(f"{n} {100 * v:.0f} %" for n, v in p.get("f64_by_caller", [])[:k])
+
     why_cascade = (f"f64 soft float inside the f32 cascade: {100 * pr_ibks.get('f64_softfloat_share', 0):.0f} % of its "
-                   f"instructions (libm's sinf/cosf/rem_pio2f evaluate their polynomials in f64), and "
-                   f"{100 * pr_ibks.get('f32_minmax_libcall_share', 0):.0f} % in fminf/fmaxf calls (f32::max/min "
-                   f"are library calls on ARMv7E-M)")
+                   f"instructions (called from {callers(pr_ibks, 2)}: libm's sinf/cosf evaluate their polynomials in "
+                   f"f64), and {100 * pr_ibks.get('f32_minmax_libcall_share', 0):.0f} % in fminf/fmaxf calls "
+                   f"(f32::max/min, the clamps, are library calls on ARMv7E-M)")
     why_sogp = (f"the SOGP's f64 arithmetic in software: {100 * pr_sogp.get('f64_softfloat_share', 0):.0f} % of the "
-                f"step's instructions are in compiler_builtins' __adddf3/__muldf3 (≈ "
-                f"{m50['flops'].get('f64_add', 0):.0f}/{m50['flops'].get('f64_mul', 0):.0f} instructions per "
-                f"f64 add/mul against ≈ {m50['flops'].get('f32_add', 0):.0f} for f32), called from the O(N²) loops "
-                f"(Sogp::moments: Qk and Ck; add_and_delete; project)")
+                f"ibks-sogp step's instructions are in compiler_builtins' f64 routines (≈ "
+                f"{m50['flops'].get('f64_add', 0):.0f}/{m50['flops'].get('f64_mul', 0):.0f} instructions per f64 "
+                f"add/mul against ≈ {m50['flops'].get('f32_add', 0):.0f} for f32), called from {callers(pr_sogp)}: "
+                f"the O(N²) kᵀQk and Ck products of Sogp::moments, which a training step computes twice per axis "
+                f"(predict, then again in update), and one f64 exp per basis vector for the kernel")
     for c in ("pid-sogp", "ibs-sogp", "ibks-sogp"):
         target(f"{c} step, N = 50, mean (M4 instructions)", steps[c]["mean"], TARGET_STEP_SOGP, "instructions",
                why=why_sogp)
@@ -338,9 +342,10 @@ def assemble(raw_dir, results_dir, readme, full):
     for c in CONTROLLERS:
         s = steps[c]
         target(f"{c} worst/mean step (M4)", s["worst"] / s["mean"], TARGET_WORST_OVER_MEAN, "",
-               why="SOGP training is intermittent: steps that add a basis vector (and, with a full set, "
-                   "delete one) cost several times a predict-only step" if "sogp" in c else
-                   "hover steps are cheaper than manoeuvring ones (limits, filters)")
+               why="SOGP training is intermittent: a step that adds a basis vector (and, with a full set, "
+                   "deletes one) costs several times a predict-only step (ibks-sogp trains only when the thrust "
+                   "increment exceeds PLB_GP_EPS_U; its first second of hover, with small sets, costs " +
+                   fmt(steps["ibks-sogp"]["hover_mean"]) + " a step against a mean of " + fmt(steps["ibks-sogp"]["mean"]) + ")" if "sogp" in c else "")
     gr = []
     for kind in ("update_worst", "predict"):
         vals = {n: m4[f"m4-n{n}"]["sogp"][kind] for n in BUDGETS if f"m4-n{n}" in m4}
@@ -552,10 +557,14 @@ def markdown(r, scenarios):
              f"of which `FlightCore<50>` {fmt(z['core_bytes'])} B (one `Sogp<50, 5>` {fmt(z['sogp_bytes'])} B) and the "
              f"benchmark's own buffers {fmt(z['bench_statics_bytes'])} B. Code and data by crate (bytes): "
              + ", ".join(f"{k} {fmt(v)}" for k, v in r["m4_image_code_by_crate"].items()) + ".\n")
+    fits = [(n, m4[f"m4-n{n}"]["size"]["core_bytes"] + m4[f"m4-n{n}"]["steps"]["ibks-sogp"]["stack_bytes"])
+            for n in BUDGETS if f"m4-n{n}" in m4]
+    ok = [(n, b) for n, b in fits if b <= 192 * 1024]
     f.append("The step's stack holds a frame of about twice `FlightCore<N>`: `refresh_gains`, inlined into `step`, "
              "can rebuild the `GpObserver`, and the frame reserves room for its temporaries on every call (the "
-             "`sub sp` of `step`'s prologue), whether or not the parameters changed. On a 192 KB STM32F405 that "
-             "leaves N ≤ 32 (state + stack ≈ 164 KB).\n")
+             "`sub sp` of `step`'s prologue), whether or not the parameters changed. State + step stack: "
+             + ", ".join(f"N = {n}: {b / 1024:.0f} KiB" for n, b in fits) + "; on a 192 KB STM32F405 "
+             + (f"that leaves N ≤ {ok[-1][0]}.\n" if ok else "no budget fits.\n"))
     f.append("## Host instruction counts\n")
     f.append("callgrind Ir per call, bench profile; the regression baseline is `bench/baseline/host-icount.json`.\n")
     f.append("| case | Ir |")

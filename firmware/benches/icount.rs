@@ -1,6 +1,7 @@
 //! Deterministic instruction counts of the flight core on the host, under valgrind's callgrind.
 //!
-//! `icount list` names the cases; `icount CASE` sets the case up outside any measured region, then
+//! `icount list` names the cases (`icount flight` describes the canned flight of each
+//! configuration); `icount CASE` sets the case up outside any measured region, then
 //! runs its work inside [`plumb_icount_region`] a known number of times and prints
 //! `{"case": …, "calls": …}`. Run it as
 //!
@@ -11,7 +12,7 @@
 //!
 //! and divide callgrind's "Collected" count by `calls`: instructions (Ir) per call, the same on
 //! every run of the same binary whatever the machine's load. `bench/run.sh` does this for every
-//! case; `tests/run.sh` checks a few against `bench/baseline/host-icount.json`.
+//! case; `tests/run.sh` checks every case against `bench/baseline/host-icount.json`.
 //!
 //! Without valgrind the program still runs (the region is an ordinary call), which keeps it
 //! testable.
@@ -159,6 +160,19 @@ fn run(case: &str) -> Option<u64> {
     Some(calls)
 }
 
+/// One line about the canned flight flown by `c` at budget `N`.
+fn flight_line<const N: usize>(c: Controller) {
+    let (_, gp, err) = common::fly::<N>(c);
+    println!(
+        "n{N} {:<10} basis {:?} updates {} rejects {} resets {} max |p - p_c| {err:.2} m",
+        c.name(),
+        gp.basis,
+        gp.updates,
+        gp.rejects,
+        gp.resets
+    );
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with("--")).collect();
     match args.first().map(String::as_str) {
@@ -169,36 +183,11 @@ fn main() {
         Some("flight") => {
             // The canned flight of each configuration: GP counters at the end, tracking sanity.
             for c in Controller::ALL {
-                let (_, gp, err) = common::fly::<50>(c);
-                println!(
-                    "n50 {:<10} basis {:?} updates {} rejects {} resets {} max |p - p_c| {err:.2} m",
-                    c.name(),
-                    gp.basis,
-                    gp.updates,
-                    gp.rejects,
-                    gp.resets
-                );
+                flight_line::<50>(c);
             }
-            for n in [16usize, 32, 100] {
-                let (gp, err) = match n {
-                    16 => {
-                        let (_, g, e) = common::fly::<16>(Controller::IbksSogp);
-                        (g, e)
-                    }
-                    32 => {
-                        let (_, g, e) = common::fly::<32>(Controller::IbksSogp);
-                        (g, e)
-                    }
-                    _ => {
-                        let (_, g, e) = common::fly::<100>(Controller::IbksSogp);
-                        (g, e)
-                    }
-                };
-                println!(
-                    "n{n} ibks-sogp  basis {:?} updates {} max |p - p_c| {err:.2} m",
-                    gp.basis, gp.updates
-                );
-            }
+            flight_line::<16>(Controller::IbksSogp);
+            flight_line::<32>(Controller::IbksSogp);
+            flight_line::<100>(Controller::IbksSogp);
         }
         Some("list") => {
             for c in cases() {
