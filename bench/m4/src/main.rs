@@ -212,12 +212,12 @@ fn fly(meter: &Meter, c: Controller) {
     let mut sim = canned::CannedFlight::new(core.gains());
     let top = paint_stack();
     let mut gp = plumb_firmware::gp_obs::GpStats::default();
-    for k in 0..canned::STEPS {
+    for (k, slot) in counts.iter_mut().enumerate() {
         let _ = core.set_setpoint(canned::setpoint(k));
         let inputs = sim.inputs();
         let now = canned::time(k);
         let (out, n) = meter.count(|| step_once(core, &inputs, now));
-        counts[k] = n as u32;
+        *slot = n as u32;
         gp = out.telemetry.gp;
         sim.advance(&out.motors);
     }
