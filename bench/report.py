@@ -287,6 +287,7 @@ def assemble(raw_dir, results_dir, readme, full):
     # Wall clock: other load only slows a run, so the best of the repeats is the machine's speed.
     rtf = {f"{s}/{c}": max(v) for (s, c), v in sitl.items()}
     rtf_median = {f"{s}/{c}": statistics.median(v) for (s, c), v in sitl.items()}
+    repeats = min((len(v) for v in sitl.values()), default=0)
     scenarios = list(dict.fromkeys(s for s, _ in sitl))
 
     prev_path = os.path.join(results_dir, "results.json")
@@ -398,6 +399,7 @@ def assemble(raw_dir, results_dir, readme, full):
         "criterion": crit,
         "sitl_realtime_factor": rtf,
         "sitl_realtime_factor_median": rtf_median,
+        "sitl_repeats": repeats,
         "skipped": {
             "mavlink_encode_decode": "plumb-mavlink's telemetry set is being written in parallel: not benchmarked yet",
             "serve_loop": "plumb-sitl has no real-time serve mode yet (MAVLink services issue): skipped in bench/run.sh",
@@ -509,7 +511,7 @@ def markdown(r, scenarios):
         s.append("")
     rtf = r["sitl_realtime_factor"]
     load = mach.get("load_average_1_5_15", [float("nan")] * 3)
-    s.append(f"**SITL speed**: headless `plumb-sitl run`, real-time factor, best of 5 runs (target ≥ {TARGET_RTF:.0f}× "
+    s.append(f"**SITL speed**: headless `plumb-sitl run`, real-time factor, best of {r.get('sitl_repeats', '?')} runs (target ≥ {TARGET_RTF:.0f}× "
              f"with SOGP; wall clock, so it moves with the machine: {mach['cores']} cores, load average "
              f"{load[0]:.1f} when the run started):\n")
     s.append("| scenario | " + " | ".join(CONTROLLERS) + " |")
@@ -585,7 +587,7 @@ def markdown(r, scenarios):
         f.append("")
     else:
         f.append("Not measured yet: `bench/run.sh --full`.\n")
-    f.append("## SITL real-time factor, median of 5\n")
+    f.append(f"## SITL real-time factor, median of {r.get('sitl_repeats', '?')}\n")
     med = r["sitl_realtime_factor_median"]
     f.append("| scenario | " + " | ".join(CONTROLLERS) + " |")
     f.append("|---|" + "---:|" * len(CONTROLLERS))

@@ -23,7 +23,7 @@ MARGIN_PCT=10
 # instruction and counts are exact (see bench/m4/src/main.rs).
 QEMU_ICOUNT="shift=7,align=off,sleep=off"
 # SITL runs are timed by the wall clock: each is repeated and the best kept (noise only slows).
-SITL_REPEATS=5
+SITL_REPEATS=9
 BUDGETS=(16 32 50 100)
 
 FULL=0
@@ -187,9 +187,11 @@ SITL=target/release/plumb-sitl
 : >"$RAW/sitl.jsonl"
 scenarios=$("$SITL" list | awk '/^scenarios:/{s=1; next} /^controllers:/{s=0} s{print $1}')
 controllers=$("$SITL" list | awk '/^controllers:/{s=1; next} s{print $1}')
-for sc in $scenarios; do
-  for c in $controllers; do
-    for rep in $(seq "$SITL_REPEATS"); do
+# Repeats outermost: a burst of load from elsewhere then spoils one run of many cases, not all
+# runs of one case.
+for rep in $(seq "$SITL_REPEATS"); do
+  for sc in $scenarios; do
+    for c in $controllers; do
       "$SITL" run --scenario "$sc" --controller "$c" --json |
         python3 -c 'import json,sys
 d = json.load(sys.stdin)
@@ -197,7 +199,7 @@ print(json.dumps({"scenario": d["scenario"], "controller": d["controller"], "rep
                   "sim_time_s": d["sim_time_s"], "realtime_factor": d["realtime_factor"]}))' "$rep" >>"$RAW/sitl.jsonl"
     done
   done
-  echo "  $sc done"
+  echo "  pass $rep of $SITL_REPEATS done"
 done
 
 step "5. real-time serve loop"
