@@ -39,4 +39,9 @@ fi
 "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r tests/requirements.txt
 (cd tests/e2e && PLUMB_SITL="$PWD/../../target/release/plumb-sitl" ../.venv/bin/python -m pytest -q -p no:cacheprovider)
 
+step "instruction-count regression check (callgrind; fails past +10 % of bench/baseline/host-icount.json)"
+# Counts, not seconds: the same binary gives the same count on a loaded machine. Installs valgrind
+# if it is missing; if it cannot, the check says so loudly and is skipped.
+bench/run.sh --check
+
 step "all tests passed"
