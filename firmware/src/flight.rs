@@ -300,6 +300,20 @@ impl<const N: usize> FlightCore<N> {
             self.engaged = false;
         }
         if old.gp != self.gains.gp || self.gp.is_none() {
+            self.rebuild_gp();
+        }
+    }
+
+    /// Out of line: building a fresh observer needs its size again in stack, which the 100 Hz
+    /// step must not reserve on every call (it would double the core's RAM on an MCU).
+    #[inline(never)]
+    #[cold]
+    fn rebuild_gp(&mut self) {
+        let ok = match self.gp.as_mut() {
+            Some(gp) => gp.reconfigure(&self.gains.gp).is_ok(),
+            None => false,
+        };
+        if !ok {
             self.gp = GpObserver::new(&self.gains.gp).ok();
         }
     }

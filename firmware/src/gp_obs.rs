@@ -102,6 +102,23 @@ fn input_offset(axis: usize) -> [f32; GP_INPUTS] {
 }
 const INPUT_SCALE: [f32; GP_INPUTS] = [5.0, 5.0, 5.0, 5.0, 0.5];
 
+/// The SOGP hyperparameters of one axis.
+fn sogp_config(cfg: &GpConfig, axis: usize) -> SogpConfig<GP_INPUTS> {
+    let (sf2, sn2) = match cfg.target {
+        GpTarget::Residual => (cfg.signal_var, cfg.noise_var),
+        GpTarget::Effectiveness => (cfg.eff_signal_var, cfg.eff_noise_var),
+    };
+    SogpConfig {
+        length_scale: f64::from(cfg.length_scale),
+        signal_var: f64::from(sf2),
+        noise_var: f64::from(sn2),
+        novelty_tol: f64::from(cfg.novelty_tol),
+        outlier_sigmas: OUTLIER_SIGMAS,
+        offset: input_offset(axis),
+        scale: INPUT_SCALE,
+    }
+}
+
 /// The observer: three GPs of budget `N`.
 #[derive(Debug, Clone)]
 pub struct GpObserver<const N: usize> {
@@ -118,23 +135,23 @@ pub struct GpConfigError;
 impl<const N: usize> GpObserver<N> {
     /// An empty observer.
     pub fn new(cfg: &GpConfig) -> Result<Self, GpConfigError> {
-        let mk = |axis: usize| {
-            let (sf2, sn2) = match cfg.target {
-                GpTarget::Residual => (cfg.signal_var, cfg.noise_var),
-                GpTarget::Effectiveness => (cfg.eff_signal_var, cfg.eff_noise_var),
-            };
-            Sogp::new(SogpConfig {
-                length_scale: f64::from(cfg.length_scale),
-                signal_var: f64::from(sf2),
-                noise_var: f64::from(sn2),
-                novelty_tol: f64::from(cfg.novelty_tol),
-                outlier_sigmas: OUTLIER_SIGMAS,
-                offset: input_offset(axis),
-                scale: INPUT_SCALE,
-            })
-            .map_err(|_| GpConfigError)
-        };
+        let mk = |axis: usize| Sogp::new(sogp_config(cfg, axis)).map_err(|_| GpConfigError);
         Ok(Self { gps: [mk(0)?, mk(1)?, mk(2)?], cfg: *cfg, prev: None, stats: GpStats::default() })
+    }
+
+    /// Take a new configuration in place and forget what was learned; on an invalid
+    /// configuration nothing changes.
+    pub fn reconfigure(&mut self, cfg: &GpConfig) -> Result<(), GpConfigError> {
+        for axis in 0..3 {
+            sogp_config(cfg, axis).validate().map_err(|_| GpConfigError)?;
+        }
+        for (axis, gp) in self.gps.iter_mut().enumerate() {
+            gp.reconfigure(sogp_config(cfg, axis)).map_err(|_| GpConfigError)?;
+        }
+        self.cfg = *cfg;
+        self.prev = None;
+        self.stats.basis = [0; 3];
+        Ok(())
     }
 
     /// The configuration it was built with.
@@ -278,6 +295,28 @@ mod tests {
         for axis in 0..3 {
             assert!((g[axis] - ratio).abs() < 0.05, "axis {axis}: {}", g[axis]);
         }
+    }
+
+    #[test]
+    fn reconfiguring_in_place_forgets_and_takes_the_new_hyperparameters() {
+        let mut obs = GpObserver::<16>::new(&config(1.0)).unwrap();
+        let at0 = Vector3::new(0.0, 0.0, -GRAVITY_M_S2 * 27.0 / 17.0);
+        let x: GpFeatures = [[0.0; GP_INPUTS], [0.0; GP_INPUTS], [at0.z, 0.0, 0.0, 0.0, 0.0]];
+        for _ in 0..50 {
+            obs.residual_step(&x, &Vector3::zeros(), &at0, true);
+        }
+        assert!(obs.stats().basis[2] > 0);
+        let mut cfg = config(1.0);
+        cfg.length_scale = 2.0;
+        obs.reconfigure(&cfg).unwrap();
+        assert_eq!(obs.stats().basis, [0; 3]);
+        assert_eq!(obs.config().length_scale, 2.0);
+        // Forgotten: the correction starts from the prior again.
+        assert_eq!(obs.residual_step(&x, &Vector3::zeros(), &at0, false), Vector3::zeros());
+        let mut bad = cfg;
+        bad.noise_var = -1.0;
+        assert!(obs.reconfigure(&bad).is_err());
+        assert_eq!(obs.config().length_scale, 2.0, "a refused config changes nothing");
     }
 
     #[test]

@@ -316,6 +316,17 @@ impl<const N: usize, const D: usize> Sogp<N, D> {
         })
     }
 
+    /// Take new hyperparameters in place (no second copy of the state on the stack) and empty
+    /// the BV set: ℓ, σ_f² or the scales change the kernel, so what was learned no longer holds
+    /// (sheet §3.3 item 8). On an invalid config nothing changes.
+    pub fn reconfigure(&mut self, cfg: SogpConfig<D>) -> Result<(), ConfigError> {
+        cfg.validate()?;
+        self.cfg = cfg;
+        self.inv_two_l2 = 0.5 / (cfg.length_scale * cfg.length_scale);
+        self.reset();
+        Ok(())
+    }
+
     /// Empty the BV set (back to the prior). Keeps the config and the counters.
     pub fn reset(&mut self) {
         self.bv = [[0.0; D]; N];
