@@ -7,8 +7,11 @@ Subcommands (all called by bench/run.sh):
   symbols ELF                     bytes of code and data of an image by crate, on stdout
   check RAW BASELINE MARGIN_PCT   the regression check of tests/run.sh (exit 1 on a regression)
   baseline RAW BASELINE           write BASELINE from RAW (callgrind counts)
-  assemble RAW_DIR RESULTS_DIR README FULL
-                                  results.json, results.md, the README section; prints the table
+  assemble RAW_DIR RESULTS_DIR README FULL [STEPS]
+                                  results.json, results.md, the README section; prints the table.
+                                  STEPS (default 2,3,4,5, and 1 if FULL is 1): the steps of
+                                  bench/run.sh that ran; the figures of the others are kept from
+                                  the previous results.json
 """
 
 import bisect
@@ -33,6 +36,14 @@ TARGET_CASCADE = 15_000
 TARGET_WORST_OVER_MEAN = 1.5
 TARGET_GROWTH = (3.5, 4.5)  # per doubling of N
 TARGET_RTF = 1000.0
+# Serve mode (issue item 5): at real time, 0 missed deadlines and p99 lateness under 1 ms over
+# 10 minutes.
+TARGET_SERVE_P99_US = 1000
+TARGET_SERVE_MISSED = 0
+TARGET_SERVE_S = 600.0
+SERVE_RUNS = [("serve.json", 1.0), ("serve-speed10.json", 10.0)]
+# plumb-sitl's pacer keeps the lateness of at most this many ticks (sitl/src/pacer.rs).
+SERVE_MAX_SAMPLES = 60_000
 README_BEGIN = "<!-- loop-timing:begin (bench/run.sh writes this section) -->"
 README_END = "<!-- loop-timing:end -->"
 
@@ -275,23 +286,99 @@ def growth(a, b, na, nb):
     return (b / a) ** (1.0 / math.log2(nb / na))
 
 
-def assemble(raw_dir, results_dir, readme, full):
-    mach = json.load(open(os.path.join(raw_dir, "machine.json")))
-    host = per_call(os.path.join(raw_dir, "host-icount.jsonl"))
-    m4 = load_m4(raw_dir)
-    prof = json.load(open(os.path.join(raw_dir, "m4", "profile.json")))
-    syms = json.load(open(os.path.join(raw_dir, "m4", "symbols.json")))
-    sitl = collections.defaultdict(list)
-    for d in jsonl(os.path.join(raw_dir, "sitl.jsonl")):
-        sitl[(d["scenario"], d["controller"])].append(d["realtime_factor"])
-    # Wall clock: other load only slows a run, so the best of the repeats is the machine's speed.
-    rtf = {f"{s}/{c}": max(v) for (s, c), v in sitl.items()}
-    rtf_median = {f"{s}/{c}": statistics.median(v) for (s, c), v in sitl.items()}
-    repeats = min((len(v) for v in sitl.values()), default=0)
-    scenarios = list(dict.fromkeys(s for s, _ in sitl))
+def load_serve(raw_dir, mach):
+    """The serve-mode runs of step 5 (run.sh's serve_run JSON), against the period and the target."""
+    runs = []
+    for name, speed in SERVE_RUNS:
+        p = os.path.join(raw_dir, name)
+        if not os.path.exists(p):
+            raise SystemExit(f"report.py: {p} is missing: step 5 (the serve loop) did not finish")
+        d = json.load(open(p))
+        t = d["timing"]
+        period_us = 1e4 / d.get("speed", speed)
+        expected = int(round(d["sim_time_s"] / PERIOD_S))
+        runs.append({
+            "speed": d.get("speed", speed),
+            "period_ms": period_us / 1000,
+            "duration_s": d.get("duration_s", d["sim_time_s"]),
+            "sim_time_s": d["sim_time_s"],
+            "wall_s": d.get("wall_s"),
+            "ticks": t["ticks"],
+            # The pacer keeps the last SERVE_MAX_SAMPLES latenesses; missed deadlines are all counted.
+            "ticks_run": expected,
+            "p50_us": t["p50_us"],
+            "p99_us": t["p99_us"],
+            "max_us": t["max_us"],
+            "missed_deadlines": t["missed_deadlines"],
+            "p99_pct_of_period": 100.0 * t["p99_us"] / period_us,
+            "max_pct_of_period": 100.0 * t["max_us"] / period_us,
+            "load_average_1": [d.get("load_average_1_start"), d.get("load_average_1_end")],
+        })
+    return {
+        "measured": {k: mach.get(k) for k in ("date_utc", "commit", "cpu", "cores", "rustc")},
+        "command": "target/release/plumb-sitl --instance 9 --speed SPEED --duration SECONDS --stats",
+        "target": {"p99_us": TARGET_SERVE_P99_US, "missed_deadlines": TARGET_SERVE_MISSED,
+                   "over_s": TARGET_SERVE_S, "at_speed": 1},
+        "runs": runs,
+    }
 
+
+def serve_verdict(run):
+    """The run against the issue's target, saying over how long it was measured."""
+    p99_ok = run["p99_us"] <= TARGET_SERVE_P99_US
+    missed_ok = run["missed_deadlines"] <= TARGET_SERVE_MISSED
+    v = (f"p99 under 1 ms: {'met' if p99_ok else 'missed'}; 0 missed deadlines: "
+         f"{'met' if missed_ok else 'missed (' + fmt(run['missed_deadlines']) + ')'}; over a "
+         f"{run['sim_time_s']:g} s run")
+    if run["sim_time_s"] < TARGET_SERVE_S:
+        v += f", not the target's {TARGET_SERVE_S:g} s"
+    if run["speed"] != 1:
+        v += f"; at {run['speed']:g}× (the target is stated at real time)"
+    return v
+
+
+def assemble(raw_dir, results_dir, readme, full, steps=None):
+    ran = set((steps or ("2,3,4,5" + (",1" if full == "1" else ""))).replace(" ", ",").split(","))
     prev_path = os.path.join(results_dir, "results.json")
     prev = json.load(open(prev_path)) if os.path.exists(prev_path) else {}
+
+    def kept(key, step):
+        if key not in prev:
+            raise SystemExit(f"report.py: step {step} of bench/run.sh did not run and {prev_path} has no "
+                             f"'{key}' to keep: run it (bench/run.sh --only {step})")
+        return prev[key]
+
+    fresh = json.load(open(os.path.join(raw_dir, "machine.json")))
+    # The header's machine is that of the instruction counts and SITL speed; a serve-only run
+    # keeps it and records its own in serve_loop.measured.
+    mach = fresh if ran & {"1", "2", "3", "4"} or "machine" not in prev else prev["machine"]
+    if "2" in ran:
+        host = per_call(os.path.join(raw_dir, "host-icount.jsonl"))
+    else:
+        host = dict(kept("host_callgrind_ir_per_call", 2))
+    if "3" in ran:
+        m4 = load_m4(raw_dir)
+        prof = json.load(open(os.path.join(raw_dir, "m4", "profile.json")))
+        syms = json.load(open(os.path.join(raw_dir, "m4", "symbols.json")))
+    else:
+        m4, prof, syms = kept("m4", 3), kept("m4_profile", 3), kept("m4_image_code_by_crate", 3)
+    if "4" in ran:
+        sitl = collections.defaultdict(list)
+        for d in jsonl(os.path.join(raw_dir, "sitl.jsonl")):
+            sitl[(d["scenario"], d["controller"])].append(d["realtime_factor"])
+        # Wall clock: other load only slows a run, so the best of the repeats is the machine's speed.
+        rtf = {f"{s}/{c}": max(v) for (s, c), v in sitl.items()}
+        rtf_median = {f"{s}/{c}": statistics.median(v) for (s, c), v in sitl.items()}
+        repeats = min((len(v) for v in sitl.values()), default=0)
+    else:
+        rtf, rtf_median = kept("sitl_realtime_factor", 4), kept("sitl_realtime_factor_median", 4)
+        repeats = prev.get("sitl_repeats", 0)
+    scenarios = list(dict.fromkeys(k.split("/")[0] for k in rtf))
+    if "5" in ran:
+        serve = load_serve(raw_dir, fresh)
+    else:
+        serve = prev.get("serve_loop")
+
     if full == "1":
         crit = {"from": mach["date_utc"] + " " + mach["commit"], "cases": criterion_medians()}
     else:
@@ -374,6 +461,23 @@ def assemble(raw_dir, results_dir, readme, full):
                    f"flight, more with the larger GP sets of the payload scenarios) and ten RK4 plant steps "
                    f"({fmt(plant_ir)}), then logs a row; and this is wall-clock time on a shared machine "
                    f"({mach.get('cores')} cores, load average {load:.1f} at the start)")
+    real_time = [r for r in (serve or {}).get("runs", []) if r["speed"] == 1]
+    if real_time:
+        r = real_time[0]
+        over = f"{r['sim_time_s']:g} s run; the target is stated over {TARGET_SERVE_S:g} s"
+        loads = [x for x in r["load_average_1"] if x is not None]
+        why = (f"wall-clock pacing (thread::sleep to each deadline) on a shared machine "
+               f"({serve['measured'].get('cores')} cores, 1-minute load average "
+               + "–".join(f"{x:.1f}" for x in loads) + " during the run): a tick wakes late when the "
+               "scheduler runs something else first")
+        target(f"serve mode p99 tick lateness at real time, µs, under 1 ms ({over})", r["p99_us"],
+               TARGET_SERVE_P99_US, "µs",
+               why=why)
+        ok = r["missed_deadlines"] <= TARGET_SERVE_MISSED
+        targets.append({"target": f"serve mode missed deadlines at real time, 0 ({over})", "value": r["missed_deadlines"],
+                        "limit": TARGET_SERVE_MISSED, "unit": "deadlines", "met": ok,
+                        "verdict": "met" if ok else f"missed: {fmt(r['missed_deadlines'])} of {fmt(r['ticks_run'])} ticks",
+                        "why": "" if ok else why})
 
     results = {
         "machine": mach,
@@ -400,9 +504,9 @@ def assemble(raw_dir, results_dir, readme, full):
         "sitl_realtime_factor": rtf,
         "sitl_realtime_factor_median": rtf_median,
         "sitl_repeats": repeats,
+        "serve_loop": serve,
         "skipped": {
             "mavlink_encode_decode": "plumb-mavlink's telemetry set is being written in parallel: not benchmarked yet",
-            "serve_loop": "plumb-sitl has no real-time serve mode yet (MAVLink services issue): skipped in bench/run.sh",
         },
         "targets": targets,
     }
@@ -519,6 +623,30 @@ def markdown(r, scenarios):
     for sc in scenarios:
         s.append(f"| {sc} | " + " | ".join(f"{rtf.get(f'{sc}/{c}', float('nan')):,.0f}×" for c in CONTROLLERS) + " |")
     s.append("")
+    sv = r.get("serve_loop")
+    if sv:
+        ms = sv["measured"]
+        s.append(f"**Real-time serve loop**: `plumb-sitl --instance 9 --speed x --duration s --stats` serving the "
+                 f"vehicle over UDP, on the ground, no ground station connected. Lateness: how late each tick woke "
+                 f"after its deadline (`deadline += period`, `thread::sleep`); a missed deadline: a tick whose work "
+                 f"ended after its deadline. Target (reported, not gated): 0 missed deadlines and p99 lateness "
+                 f"under 1 ms over {TARGET_SERVE_S / 60:g} minutes at real time; "
+                 f"`BENCH_SERVE_S={TARGET_SERVE_S:g} bench/run.sh --only serve` measures it over that length. "
+                 f"Measured {ms.get('date_utc')} UTC at `{ms.get('commit')}` (wall clock, {ms.get('cores')} cores "
+                 f"shared with other work).\n")
+        s.append("| speed | tick period | simulated / wall | ticks | p50 | p99 | max | p99, % of period "
+                 "| max, % of period | missed deadlines | against the target |")
+        s.append("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+        for x in sv["runs"]:
+            wall = f"{x['wall_s']:.0f} s" if x.get("wall_s") is not None else "–"
+            ticks = fmt(x["ticks"]) + (f" (last of {fmt(x['ticks_run'])})" if x["ticks"] < x["ticks_run"] else "")
+            s.append(f"| {x['speed']:g}× | {x['period_ms']:g} ms | {x['sim_time_s']:g} s / {wall} | {ticks} | "
+                     f"{fmt(x['p50_us'])} µs | {fmt(x['p99_us'])} µs | {fmt(x['max_us'])} µs | "
+                     f"{x['p99_pct_of_period']:.1f} % | {x['max_pct_of_period']:.1f} % | {fmt(x['missed_deadlines'])} "
+                     f"of {fmt(x['ticks_run'])} | {serve_verdict(x)} |")
+        s.append("")
+    else:
+        s.append("**Real-time serve loop**: not measured yet (`bench/run.sh --only serve`).\n")
     s.append("**Skipped**: " + "; ".join(r["skipped"].values()) + ".\n")
     summary = "\n".join(s) + "\n"
 

@@ -1,11 +1,20 @@
 #!/usr/bin/env bash
 # Loop-timing benchmarks of the Plumb flight core: what one 100 Hz step costs.
 #
-#   bench/run.sh                  host callgrind counts, Cortex-M4/M7 counts under QEMU, SITL speed
+#   bench/run.sh                  host callgrind counts, Cortex-M4/M7 counts under QEMU, SITL speed,
+#                                 real-time serve loop (steps 2-5)
 #   bench/run.sh --full           the same plus the criterion wall-clock benchmarks (a few minutes)
+#   bench/run.sh --only serve     only the listed steps, comma separated, by number or name:
+#                                 1 criterion, 2 callgrind, 3 qemu, 4 sitl, 5 serve; the figures of
+#                                 the steps not run are kept from bench/results/results.json
 #   bench/run.sh --check          the instruction-count regression check of tests/run.sh: callgrind
 #                                 counts against bench/baseline/host-icount.json (+10 % fails)
 #   bench/run.sh --update-baseline  rewrite that baseline from the current counts
+#
+# Step 5 serves the vehicle in real time for BENCH_SERVE_S seconds (default 60) and 60 simulated
+# seconds at --speed 10; the issue's serve target is stated over 10 minutes, which
+# `BENCH_SERVE_S=600 bench/run.sh --only serve` measures. It needs UDP ports 18579 and 14589
+# (--instance 9) free.
 #
 # Writes bench/results/results.json and results.md, prints the table, and refreshes the
 # "Loop timing" section of README.md. Raw outputs go to target/bench/. On a fresh machine it
@@ -25,17 +34,34 @@ QEMU_ICOUNT="shift=7,align=off,sleep=off"
 # SITL runs are timed by the wall clock: each is repeated and the best kept (noise only slows).
 SITL_REPEATS=9
 BUDGETS=(16 32 50 100)
+# Serve loop: simulated seconds of the real-time run (the issue's target is stated over 600 s),
+# and of the run at --speed 10 (a 1 ms tick period).
+SERVE_S=${BENCH_SERVE_S:-60}
+SERVE_FAST_S=60
+SERVE_INSTANCE=9
 
 FULL=0
 CHECK=0
 UPDATE_BASELINE=0
-for arg in "$@"; do
+ONLY=""
+while [ $# -gt 0 ]; do
+  arg=$1
+  shift
   case "$arg" in
     --full) FULL=1 ;;
     --check) CHECK=1 ;;
     --update-baseline) UPDATE_BASELINE=1 ;;
+    --only)
+      [ $# -gt 0 ] || {
+        echo "bench/run.sh: --only needs a list of steps (try --help)" >&2
+        exit 2
+      }
+      ONLY=$1
+      shift
+      ;;
+    --only=*) ONLY=${arg#--only=} ;;
     -h | --help)
-      sed -n '2,13p' "$0"
+      sed -n '2,21p' "$0"
       exit 0
       ;;
     *)
@@ -44,6 +70,27 @@ for arg in "$@"; do
       ;;
   esac
 done
+
+# The steps to run: 2-5 by default, 1 too with --full, or exactly those of --only.
+STEPS=" 2 3 4 5 "
+if [ -n "$ONLY" ]; then
+  STEPS=" "
+  for s in ${ONLY//,/ }; do
+    case "$s" in
+      1 | criterion) STEPS+="1 " ;;
+      2 | callgrind) STEPS+="2 " ;;
+      3 | qemu) STEPS+="3 " ;;
+      4 | sitl) STEPS+="4 " ;;
+      5 | serve) STEPS+="5 " ;;
+      *)
+        echo "bench/run.sh: --only: unknown step $s (1 criterion, 2 callgrind, 3 qemu, 4 sitl, 5 serve)" >&2
+        exit 2
+        ;;
+    esac
+  done
+fi
+[ "$FULL" = 1 ] && STEPS+="1 "
+runs() { [[ "$STEPS" == *" $1 "* ]]; }
 
 step() { printf '\n==> %s\n' "$*"; }
 
@@ -133,79 +180,147 @@ step "machine"
 python3 bench/report.py machine >"$RAW/machine.json"
 cat "$RAW/machine.json"
 
-step "2. host instruction counts (callgrind)"
-host_icount "$RAW/host-icount.jsonl"
-cat "$RAW/host-icount.jsonl"
+if runs 2; then
+  step "2. host instruction counts (callgrind)"
+  host_icount "$RAW/host-icount.jsonl"
+  cat "$RAW/host-icount.jsonl"
+fi
 
-step "3. Cortex-M4 / Cortex-M7 instruction counts (qemu-system-arm -icount)"
-need_qemu
-qemu() {
-  local machine=$1 elf=$2
-  timeout 1800 qemu-system-arm -machine "$machine" -display none -monitor none -serial none \
-    -semihosting-config enable=on,target=native -icount "$QEMU_ICOUNT" -kernel "$elf"
-}
-m4_build() {
-  # $1: cpu (m4|m7), $2: cargo features ("" for N = 50)
-  local cpu=$1 features=$2 dir=bench/m4
-  if [ "$cpu" = m7 ]; then
-    (cd "$dir" && RUSTFLAGS="-C link-arg=-Tlink.x -C target-cpu=cortex-m7" \
-      cargo build --locked --release --quiet --target-dir target/m7 ${features:+--features "$features"})
-    echo "$dir/target/m7/$MCU_TARGET/release/plumb-bench-m4"
-  else
-    (cd "$dir" && cargo build --locked --release --quiet ${features:+--features "$features"})
-    echo "$dir/target/$MCU_TARGET/release/plumb-bench-m4"
-  fi
-}
-for cpu in m4 m7; do
-  machine=mps2-an386
-  [ "$cpu" = m7 ] && machine=mps2-an500
-  for n in "${BUDGETS[@]}"; do
-    features=""
-    [ "$n" != 50 ] && features="budget-$n"
-    elf=$(m4_build "$cpu" "$features")
-    cp "$elf" "$RAW/m4/$cpu-n$n.elf"
-    echo "--- $cpu ($machine), N = $n"
-    qemu "$machine" "$RAW/m4/$cpu-n$n.elf" | tee "$RAW/m4/$cpu-n$n.jsonl" | grep -E '"kind":"(step|sogp|panic)"' || true
-    grep -q '"kind":"end"' "$RAW/m4/$cpu-n$n.jsonl" || {
-      echo "bench/run.sh: the $cpu N = $n image did not finish" >&2
-      exit 1
-    }
+if runs 3; then
+  step "3. Cortex-M4 / Cortex-M7 instruction counts (qemu-system-arm -icount)"
+  need_qemu
+  qemu() {
+    local machine=$1 elf=$2
+    timeout 1800 qemu-system-arm -machine "$machine" -display none -monitor none -serial none \
+      -semihosting-config enable=on,target=native -icount "$QEMU_ICOUNT" -kernel "$elf"
+  }
+  m4_build() {
+    # $1: cpu (m4|m7), $2: cargo features ("" for N = 50)
+    local cpu=$1 features=$2 dir=bench/m4
+    if [ "$cpu" = m7 ]; then
+      (cd "$dir" && RUSTFLAGS="-C link-arg=-Tlink.x -C target-cpu=cortex-m7" \
+        cargo build --locked --release --quiet --target-dir target/m7 ${features:+--features "$features"})
+      echo "$dir/target/m7/$MCU_TARGET/release/plumb-bench-m4"
+    else
+      (cd "$dir" && cargo build --locked --release --quiet ${features:+--features "$features"})
+      echo "$dir/target/$MCU_TARGET/release/plumb-bench-m4"
+    fi
+  }
+  for cpu in m4 m7; do
+    machine=mps2-an386
+    [ "$cpu" = m7 ] && machine=mps2-an500
+    for n in "${BUDGETS[@]}"; do
+      features=""
+      [ "$n" != 50 ] && features="budget-$n"
+      elf=$(m4_build "$cpu" "$features")
+      cp "$elf" "$RAW/m4/$cpu-n$n.elf"
+      echo "--- $cpu ($machine), N = $n"
+      qemu "$machine" "$RAW/m4/$cpu-n$n.elf" | tee "$RAW/m4/$cpu-n$n.jsonl" | grep -E '"kind":"(step|sogp|panic)"' || true
+      grep -q '"kind":"end"' "$RAW/m4/$cpu-n$n.jsonl" || {
+        echo "bench/run.sh: the $cpu N = $n image did not finish" >&2
+        exit 1
+      }
+    done
   done
-done
-echo "--- instruction profile (PC sampling), Cortex-M4, N = 50"
-elf=$(m4_build m4 profile)
-cp "$elf" "$RAW/m4/m4-n50-profile.elf"
-qemu mps2-an386 "$RAW/m4/m4-n50-profile.elf" >"$RAW/m4/m4-n50-profile.jsonl"
-grep -q '"kind":"end"' "$RAW/m4/m4-n50-profile.jsonl"
-python3 bench/report.py profile "$RAW/m4/m4-n50-profile.elf" "$RAW/m4/m4-n50-profile.jsonl" >"$RAW/m4/profile.json"
-# The image's own code, by crate (the step's code is plumb_firmware + nalgebra + libm + soft float).
-python3 bench/report.py symbols "$RAW/m4/m4-n50.elf" >"$RAW/m4/symbols.json"
+  echo "--- instruction profile (PC sampling), Cortex-M4, N = 50"
+  elf=$(m4_build m4 profile)
+  cp "$elf" "$RAW/m4/m4-n50-profile.elf"
+  qemu mps2-an386 "$RAW/m4/m4-n50-profile.elf" >"$RAW/m4/m4-n50-profile.jsonl"
+  grep -q '"kind":"end"' "$RAW/m4/m4-n50-profile.jsonl"
+  python3 bench/report.py profile "$RAW/m4/m4-n50-profile.elf" "$RAW/m4/m4-n50-profile.jsonl" >"$RAW/m4/profile.json"
+  # The image's own code, by crate (the step's code is plumb_firmware + nalgebra + libm + soft float).
+  python3 bench/report.py symbols "$RAW/m4/m4-n50.elf" >"$RAW/m4/symbols.json"
+fi
 
-step "4. SITL speed: headless plumb-sitl run, real-time factor"
-cargo build --locked --release --quiet -p plumb-sitl
-SITL=target/release/plumb-sitl
-: >"$RAW/sitl.jsonl"
-scenarios=$("$SITL" list | awk '/^scenarios:/{s=1; next} /^controllers:/{s=0} s{print $1}')
-controllers=$("$SITL" list | awk '/^controllers:/{s=1; next} s{print $1}')
-# Repeats outermost: a burst of load from elsewhere then spoils one run of many cases, not all
-# runs of one case.
-for rep in $(seq "$SITL_REPEATS"); do
-  for sc in $scenarios; do
-    for c in $controllers; do
-      "$SITL" run --scenario "$sc" --controller "$c" --json |
-        python3 -c 'import json,sys
+if runs 4; then
+  step "4. SITL speed: headless plumb-sitl run, real-time factor"
+  cargo build --locked --release --quiet -p plumb-sitl
+  SITL=target/release/plumb-sitl
+  : >"$RAW/sitl.jsonl"
+  scenarios=$("$SITL" list | awk '/^scenarios:/{s=1; next} /^controllers:/{s=0} s{print $1}')
+  controllers=$("$SITL" list | awk '/^controllers:/{s=1; next} s{print $1}')
+  # Repeats outermost: a burst of load from elsewhere then spoils one run of many cases, not all
+  # runs of one case.
+  for rep in $(seq "$SITL_REPEATS"); do
+    for sc in $scenarios; do
+      for c in $controllers; do
+        "$SITL" run --scenario "$sc" --controller "$c" --json |
+          python3 -c 'import json,sys
 d = json.load(sys.stdin)
 print(json.dumps({"scenario": d["scenario"], "controller": d["controller"], "rep": int(sys.argv[1]),
                   "sim_time_s": d["sim_time_s"], "realtime_factor": d["realtime_factor"]}))' "$rep" >>"$RAW/sitl.jsonl"
+      done
     done
+    echo "  pass $rep of $SITL_REPEATS done"
   done
-  echo "  pass $rep of $SITL_REPEATS done"
-done
+fi
 
-step "5. real-time serve loop"
-echo "SKIPPED: plumb-sitl has no serve mode yet (it arrives with the MAVLink services); nothing to time."
+# One serve-mode run: $1 output JSON, $2 speed, $3 simulated seconds. The JSON is plumb-sitl's
+# --stats line plus the run's parameters, wall time and load.
+serve_run() {
+  local out=$1 speed=$2 dur=$3 log port wall_max t0 t1 load0
+  log=${out%.json}.log
+  # Both links bind 0.0.0.0:(18570+i, 14580+i); something else holding one would make
+  # plumb-sitl fail after its build, so say so first.
+  for port in $((18570 + SERVE_INSTANCE)) $((14580 + SERVE_INSTANCE)); do
+    if ! python3 -c 'import socket,sys
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.bind(("0.0.0.0", int(sys.argv[1])))' "$port" 2>/dev/null; then
+      echo "bench/run.sh: UDP port $port is busy (another plumb-sitl --instance $SERVE_INSTANCE, or another" \
+        "program, holds it): stop it and rerun step 5 (bench/run.sh --only serve)" >&2
+      exit 1
+    fi
+  done
+  # Wall time is dur/speed; allow two minutes more before calling it hung.
+  wall_max=$(awk -v d="$dur" -v s="$speed" 'BEGIN{printf "%d", d / s + 120}')
+  echo "--- --speed $speed, $dur s simulated (period $(awk -v s="$speed" 'BEGIN{print 10 / s}') ms," \
+    "about $(awk -v d="$dur" -v s="$speed" 'BEGIN{print d / s}') s of wall time)"
+  load0=$(cut -d' ' -f1 /proc/loadavg)
+  t0=$(date +%s.%N)
+  if ! timeout "$wall_max" "$SITL" --instance "$SERVE_INSTANCE" --speed "$speed" --duration "$dur" --stats \
+    >"$log" 2>&1; then
+    cat "$log" >&2
+    if grep -q "cannot bind" "$log"; then
+      echo "bench/run.sh: plumb-sitl could not bind its UDP ports (--instance $SERVE_INSTANCE:" \
+        "$((18570 + SERVE_INSTANCE)), $((14580 + SERVE_INSTANCE))): a port is busy; free it and rerun" >&2
+    else
+      echo "bench/run.sh: the serve run at --speed $speed failed or did not stop within $wall_max s" >&2
+    fi
+    exit 1
+  fi
+  t1=$(date +%s.%N)
+  grep '^plumb-sitl: stopped' "$log" || true
+  python3 -c 'import json,sys
+out, speed, dur, t0, t1, load0, log = sys.argv[1:]
+lines = [l for l in open(log) if l.startswith("{") and "\"timing\"" in l]
+if not lines:
+    sys.exit("bench/run.sh: no --stats line in " + log)
+d = json.loads(lines[-1])
+d = {"speed": float(speed), "duration_s": float(dur), "period_ms": 10.0 / float(speed),
+     "wall_s": round(float(t1) - float(t0), 2), "load_average_1_start": float(load0),
+     "load_average_1_end": float(open("/proc/loadavg").read().split()[0]), **d}
+with open(out, "w") as f:
+    f.write(json.dumps(d) + "\n")
+print(json.dumps(d))' "$out" "$speed" "$dur" "$t0" "$t1" "$load0" "$log"
+}
 
-if [ "$FULL" = 1 ]; then
+if runs 5; then
+  step "5. real-time serve loop: plumb-sitl serve mode, tick lateness against the deadlines"
+  if ! [[ "$SERVE_S" =~ ^[0-9]+([.][0-9]+)?$ ]] || [ "$(awk -v s="$SERVE_S" 'BEGIN{print (s > 0)}')" != 1 ]; then
+    echo "bench/run.sh: BENCH_SERVE_S=$SERVE_S: must be a positive number of seconds" >&2
+    exit 2
+  fi
+  cargo build --locked --release --quiet -p plumb-sitl
+  SITL=target/release/plumb-sitl
+  rm -f "$RAW/serve.json" "$RAW/serve-speed10.json"
+  # Real time (10 ms ticks): the issue's target (p99 lateness < 1 ms, 0 missed deadlines) is
+  # stated over 600 s; BENCH_SERVE_S=600 measures that.
+  serve_run "$RAW/serve.json" 1 "$SERVE_S"
+  # Ten times real time: 1 ms ticks, the same work per tick.
+  serve_run "$RAW/serve-speed10.json" 10 "$SERVE_FAST_S"
+fi
+
+if runs 1; then
   step "1. host wall clock (criterion)"
   rm -rf target/criterion
   cargo bench --locked -p plumb-firmware --bench core
@@ -215,4 +330,6 @@ else
 fi
 
 step "results"
-python3 bench/report.py assemble "$RAW" "$RESULTS" README.md "$FULL"
+CRIT=0
+runs 1 && CRIT=1
+python3 bench/report.py assemble "$RAW" "$RESULTS" README.md "$CRIT" "$(echo $STEPS | tr ' ' ',')"
