@@ -253,3 +253,76 @@ def test_random_bytes_and_corrupted_frames_leave_the_vehicle_flying_and_answerin
     hb = link.recv("HEARTBEAT", 5)
     assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
     assert abs(link.altitude_m() - TAKEOFF_ALT_M) < ALT_TOL_M
+
+
+def int_param_wire(v: int) -> float:
+    """PX4's bytewise encoding: the int32's bits in the float field."""
+    import struct
+
+    return struct.unpack("<f", struct.pack("<i", v))[0]
+
+
+def wire_int(f: float) -> int:
+    import struct
+
+    return struct.unpack("<i", struct.pack("<f", f))[0]
+
+
+def set_ctrl(link, value):
+    link.m.mav.param_set_send(link.v.sysid, 1, b"PLB_CTRL", int_param_wire(value), M.MAV_PARAM_TYPE_INT32)
+    echo = link.recv("PARAM_VALUE", 5, cond=lambda p: p.param_id == "PLB_CTRL")
+    assert echo is not None
+    return wire_int(echo.param_value)
+
+
+def test_offboard_follows_setpoints_falls_back_to_hold_and_controller_switches_only_disarmed_or_hovering(
+    vehicle_factory,
+):
+    link = Link(vehicle_factory("--controller", "pid"))
+    # Disarmed: the controller configuration may change.
+    assert set_ctrl(link, 1) == 1  # pid-sogp
+    assert link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    nan = float("nan")
+    assert link.command(M.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, nan) == M.MAV_RESULT_ACCEPTED
+    link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_TAKEOFF, timeout_s=10)
+    link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_LOITER, timeout_s=60)
+    wait_for(lambda: abs(link.altitude_m() - TAKEOFF_ALT_M) < ALT_TOL_M, link.v.wall_seconds(15), "takeoff altitude")
+    link.pump(link.v.wall_seconds(2))
+    # Hovering in Hold: it may change too.
+    assert set_ctrl(link, 4) == 4  # ibks
+
+    # OFFBOARD without a setpoint stream is refused (PX4 and MAVSDK rely on this).
+    assert link.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0) != M.MAV_RESULT_ACCEPTED
+    target = (3.0, 0.0, -TAKEOFF_ALT_M)
+    pos_only = 0x0DF8  # ignore velocity, acceleration, yaw and yaw rate
+
+    def send_setpoint():
+        link.m.mav.set_position_target_local_ned_send(
+            0, link.v.sysid, 1, M.MAV_FRAME_LOCAL_NED, pos_only, *target, 0, 0, 0, 0, 0, 0, 0, 0)
+
+    for _ in range(25):
+        send_setpoint()
+        link.pump(0.02)
+    assert link.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0) == M.MAV_RESULT_ACCEPTED
+    moved_off = False
+    end = time.monotonic() + link.v.wall_seconds(30)
+    refused_while_moving = None
+    while time.monotonic() < end:
+        send_setpoint()
+        lp = link.recv("LOCAL_POSITION_NED", 0.2)
+        if lp is None:
+            continue
+        if refused_while_moving is None and abs(lp.vx) > 0.5:
+            # Manoeuvring in OFFBOARD: a controller switch is refused (the old value echoed).
+            refused_while_moving = set_ctrl(link, 0) == 4
+        if abs(lp.x - target[0]) < 0.2 and abs(lp.vx) < 0.1:
+            moved_off = True
+            break
+    assert moved_off, "did not reach the offboard position"
+    assert refused_while_moving, "PLB_CTRL changed while manoeuvring"
+    hb = link.recv("HEARTBEAT", 2)
+    assert px4_mode(hb.custom_mode)[0] == 6, "not in OFFBOARD"
+    # Stop streaming: after COM_OF_LOSS_T the vehicle holds where it is.
+    link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_LOITER, timeout_s=link.v.wall_seconds(5))
+    lp = link.recv("LOCAL_POSITION_NED", 2)
+    assert abs(lp.x - target[0]) < 0.5 and abs(-lp.z - TAKEOFF_ALT_M) < ALT_TOL_M
