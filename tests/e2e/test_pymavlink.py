@@ -70,6 +70,17 @@ class Link:
         return hb
 
 
+def arm_and_take_off(link):
+    """Arm, take off to MIS_TAKEOFF_ALT and wait until Hold has settled there."""
+    assert link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    nan = float("nan")
+    assert link.command(M.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, nan) == M.MAV_RESULT_ACCEPTED
+    link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_TAKEOFF, timeout_s=10)
+    link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_LOITER, timeout_s=60)
+    # AUTO.TAKEOFF hands over to Hold near the altitude; Hold settles on it.
+    wait_for(lambda: abs(link.altitude_m() - TAKEOFF_ALT_M) < ALT_TOL_M, link.v.wall_seconds(15), "takeoff altitude")
+
+
 def test_heartbeat_identifies_a_px4_quadrotor_in_hold_and_disarmed(vehicle_factory):
     link = Link(vehicle_factory())
     hb = link.hb
@@ -131,14 +142,9 @@ def test_unknown_command_is_unsupported(vehicle_factory):
 def test_arm_takeoff_hold_land_and_auto_disarm(vehicle_factory):
     link = Link(vehicle_factory())
     wait_for(lambda: link.recv("SYS_STATUS", 1), 20, "SYS_STATUS")
-    assert link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    arm_and_take_off(link)
     assert link.recv("HEARTBEAT", 5, cond=lambda h: h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
-    nan = float("nan")
-    assert link.command(M.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, nan) == M.MAV_RESULT_ACCEPTED
-    link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_TAKEOFF, timeout_s=10)
-    link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_LOITER, timeout_s=60)
-    # AUTO.TAKEOFF hands over to Hold near the altitude; Hold settles on it and keeps it there.
-    wait_for(lambda: abs(link.altitude_m() - TAKEOFF_ALT_M) < ALT_TOL_M, link.v.wall_seconds(15), "takeoff altitude")
+    # Hold keeps it there.
     for _ in range(5):
         link.pump(link.v.wall_seconds(1))
         alt = link.altitude_m()
@@ -226,12 +232,7 @@ def test_invalid_mission_item_is_refused_and_the_old_mission_kept(vehicle_factor
 
 def test_random_bytes_and_corrupted_frames_leave_the_vehicle_flying_and_answering(vehicle_factory):
     link = Link(vehicle_factory())
-    assert link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
-    nan = float("nan")
-    assert link.command(M.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, nan) == M.MAV_RESULT_ACCEPTED
-    link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_TAKEOFF, timeout_s=10)
-    link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_LOITER, timeout_s=60)
-    wait_for(lambda: abs(link.altitude_m() - TAKEOFF_ALT_M) < ALT_TOL_M, link.v.wall_seconds(15), "takeoff altitude")
+    arm_and_take_off(link)
     rng = random.Random(7)
     port = link.m.port
     # The vehicle's API link (it sends to our port from 14580+i).
@@ -281,12 +282,7 @@ def test_offboard_follows_setpoints_falls_back_to_hold_and_controller_switches_o
     link = Link(vehicle_factory("--controller", "pid"))
     # Disarmed: the controller configuration may change.
     assert set_ctrl(link, 1) == 1  # pid-sogp
-    assert link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
-    nan = float("nan")
-    assert link.command(M.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, nan) == M.MAV_RESULT_ACCEPTED
-    link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_TAKEOFF, timeout_s=10)
-    link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_LOITER, timeout_s=60)
-    wait_for(lambda: abs(link.altitude_m() - TAKEOFF_ALT_M) < ALT_TOL_M, link.v.wall_seconds(15), "takeoff altitude")
+    arm_and_take_off(link)
     link.pump(link.v.wall_seconds(2))
     # Hovering in Hold: it may change too.
     assert set_ctrl(link, 4) == 4  # ibks
