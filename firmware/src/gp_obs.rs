@@ -175,8 +175,9 @@ impl<const N: usize> GpObserver<N> {
 
     fn predict(&mut self, axis: usize, x: &[f32; GP_INPUTS]) -> Option<f32> {
         let gp = self.gps.get(axis)?;
-        match gp.predict(x) {
-            Ok(p) if p.mean.is_finite() => Some(p.mean as f32),
+        // Only the mean is used: the O(N) path, not the O(N²) variance.
+        match gp.predict_mean(x) {
+            Ok(mean) => Some(mean as f32),
             _ => {
                 self.stats.fallbacks = self.stats.fallbacks.wrapping_add(1);
                 None

@@ -381,6 +381,19 @@ impl<const N: usize, const D: usize> Sogp<N, D> {
         Ok(Prediction { mean: m.mean, var: m.var })
     }
 
+    /// The posterior mean `μ(x) = k_xᵀ α` alone (3.2): O(N·D), against O(N²) for
+    /// [`Sogp::predict`], which also needs `Q k` and `C k` for the variance. Bit-identical to
+    /// `predict(x)?.mean` (the same sum in the same order).
+    pub fn predict_mean(&self, x: &[f32; D]) -> Result<f64, Reject> {
+        let xt = self.normalise(x).ok_or(Reject::NonFiniteInput)?;
+        let n = self.n.min(N);
+        let mut mean = 0.0;
+        for i in 0..n {
+            mean += self.kernel(&self.bv[i], &xt) * self.alpha[i];
+        }
+        if mean.is_finite() { Ok(mean) } else { Err(Reject::Numerical) }
+    }
+
     /// Learn one sample `(x, y)` by (3.3)–(3.8).
     ///
     /// Non-finite data and outliers are refused with the model state unchanged (only
@@ -1192,6 +1205,28 @@ mod tests {
         bad.scale[0] = 0.0;
         assert_eq!(Sogp::<8, 2>::new(bad).err(), Some(E::Scale { dim: 0 }));
         assert_eq!(Sogp::<0, 2>::new(good).err(), Some(E::ZeroBudget));
+    }
+
+    #[test]
+    fn mean_only_prediction_equals_the_full_prediction_bit_for_bit() {
+        let mut gp = Sogp::<16, 2>::new(SogpConfig {
+            length_scale: 0.7,
+            signal_var: 1.0,
+            noise_var: 1e-2,
+            novelty_tol: 1e-2,
+            outlier_sigmas: f64::INFINITY,
+            offset: [0.0; 2],
+            scale: [1.0; 2],
+        })
+        .unwrap();
+        for t in 0..200 {
+            let x = [libm::sinf(t as f32 * 0.37) * 2.0, libm::cosf(t as f32 * 0.11) * 2.0];
+            let _ = gp.update(&x, libm::sinf(x[0]) * x[1]);
+            let probe = [libm::cosf(t as f32), 0.3];
+            let full = gp.predict(&probe).unwrap().mean;
+            assert_eq!(gp.predict_mean(&probe).unwrap().to_bits(), full.to_bits());
+        }
+        assert!(gp.predict_mean(&[f32::NAN, 0.0]).is_err());
     }
 
     #[test]
