@@ -248,7 +248,17 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
     }
 
     fn takeoff(&mut self, alt_amsl_m: Option<f32>) -> Outcome {
-        let alt = alt_amsl_m.map(|a| a - self.home.alt_amsl_m);
+        // PX4 reads param7 as AMSL; ArduPilot tools (MAVProxy's `takeoff 3`) send it above home.
+        // An AMSL altitude at or below home cannot be meant: take it as above home, and say so.
+        let alt = alt_amsl_m.map(|a| {
+            let above_home = a - self.home.alt_amsl_m;
+            if above_home <= 0.0 && a > 0.0 {
+                self.text(Severity::Notice, "Takeoff: altitude below home taken as above home");
+                a
+            } else {
+                above_home
+            }
+        });
         outcome(self.nav.takeoff(alt))
     }
 
@@ -525,5 +535,63 @@ impl<const N: usize> Autopilot<N> {
     /// Altitude above home of the last sample \[m\].
     pub fn altitude_m(&self) -> f32 {
         self.vehicle.last_nav.map_or(0.0, |n| -(n.pos_ned_m.dot(&e3())))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::GRAVITY_M_S2;
+    use crate::timing::PERIOD_US;
+
+    const HOME: Home = Home { lat_e7: 473_977_420, lon_e7: 85_455_940, alt_amsl_m: 488.0 };
+
+    fn ready() -> (Autopilot<8>, Instant) {
+        let mut ap = Autopilot::<8>::new(Params::new(), 1, HOME);
+        let mut now = Instant::default();
+        for _ in 0..10 {
+            now = now.add_micros(PERIOD_US);
+            ap.step(&NavSample::at_rest(now, GRAVITY_M_S2), None, now);
+        }
+        (ap, now)
+    }
+
+    #[test]
+    fn takeoff_altitude_is_amsl_as_px4_and_below_home_is_taken_as_above_home() {
+        for (param7, expected_alt) in [(491.0_f32, 3.0_f32), (3.0, 3.0)] {
+            let (mut ap, mut now) = ready();
+            assert_eq!(ap.vehicle.arm(true, false).result, CmdResult::Accepted);
+            assert_eq!(ap.vehicle.takeoff(Some(param7)).result, CmdResult::Accepted);
+            assert_eq!(ap.navigator().mode(), FlightMode::Takeoff);
+            // The shaped setpoint climbs to the takeoff altitude (the vehicle here stays put).
+            for _ in 0..3000 {
+                now = now.add_micros(PERIOD_US);
+                ap.step(&NavSample::at_rest(now, GRAVITY_M_S2), None, now);
+            }
+            let z = ap.navigator().setpoint().pos.pos_ned_m.z;
+            assert!((-z - expected_alt).abs() < 0.05, "param7 {param7}: setpoint at {} m", -z);
+        }
+    }
+
+    #[test]
+    fn controller_switch_is_refused_while_manoeuvring_and_accepted_disarmed() {
+        let (mut ap, now) = ready();
+        let idx = ParamId::PLB_CTRL.index() as u16;
+        assert!(ap.vehicle.param_set(idx, 0.0).is_ok(), "disarmed");
+        assert_eq!(ap.vehicle.arm(true, false).result, CmdResult::Accepted);
+        // Armed, in the air (10 m up, climbing) and moving at 2 m/s: refused, the old value stays.
+        assert_eq!(ap.vehicle.takeoff(None).result, CmdResult::Accepted);
+        let mut s = NavSample::at_rest(now, GRAVITY_M_S2);
+        s.pos_ned_m.z = -10.0;
+        s.vel_ned_m_s = Vector3::new(2.0, 0.0, -1.0);
+        let mut t = now;
+        for _ in 0..200 {
+            t = t.add_micros(PERIOD_US);
+            s.t_valid = t;
+            ap.step(&s, None, t);
+        }
+        assert!(!ap.navigator().is_landed());
+        assert_eq!(ap.vehicle.param_set(idx, 4.0), Err(mav::ParamSetError::PermissionDenied));
+        assert_eq!(ap.core().params().get(ParamId::PLB_CTRL), 0.0);
     }
 }
