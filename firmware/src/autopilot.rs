@@ -7,8 +7,9 @@
 //! ([`crate::flight`]), and `plumb-mavlink` speaks the protocol; this module maps between their
 //! types and units (MAVLink global positions ↔ local NED about home, PX4 modes ↔ flight modes).
 //!
-//! Switching the controller configuration (`PLB_CTRL`) is accepted while disarmed, or armed in
-//! Hold when hovering (horizontal and vertical speed below [`SWITCH_MAX_SPEED_M_S`]): the new
+//! Switching the controller configuration (`PLB_CTRL`, and the `PLB_GP_*` settings of the SOGP)
+//! is accepted while disarmed, or in the air in Hold when hovering (speed below
+//! [`SWITCH_MAX_SPEED_M_S`], fresh navigation): the new
 //! law starts from the measured state with empty integrators and filters, which is a small step
 //! in a hover and a jerk on the payload in a manoeuvre.
 
@@ -19,7 +20,7 @@ use plumb_mavlink::{
     MissionList, Outcome, Px4Mode, Reposition, Severity, SpeedKind, StatusText, Vehicle, VehicleStatus,
 };
 
-use crate::flight::{DEFAULT_GP_BUDGET, FlightCore, Inputs, NAV_TIMEOUT_US, Outputs};
+use crate::flight::{DEFAULT_GP_BUDGET, FlightCore, Inputs, Outputs, nav_is_fresh};
 use crate::math::{e3, euler_zyx};
 use crate::nav::{
     self, FlightMode, ItemError, LandedState, MissionState, NavConfig, NavEvent, NavRefusal, Navigator,
@@ -109,10 +110,10 @@ fn finite_or_none(v: f32) -> Option<f32> {
 fn check_lat_lon(item: &mav::MissionItem) -> Result<(), MissionError> {
     const LAT_MAX_E7: i32 = 900_000_000;
     const LON_MAX_E7: i32 = 1_800_000_000;
-    if item.lat_e7.abs() > LAT_MAX_E7 {
+    if !(-LAT_MAX_E7..=LAT_MAX_E7).contains(&item.lat_e7) {
         return Err(MissionError::InvalidX);
     }
-    if item.lon_e7.abs() > LON_MAX_E7 {
+    if !(-LON_MAX_E7..=LON_MAX_E7).contains(&item.lon_e7) {
         return Err(MissionError::InvalidY);
     }
     Ok(())
@@ -171,14 +172,16 @@ impl<const N: usize> AutopilotVehicle<N> {
         };
     }
 
+    /// In the air in Hold, slower than [`SWITCH_MAX_SPEED_M_S`], with a fresh sample.
     fn hovering(&self) -> bool {
         self.nav.mode() == FlightMode::Hold
+            && !self.nav.is_landed()
+            && self.nav_fresh()
             && self.last_nav.is_some_and(|n| n.vel_ned_m_s.norm() < SWITCH_MAX_SPEED_M_S)
     }
 
     fn nav_fresh(&self) -> bool {
-        self.last_nav
-            .is_some_and(|n| n.t_valid <= self.now && self.now.micros_since(n.t_valid) <= NAV_TIMEOUT_US)
+        self.last_nav.is_some_and(|n| nav_is_fresh(&n, self.now))
     }
 }
 
@@ -297,12 +300,14 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
         let sp = self.nav.setpoint().pos.pos_ned_m;
         let ne = target.north_east_m.map_or(sp.xy(), Vector2::from);
         let down = target.down_m.unwrap_or(sp.z);
-        if let Some(v) = target.ground_speed_m_s
-            && let Err(r) = self.nav.change_speed(Some(v))
-        {
+        if let Err(r) = self.nav.reposition(Vector3::new(ne.x, ne.y, down), target.yaw_rad) {
             return refusal(r);
         }
-        outcome(self.nav.reposition(Vector3::new(ne.x, ne.y, down), target.yaw_rad))
+        // The speed changes only once the reposition is accepted.
+        match target.ground_speed_m_s {
+            Some(v) => outcome(self.nav.change_speed(Some(v))),
+            None => Outcome::ACCEPTED,
+        }
     }
 
     fn change_speed(&mut self, kind: SpeedKind, speed_m_s: Option<f32>) -> Outcome {
@@ -332,12 +337,11 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
 
     fn param_set(&mut self, index: u16, value: f32) -> Result<(), mav::ParamSetError> {
         let id = ParamId::from_index(usize::from(index)).ok_or(mav::ParamSetError::DoesNotExist)?;
-        if id == ParamId::PLB_CTRL
-            && self.core.params().get(id) != value
-            && self.nav.is_armed()
-            && !(self.nav.is_landed() || self.hovering())
-        {
-            self.text(Severity::Warning, "PLB_CTRL: switch while disarmed or hovering in Hold");
+        // The controller configuration and the GP's settings change the law in force: only while
+        // disarmed or hovering in Hold (see the module doc).
+        let changes_law = id == ParamId::PLB_CTRL || id.info().name.starts_with("PLB_GP_");
+        if changes_law && self.core.params().get(id) != value && self.nav.is_armed() && !self.hovering() {
+            self.text(Severity::Warning, "Param: change the controller disarmed or hovering in Hold");
             return Err(mav::ParamSetError::PermissionDenied);
         }
         self.core.set_param(id, value).map_err(|e| match e {
@@ -397,16 +401,21 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
             [Some(x), Some(y), Some(z)] => Some(Vector3::new(*x, *y, *z)),
             _ => None,
         };
-        let (mut pos, mut vel, acc) = (all(&sp.pos_m), all(&sp.vel_m_s), all(&sp.acc_m_s2));
+        let (pos, mut vel, acc) = (all(&sp.pos_m), all(&sp.vel_m_s), all(&sp.acc_m_s2));
         let here = self.last_nav.map(|n| (n.pos_ned_m, euler_zyx(&n.q_frd_to_ned).z));
+        let (mut acc, mut pos) = (acc, pos);
         match (sp.frame, here) {
             (mav::SetpointFrame::LocalNed, _) => {}
             (mav::SetpointFrame::LocalOffsetNed, Some((p, _))) => pos = pos.map(|d| p + d),
             (mav::SetpointFrame::BodyNed | mav::SetpointFrame::BodyOffsetNed, Some((p, yaw))) => {
+                // Velocity and acceleration along the heading; a BODY_NED position is LOCAL_NED
+                // (MAV_FRAME_BODY_NED's definition), a BODY_OFFSET_NED one an offset along the heading.
                 let r = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
                 vel = vel.map(|v| r * v);
-                pos = pos
-                    .map(|d| if sp.frame == mav::SetpointFrame::BodyOffsetNed { p + r * d } else { r * d });
+                acc = acc.map(|a| r * a);
+                if sp.frame == mav::SetpointFrame::BodyOffsetNed {
+                    pos = pos.map(|d| p + r * d);
+                }
             }
             _ => return,
         }
@@ -474,7 +483,8 @@ impl<const N: usize> Autopilot<N> {
         } else if !out.armed && v.core.is_armed() {
             v.core.disarm();
         }
-        v.core.set_on_ground(out.landed_state == LandedState::OnGround);
+        // Also while landing: near the ground the ground reaction is not a disturbance to learn.
+        v.core.set_on_ground(matches!(out.landed_state, LandedState::OnGround | LandedState::Landing));
         // The navigator's setpoint is always finite, so the core never refuses it.
         let _ = v.core.set_setpoint(out.setpoint);
         let o = v.core.step(&Inputs { nav: *nav_sample }, now);

@@ -39,6 +39,10 @@ use crate::timing::{DT_S, PERIOD_US};
 /// state and O(N²) ≈ 15 kflop per axis and update; see [`crate::sogp`].
 pub const DEFAULT_GP_BUDGET: usize = 50;
 
+/// Longest interval between accepted samples over which the increments (ω̇₀, and the GP's
+/// Δa₀/Δa_T,0) are still differenced \[µs\]; after a longer gap they restart.
+const MAX_GAP_US: u64 = 5 * PERIOD_US;
+
 /// A sample older than this is stale and refused \[µs\] (three periods).
 pub const NAV_TIMEOUT_US: u64 = 3 * PERIOD_US;
 
@@ -121,6 +125,8 @@ pub struct CoreStats {
     pub nav_non_finite: u32,
     /// Navigation samples refused because they were stale or from the future.
     pub nav_stale: u32,
+    /// Navigation samples refused because they repeated the previous one (same time of validity).
+    pub nav_repeated: u32,
     /// Setpoints refused.
     pub setpoint_refused: u32,
 }
@@ -128,6 +134,7 @@ pub struct CoreStats {
 /// State carried from one step to the next for the increments.
 #[derive(Debug, Clone, Copy)]
 struct Previous {
+    t_valid: Instant,
     omega_frd_rad_s: Vector3<f32>,
     torque_0_frd_nm: Vector3<f32>,
     spec_thrust_cmd_ned_m_s2: Vector3<f32>,
@@ -148,6 +155,7 @@ pub struct FlightCore<const N: usize = DEFAULT_GP_BUDGET> {
     gp: Option<GpObserver<N>>,
     motors: MotorModel,
     prev: Option<Previous>,
+    last_t_valid: Option<Instant>,
     limited: bool,
     on_ground: bool,
     last: Outputs,
@@ -203,6 +211,7 @@ impl<const N: usize> FlightCore<N> {
             gp,
             motors: MotorModel::new(),
             prev: None,
+            last_t_valid: None,
             limited: false,
             on_ground: false,
             last: Outputs { motors: MotorCommands::OFF, telemetry: idle_telemetry(gains.controller) },
@@ -329,18 +338,25 @@ impl<const N: usize> FlightCore<N> {
         let nav = &inputs.nav;
         let g = self.gains;
 
+        // 2. achieved actuator state: the rotors turn whatever the sensors say.
+        self.motors.propagate(&g.airframe, g.motor_tau_s, g.motor_delay, DT_S);
+        let w0 = self.motors.wrench(&g.airframe);
+
         if !nav.is_finite() {
             self.stats.nav_non_finite = self.stats.nav_non_finite.wrapping_add(1);
             return self.hold();
         }
-        if nav.t_valid > now || now.micros_since(nav.t_valid) > NAV_TIMEOUT_US {
+        if !nav_is_fresh(nav, now) {
             self.stats.nav_stale = self.stats.nav_stale.wrapping_add(1);
             return self.hold();
         }
-
-        // 2. achieved actuator state.
-        self.motors.propagate(&g.airframe, g.motor_tau_s, g.motor_delay, DT_S);
-        let w0 = self.motors.wrench(&g.airframe);
+        // A sample seen before (a sensor dropout repeats the last one) is no new information:
+        // differencing it would give ω̇₀ = 0 now and twice the truth next period.
+        if self.last_t_valid == Some(nav.t_valid) {
+            self.stats.nav_repeated = self.stats.nav_repeated.wrapping_add(1);
+            return self.hold();
+        }
+        self.last_t_valid = Some(nav.t_valid);
 
         if !self.armed {
             self.prev = None;
@@ -360,9 +376,13 @@ impl<const N: usize> FlightCore<N> {
         if !self.engaged {
             self.engage(nav, &eta, &w0.torque_frd_nm);
         }
-        let (omega_dot, torque_0, omega_0, f_d_prev) = match self.prev {
+        // The difference spans the real interval since the last accepted sample (one period, or
+        // more after refused samples); beyond MAX_GAP_US the increments restart.
+        let gap_us = self.prev.map_or(0, |p| nav.t_valid.micros_since(p.t_valid));
+        let prev = self.prev.filter(|_| gap_us > 0 && gap_us <= MAX_GAP_US);
+        let (omega_dot, torque_0, omega_0, f_d_prev) = match prev {
             Some(p) => (
-                (omega - p.omega_frd_rad_s) / DT_S,
+                (omega - p.omega_frd_rad_s) / (gap_us as f32 * 1e-6),
                 0.5 * (p.torque_0_frd_nm + w0.torque_frd_nm),
                 0.5 * (p.omega_frd_rad_s + omega),
                 p.spec_thrust_cmd_ned_m_s2,
@@ -421,6 +441,7 @@ impl<const N: usize> FlightCore<N> {
 
         self.motors.sent(&mixed.speed_cmd);
         self.prev = Some(Previous {
+            t_valid: nav.t_valid,
             omega_frd_rad_s: omega,
             torque_0_frd_nm: w0.torque_frd_nm,
             spec_thrust_cmd_ned_m_s2: f_d,
@@ -464,7 +485,8 @@ impl<const N: usize> FlightCore<N> {
         self.engaged = true;
     }
 
-    /// Refuse this step's input: hold the previous commands, flag it.
+    /// Refuse this step's input: hold the previous commands, flag it. The next accepted sample
+    /// differences over the whole gap (see `MAX_GAP_US`).
     fn hold(&mut self) -> Outputs {
         let motors = if self.armed { self.last.motors } else { MotorCommands::OFF };
         self.motors.sent(&motors.speed);
@@ -472,6 +494,11 @@ impl<const N: usize> FlightCore<N> {
         self.last.telemetry.nav_refused = true;
         self.last
     }
+}
+
+/// A sample is fresh at `now` if it is not from the future and at most [`NAV_TIMEOUT_US`] old.
+pub fn nav_is_fresh(nav: &NavSample, now: Instant) -> bool {
+    nav.t_valid <= now && now.micros_since(nav.t_valid) <= NAV_TIMEOUT_US
 }
 
 /// The eq. 56 inputs of the three GPs (see [`crate::gp_obs`] for the table).

@@ -14,7 +14,8 @@ pub fn e3() -> Vector3<f32> {
     Vector3::new(0.0, 0.0, 1.0)
 }
 
-/// Clamp `x` to `[-a, a]`. NaN in gives NaN out; never panics (unlike `f32::clamp` with bad bounds).
+/// Clamp `x` to `[-a, a]`. A NaN `x` gives `-a` (`f32::max` ignores NaN), so check
+/// finiteness before clamping where NaN must be seen; never panics (unlike `f32::clamp`).
 pub fn sat(x: f32, a: f32) -> f32 {
     x.max(-a).min(a)
 }

@@ -112,8 +112,8 @@ impl Endpoint {
                     _ => None,
                 };
                 match kind {
-                    // -1 (and -2, "back to default") or NaN: no speed change.
-                    Some(kind) => vehicle.change_speed(kind, finite(p[1]).filter(|&v| v >= 0.0)),
+                    // -1 or NaN: no speed change; -2 (back to the default) is passed on as -2.
+                    Some(kind) => vehicle.change_speed(kind, finite(p[1]).filter(|&v| v >= 0.0 || v == -2.0)),
                     None => Outcome::denied("Speed: unknown speed type"),
                 }
             }

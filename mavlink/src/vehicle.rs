@@ -747,7 +747,8 @@ pub trait Vehicle {
         Outcome::UNSUPPORTED
     }
 
-    /// MAV_CMD_DO_CHANGE_SPEED; `speed_m_s` `None` = no change (-1 or NaN on the wire).
+    /// MAV_CMD_DO_CHANGE_SPEED; `speed_m_s` `None` = no change (-1 or NaN on the wire);
+    /// `Some(-2.0)` = back to the default speed.
     fn change_speed(&mut self, _kind: SpeedKind, _speed_m_s: Option<f32>) -> Outcome {
         Outcome::UNSUPPORTED
     }

@@ -74,8 +74,10 @@ impl SensorConfig {
     }
 }
 
-/// Longest sensor delay \[periods\].
-pub const MAX_DELAY_STEPS: usize = 100;
+/// Longest sensor delay \[periods\]: the core refuses samples older than `NAV_TIMEOUT_US`
+/// (three periods), so a longer delay would only freeze it.
+pub const MAX_DELAY_STEPS: usize =
+    (plumb_firmware::flight::NAV_TIMEOUT_US / plumb_firmware::timing::PERIOD_US) as usize;
 
 /// SplitMix64 (Steele, Lea, Flood 2014): small, fast, and good enough for sensor noise.
 #[derive(Debug, Clone)]

@@ -41,6 +41,9 @@ pub const API_LOCAL_BASE: u16 = 14580;
 /// Base of the API link's remote port (MAVSDK's default 14540).
 pub const API_REMOTE_BASE: u16 = 14540;
 
+/// Datagrams read per link and tick (10 ms): far above what a ground station sends.
+const MAX_DATAGRAMS_PER_TICK: usize = 64;
+
 /// The control period in f64 seconds.
 const PERIOD_S: f64 = PERIOD_US as f64 / 1e6;
 /// Plant steps per control period (RK4 at 1 kHz, as the headless runner).
@@ -169,7 +172,8 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     board.on_ground = true;
     board.inputs.wind_ned_m_s = nalgebra::Vector3::from(cfg.wind_ned_m_s);
 
-    let period = Duration::from_secs_f64(PERIOD_S / cfg.speed);
+    let period = Duration::try_from_secs_f64(PERIOD_S / cfg.speed)
+        .map_err(|_| format!("--speed {}: too slow or too fast to pace", cfg.speed))?;
     let mut pacer = Pacer::new(period);
     let mut buf = [0u8; MAX_DATAGRAM];
     let mut last_status = WallClock::now();
@@ -179,9 +183,13 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     while !stop.load(Ordering::Relaxed) && max_ticks.is_none_or(|m| k < m) {
         let now = Instant::from_micros(k * PERIOD_US);
         for (link, udp) in Link::ALL.iter().zip(links.iter_mut()) {
-            // Everything that arrived since the last tick; a read error counts as nothing read.
-            while let Ok(n @ 1..) = udp.read(&mut buf) {
-                ap.receive(*link, buf.get(..n).unwrap_or(&[]), now);
+            // What arrived since the last tick, at most MAX_DATAGRAMS_PER_TICK (a flood must not
+            // stall the loop); a read error counts as nothing read.
+            for _ in 0..MAX_DATAGRAMS_PER_TICK {
+                match udp.read(&mut buf) {
+                    Ok(n @ 1..) => ap.receive(*link, buf.get(..n).unwrap_or(&[]), now),
+                    _ => break,
+                }
             }
         }
         board.set_time(now);

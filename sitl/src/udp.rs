@@ -48,7 +48,11 @@ impl ByteLink for UdpLink {
     fn read(&mut self, buf: &mut [u8]) -> Result<usize, ErrorKind> {
         match self.socket.recv_from(buf) {
             Ok((n, from)) => {
-                self.peer = from;
+                // Only a datagram that starts like MAVLink (v2 0xFD or v1 0xFE) redirects the
+                // replies: stray bytes from anywhere must not take the link from the ground station.
+                if matches!(buf.first(), Some(0xFD | 0xFE)) && n > 0 {
+                    self.peer = from;
+                }
                 self.rx_datagrams += 1;
                 Ok(n)
             }
@@ -76,24 +80,31 @@ mod tests {
     use super::*;
 
     #[test]
-    fn replies_go_to_whoever_talked_last() {
+    fn replies_go_to_whoever_last_sent_mavlink_and_stray_bytes_do_not_redirect() {
         let any: SocketAddr = "127.0.0.1:0".parse().unwrap();
         let mut link = UdpLink::bind(any, "127.0.0.1:9".parse().unwrap()).unwrap();
-        let client = UdpSocket::bind(any).unwrap();
-        client.send_to(b"hello", link.local_addr().unwrap()).unwrap();
-        let mut buf = [0u8; MAX_DATAGRAM];
-        let mut n = 0;
-        for _ in 0..1000 {
-            n = link.read(&mut buf).unwrap();
-            if n > 0 {
-                break;
+        let recv = |link: &mut UdpLink| {
+            let mut buf = [0u8; MAX_DATAGRAM];
+            for _ in 0..1000 {
+                let n = link.read(&mut buf).unwrap();
+                if n > 0 {
+                    return buf[..n].to_vec();
+                }
+                std::thread::sleep(std::time::Duration::from_millis(1));
             }
-            std::thread::sleep(std::time::Duration::from_millis(1));
-        }
-        assert_eq!(&buf[..n], b"hello");
-        assert_eq!(link.peer(), client.local_addr().unwrap());
+            Vec::new()
+        };
+        let gcs = UdpSocket::bind(any).unwrap();
+        let stranger = UdpSocket::bind(any).unwrap();
+        gcs.send_to(b"\xFDframe", link.local_addr().unwrap()).unwrap();
+        assert_eq!(recv(&mut link), b"\xFDframe");
+        assert_eq!(link.peer(), gcs.local_addr().unwrap());
+        stranger.send_to(b"hello", link.local_addr().unwrap()).unwrap();
+        assert_eq!(recv(&mut link), b"hello");
+        assert_eq!(link.peer(), gcs.local_addr().unwrap(), "stray bytes took the link");
         link.write(b"back").unwrap();
-        let (m, _) = client.recv_from(&mut buf).unwrap();
+        let mut buf = [0u8; 16];
+        let (m, _) = gcs.recv_from(&mut buf).unwrap();
         assert_eq!(&buf[..m], b"back");
     }
 }
