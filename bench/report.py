@@ -7,11 +7,13 @@ Subcommands (all called by bench/run.sh):
   symbols ELF                     bytes of code and data of an image by crate, on stdout
   check RAW BASELINE MARGIN_PCT   the regression check of tests/run.sh (exit 1 on a regression)
   baseline RAW BASELINE           write BASELINE from RAW (callgrind counts)
-  assemble RAW_DIR RESULTS_DIR README FULL [STEPS]
+  assemble RAW_DIR RESULTS_DIR README FULL [STEPS [CRITERION_FILTER]]
                                   results.json, results.md, the README section; prints the table.
                                   STEPS (default 2,3,4,5, and 1 if FULL is 1): the steps of
                                   bench/run.sh that ran; the figures of the others are kept from
-                                  the previous results.json
+                                  the previous results.json. CRITERION_FILTER (a regex): step 1 ran
+                                  only the criterion cases matching it; their medians replace the
+                                  previous ones and every other median is kept
 """
 
 import bisect
@@ -44,6 +46,12 @@ TARGET_SERVE_S = 600.0
 SERVE_RUNS = [("serve.json", 1.0), ("serve-speed10.json", 10.0)]
 # plumb-sitl's pacer keeps the lateness of at most this many ticks (sitl/src/pacer.rs).
 SERVE_MAX_SAMPLES = 60_000
+# The MAVLink cases of firmware/benches/icount.rs and core.rs: what one call does.
+MAVLINK_CASES = {
+    "mavlink_encode_telemetry": "encode: `Autopilot::transmit` when every default stream is due, both links",
+    "mavlink_decode_telemetry": "decode: `FrameReader` + `Frame::decode` of every frame of that set",
+    "mavlink_decode_telemetry_resync": "decode of the same bytes after 100 bytes of garbage (10 false start markers)",
+}
 README_BEGIN = "<!-- loop-timing:begin (bench/run.sh writes this section) -->"
 README_END = "<!-- loop-timing:end -->"
 
@@ -193,6 +201,12 @@ def per_call(raw):
     return {d["case"]: d["ir"] / d["calls"] for d in jsonl(raw)}
 
 
+def work_per_call(raw):
+    """What one call of a case processes, where the case says (the MAVLink cases: bytes, frames)."""
+    return {d["case"]: {k: v for k, v in d.items() if k not in ("case", "calls", "ir")}
+            for d in jsonl(raw) if set(d) - {"case", "calls", "ir"}}
+
+
 def baseline(raw, path):
     cur = per_call(raw)
     data = {
@@ -268,13 +282,16 @@ def load_m4(raw_dir):
     return m
 
 
-def criterion_medians(root="target/criterion"):
+def criterion_medians(root="target/criterion", pattern=""):
+    """Medians of the cases under root; only those matching the regex pattern, if one is given."""
     out = {}
     for dirpath, _, files in os.walk(root):
         if dirpath.endswith(os.sep + "new") and "estimates.json" in files:
             with open(os.path.join(dirpath, "estimates.json")) as f:
                 est = json.load(f)
             case = os.path.relpath(os.path.dirname(dirpath), root).replace(os.sep, "/")
+            if pattern and not re.search(pattern, case):
+                continue
             out[case] = {"median_ns": est["median"]["point_estimate"],
                          "ci95_ns": [est["median"]["confidence_interval"]["lower_bound"],
                                      est["median"]["confidence_interval"]["upper_bound"]]}
@@ -337,7 +354,7 @@ def serve_verdict(run):
     return v
 
 
-def assemble(raw_dir, results_dir, readme, full, steps=None):
+def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
     ran = set((steps or ("2,3,4,5" + (",1" if full == "1" else ""))).replace(" ", ",").split(","))
     prev_path = os.path.join(results_dir, "results.json")
     prev = json.load(open(prev_path)) if os.path.exists(prev_path) else {}
@@ -354,8 +371,10 @@ def assemble(raw_dir, results_dir, readme, full, steps=None):
     mach = fresh if ran & {"1", "2", "3", "4"} or "machine" not in prev else prev["machine"]
     if "2" in ran:
         host = per_call(os.path.join(raw_dir, "host-icount.jsonl"))
+        host_work = work_per_call(os.path.join(raw_dir, "host-icount.jsonl"))
     else:
         host = dict(kept("host_callgrind_ir_per_call", 2))
+        host_work = prev.get("host_work_per_call", {})
     if "3" in ran:
         m4 = load_m4(raw_dir)
         prof = json.load(open(os.path.join(raw_dir, "m4", "profile.json")))
@@ -379,7 +398,17 @@ def assemble(raw_dir, results_dir, readme, full, steps=None):
     else:
         serve = prev.get("serve_loop")
 
-    if full == "1":
+    if full == "1" and crit_filter:
+        # Only the matching cases ran: they replace theirs, each noting when; the rest are kept.
+        crit = json.loads(json.dumps(prev.get("criterion", {"from": None, "cases": {}})))
+        measured = criterion_medians(pattern=crit_filter)
+        if not measured:
+            raise SystemExit(f"report.py: no criterion case under target/criterion matches {crit_filter!r}")
+        when = mach["date_utc"] + " " + mach["commit"]
+        for k, v in measured.items():
+            crit["cases"][k] = {**v, "from": when}
+        crit["cases"] = dict(sorted(crit["cases"].items()))
+    elif full == "1":
         crit = {"from": mach["date_utc"] + " " + mach["commit"], "cases": criterion_medians()}
     else:
         crit = prev.get("criterion", {"from": None, "cases": {}})
@@ -500,14 +529,13 @@ def assemble(raw_dir, results_dir, readme, full, steps=None):
         "m4_image_code_by_crate": syms,
         "sogp_growth": gr,
         "host_callgrind_ir_per_call": {k: round(v) for k, v in host.items()},
+        "host_work_per_call": host_work,
         "criterion": crit,
         "sitl_realtime_factor": rtf,
         "sitl_realtime_factor_median": rtf_median,
         "sitl_repeats": repeats,
         "serve_loop": serve,
-        "skipped": {
-            "mavlink_encode_decode": "plumb-mavlink's telemetry set is being written in parallel: not benchmarked yet",
-        },
+        "skipped": {},
         "targets": targets,
     }
     os.makedirs(results_dir, exist_ok=True)
@@ -647,7 +675,33 @@ def markdown(r, scenarios):
         s.append("")
     else:
         s.append("**Real-time serve loop**: not measured yet (`bench/run.sh --only serve`).\n")
-    s.append("**Skipped**: " + "; ".join(r["skipped"].values()) + ".\n")
+    work = r.get("host_work_per_call", {})
+    mav = [k for k in MAVLINK_CASES if k in host]
+    if mav:
+        enc = work.get("mavlink_encode_telemetry", {})
+        froms = sorted({crit[k]["from"] for k in mav if k in crit and crit[k].get("from")})
+        s.append("**MAVLink telemetry set** (host only, callgrind and criterion; `plumb-mavlink` is not in the "
+                 "Cortex-M image). An `Autopilot` (default parameters, N = 50) at rest on the ground for 3 s of "
+                 "100 Hz steps and transmits, then one `transmit` at an instant every default stream is due "
+                 "(13 streams, 15 messages with the three NAMED_VALUE_FLOATs, on each of the two links): "
+                 + (f"{fmt(enc['frames'])} frames, {fmt(enc['bytes'])} bytes a set, "
+                    f"{enc['bytes'] / max(enc['frames'], 1):.0f} bytes a frame. " if enc else "")
+                 + "Decode: a fresh `FrameReader` (the resynchronising reader) takes those bytes as one chunk and "
+                 "`Frame::decode` turns every frame into a typed message"
+                 + (f"; criterion medians of {', '.join(froms)}" if froms else "") + ".\n")
+        s.append("| case | one call | frames | bytes | host Ir | Ir per byte | host median | median, % of 10 ms |")
+        s.append("|---|---|---:|---:|---:|---:|---:|---:|")
+        for k in mav:
+            w, cr = work.get(k, {}), crit.get(k)
+            frames, b = w.get("frames"), w.get("bytes")
+            cells = [f"`{k}`", MAVLINK_CASES[k], fmt(frames) if frames else "–", fmt(b) if b else "–",
+                     fmt(host[k]), f"{host[k] / b:.1f}" if b else "–",
+                     ns_text(cr["median_ns"]) if cr else "–",
+                     f"{100 * cr['median_ns'] / (PERIOD_S * 1e9):.3f} %" if cr else "–"]
+            s.append("| " + " | ".join(cells) + " |")
+        s.append("")
+    if r["skipped"]:
+        s.append("**Skipped**: " + "; ".join(r["skipped"].values()) + ".\n")
     summary = "\n".join(s) + "\n"
 
     f = ["# Loop timing: full results", "", "Written by `bench/run.sh`; the README's \"Loop timing\" section is the "
@@ -713,6 +767,12 @@ def markdown(r, scenarios):
             f.append(f"| {k} | {ns_text(ns)} | {ns_text(v['ci95_ns'][0])}–{ns_text(v['ci95_ns'][1])} | "
                      f"{100 * ns / (PERIOD_S * 1e9):.4f} % |")
         f.append("")
+        later = collections.defaultdict(list)
+        for k, v in crit.items():
+            if v.get("from"):
+                later[v["from"]].append(k)
+        for when, ks in later.items():
+            f.append(f"Measured on their own ({when}, `BENCH_CRITERION_FILTER`): " + ", ".join(ks) + ".\n")
     else:
         f.append("Not measured yet: `bench/run.sh --full`.\n")
     f.append(f"## SITL real-time factor, median of {r.get('sitl_repeats', '?')}\n")

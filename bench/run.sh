@@ -16,6 +16,10 @@
 # `BENCH_SERVE_S=600 bench/run.sh --only serve` measures. It needs UDP ports 18579 and 14589
 # (--instance 9) free.
 #
+# BENCH_CRITERION_FILTER=REGEX limits step 1 to the flight-core criterion cases that match (e.g.
+# `BENCH_CRITERION_FILTER=mavlink bench/run.sh --only 1`); their medians replace those in
+# results.json and every other median is kept.
+#
 # Writes bench/results/results.json and results.md, prints the table, and refreshes the
 # "Loop timing" section of README.md. Raw outputs go to target/bench/. On a fresh machine it
 # installs what it needs: the thumbv7em target (rustup), qemu-system-arm and valgrind (apt-get).
@@ -39,6 +43,8 @@ BUDGETS=(16 32 50 100)
 SERVE_S=${BENCH_SERVE_S:-60}
 SERVE_FAST_S=60
 SERVE_INSTANCE=9
+# Step 1 with a filter: only the matching cases of firmware/benches/core.rs (criterion regex).
+CRIT_FILTER=${BENCH_CRITERION_FILTER:-}
 
 FULL=0
 CHECK=0
@@ -61,7 +67,7 @@ while [ $# -gt 0 ]; do
       ;;
     --only=*) ONLY=${arg#--only=} ;;
     -h | --help)
-      sed -n '2,21p' "$0"
+      sed -n '2,25p' "$0"
       exit 0
       ;;
     *)
@@ -131,16 +137,19 @@ for line in sys.stdin:
   echo "$exe"
 }
 
-# Instructions (callgrind Ir) of one case: callgrind counts inside plumb_icount_region only.
+# Instructions (callgrind Ir) of one case: callgrind counts inside plumb_icount_region only. The
+# case's own line (calls, and what one call processes, e.g. bytes) with "ir" added.
 callgrind_case() {
-  local exe=$1 case=$2 log calls ir
+  local exe=$1 case=$2 log out ir
   log=$(mktemp)
-  calls=$(valgrind --tool=callgrind --collect-atstart=no --toggle-collect='*plumb_icount_region*' \
-    --callgrind-out-file=/dev/null --log-file="$log" "$exe" "$case" |
-    python3 -c 'import json,sys; print(json.load(sys.stdin)["calls"])')
+  out=$(valgrind --tool=callgrind --collect-atstart=no --toggle-collect='*plumb_icount_region*' \
+    --callgrind-out-file=/dev/null --log-file="$log" "$exe" "$case")
   ir=$(sed -n 's/.*Collected : \([0-9]*\).*/\1/p' "$log")
   rm -f "$log"
-  printf '{"case": "%s", "calls": %s, "ir": %s}\n' "$case" "$calls" "$ir"
+  python3 -c 'import json,sys
+d = json.loads(sys.argv[1])
+d["ir"] = int(sys.argv[2])
+print(json.dumps(d))' "$out" "$ir"
 }
 
 host_icount() {
@@ -320,7 +329,10 @@ if runs 5; then
   serve_run "$RAW/serve-speed10.json" 10 "$SERVE_FAST_S"
 fi
 
-if runs 1; then
+if runs 1 && [ -n "$CRIT_FILTER" ]; then
+  step "1. host wall clock (criterion), only the flight-core cases matching $CRIT_FILTER"
+  cargo bench --locked -p plumb-firmware --bench core -- "$CRIT_FILTER"
+elif runs 1; then
   step "1. host wall clock (criterion)"
   rm -rf target/criterion
   cargo bench --locked -p plumb-firmware --bench core
@@ -332,4 +344,4 @@ fi
 step "results"
 CRIT=0
 runs 1 && CRIT=1
-python3 bench/report.py assemble "$RAW" "$RESULTS" README.md "$CRIT" "$(echo $STEPS | tr ' ' ',')"
+python3 bench/report.py assemble "$RAW" "$RESULTS" README.md "$CRIT" "$(echo $STEPS | tr ' ' ',')" "$CRIT_FILTER"
