@@ -50,7 +50,7 @@ SERVE_MAX_SAMPLES = 60_000
 MAVLINK_CASES = {
     "mavlink_encode_telemetry": "encode: `Autopilot::transmit` when every default stream is due, both links",
     "mavlink_decode_telemetry": "decode: `FrameReader` + `Frame::decode` of every frame of that set",
-    "mavlink_decode_telemetry_resync": "decode of the same bytes after 100 bytes of garbage (10 false start markers)",
+    "mavlink_decode_telemetry_resync": "decode of the same bytes after 100 bytes of garbage (noise with a start marker every 10 bytes)",
 }
 README_BEGIN = "<!-- loop-timing:begin (bench/run.sh writes this section) -->"
 README_END = "<!-- loop-timing:end -->"
@@ -389,9 +389,12 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
         rtf = {f"{s}/{c}": max(v) for (s, c), v in sitl.items()}
         rtf_median = {f"{s}/{c}": statistics.median(v) for (s, c), v in sitl.items()}
         repeats = min((len(v) for v in sitl.values()), default=0)
+        sitl_load = fresh.get("load_average_1_5_15")
     else:
         rtf, rtf_median = kept("sitl_realtime_factor", 4), kept("sitl_realtime_factor_median", 4)
         repeats = prev.get("sitl_repeats", 0)
+        # The load when the kept SITL runs started, not now.
+        sitl_load = prev.get("sitl_load_average_1_5_15", prev.get("machine", {}).get("load_average_1_5_15"))
     scenarios = list(dict.fromkeys(k.split("/")[0] for k in rtf))
     if "5" in ran:
         serve = load_serve(raw_dir, fresh)
@@ -480,7 +483,7 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
     sogp_rtf = [v for k, v in rtf.items() if k.endswith("-sogp")]
     if sogp_rtf:
         worst_key = min((k for k in rtf if k.endswith("-sogp")), key=lambda k: rtf[k])
-        load = mach.get("load_average_1_5_15", [float("nan")])[0]
+        load = (sitl_load or [float("nan")])[0]
         sc, c = worst_key.split("/")
         step_ir = host.get(f"step/n50/{c}", float("nan"))
         plant_ir = 10 * host.get("plant/rk4_step", float("nan"))
@@ -534,6 +537,7 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
         "sitl_realtime_factor": rtf,
         "sitl_realtime_factor_median": rtf_median,
         "sitl_repeats": repeats,
+        "sitl_load_average_1_5_15": sitl_load,
         "serve_loop": serve,
         "skipped": {},
         "targets": targets,
@@ -642,7 +646,7 @@ def markdown(r, scenarios):
             s.append(f"- {w}.")
         s.append("")
     rtf = r["sitl_realtime_factor"]
-    load = mach.get("load_average_1_5_15", [float("nan")] * 3)
+    load = r.get("sitl_load_average_1_5_15") or [float("nan")] * 3
     s.append(f"**SITL speed**: headless `plumb-sitl run`, real-time factor, best of {r.get('sitl_repeats', '?')} runs (target ≥ {TARGET_RTF:.0f}× "
              f"with SOGP; wall clock, so it moves with the machine: {mach['cores']} cores, load average "
              f"{load[0]:.1f} when the run started):\n")
