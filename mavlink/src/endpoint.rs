@@ -195,14 +195,7 @@ impl LinkState {
             param_cursor: None,
             peer: None,
             stats: LinkStats {
-                rx: ReaderStats {
-                    bytes: 0,
-                    frames: 0,
-                    crc_errors: 0,
-                    unknown_ids: 0,
-                    bad_flags: 0,
-                    dropped_bytes: 0,
-                },
+                rx: ReaderStats::ZERO,
                 ignored: 0,
                 unhandled: 0,
                 parse_errors: 0,

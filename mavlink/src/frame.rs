@@ -101,6 +101,12 @@ pub struct ReaderStats {
     pub dropped_bytes: u32,
 }
 
+impl ReaderStats {
+    /// All counters at zero (for `const` constructors, where `Default` cannot be called).
+    pub const ZERO: ReaderStats =
+        ReaderStats { bytes: 0, frames: 0, crc_errors: 0, unknown_ids: 0, bad_flags: 0, dropped_bytes: 0 };
+}
+
 fn bump(counter: &mut u32, by: usize) {
     *counter = counter.saturating_add(u32::try_from(by).unwrap_or(u32::MAX));
 }
@@ -150,19 +156,7 @@ const SALVAGE_MAX_TRIES: usize = 32;
 impl FrameReader {
     /// An empty reader.
     pub const fn new() -> Self {
-        Self {
-            buf: [0; MAX_RX_FRAME_LEN],
-            start: 0,
-            end: 0,
-            stats: ReaderStats {
-                bytes: 0,
-                frames: 0,
-                crc_errors: 0,
-                unknown_ids: 0,
-                bad_flags: 0,
-                dropped_bytes: 0,
-            },
-        }
+        Self { buf: [0; MAX_RX_FRAME_LEN], start: 0, end: 0, stats: ReaderStats::ZERO }
     }
 
     /// The counters so far.
