@@ -375,8 +375,8 @@ fn serve_mode(a: &ServeArgs) -> Result<(), String> {
     let summary = serve(&cfg, stop)?;
     let t = summary.timing;
     println!(
-        "plumb-sitl: stopped after {:.1} s simulated; tick lateness p50 {} µs, p99 {} µs, max {} µs, {} missed deadlines of {} ticks",
-        summary.sim_time_s, t.p50_us, t.p99_us, t.max_us, t.missed_deadlines, t.ticks
+        "plumb-sitl: stopped after {:.1} s simulated; tick lateness p50 {} µs, p99 {} µs, max {} µs, {} missed deadlines of {} ticks, {} stalls",
+        summary.sim_time_s, t.p50_us, t.p99_us, t.max_us, t.missed_deadlines, t.ticks, t.stalls
     );
     if a.stats {
         println!("{}", serde_json::to_string(&summary).map_err(|e| format!("JSON: {e}"))?);

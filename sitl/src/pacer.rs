@@ -1,6 +1,7 @@
 //! Real-time pacing for serve mode: drift-free deadlines (`deadline += period`, never
 //! `now + period`) and the lateness of every tick against its deadline.
 
+use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 /// Paces a loop at a fixed wall-clock period and records how late each tick woke.
@@ -8,14 +9,16 @@ use std::time::{Duration, Instant};
 pub struct Pacer {
     period: Duration,
     deadline: Instant,
-    lateness_us: Vec<u32>,
+    lateness_us: VecDeque<u32>,
+    ticks: u64,
     missed: u64,
+    stalls: u64,
 }
 
 /// Lateness statistics over a run.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct LatenessStats {
-    /// Ticks measured.
+    /// Ticks paced.
     pub ticks: u64,
     /// Median lateness \[µs\].
     pub p50_us: u32,
@@ -25,32 +28,52 @@ pub struct LatenessStats {
     pub max_us: u32,
     /// Ticks whose work ended after their deadline (the next tick started late).
     pub missed_deadlines: u64,
+    /// Times the loop fell more than `MAX_BEHIND` periods behind (a host stall) and restarted
+    /// its deadlines from now instead of running the missed ticks back to back.
+    pub stalls: u64,
 }
 
-/// Keep at most this many lateness samples (10 min at 100 Hz; older ones are dropped).
+/// Falling further behind than this many periods is a stall: the deadlines restart from now, so
+/// simulated time does not race ahead of the ground station's wall clock to catch up.
+pub const MAX_BEHIND: u32 = 10;
+
+/// Keep at most this many lateness samples for the percentiles (10 min at 100 Hz; older ones
+/// are dropped, oldest first).
 const MAX_SAMPLES: usize = 60_000;
 
 impl Pacer {
     /// Start now with `period` between ticks.
     pub fn new(period: Duration) -> Self {
-        Self { period, deadline: Instant::now(), lateness_us: Vec::new(), missed: 0 }
+        Self {
+            period,
+            deadline: Instant::now(),
+            lateness_us: VecDeque::new(),
+            ticks: 0,
+            missed: 0,
+            stalls: 0,
+        }
     }
 
     /// Call after a tick's work: counts an overrun, sleeps to the next deadline and records how
     /// late the wake-up was.
     pub fn wait(&mut self) {
         self.deadline += self.period;
+        self.ticks += 1;
         let now = Instant::now();
         if now > self.deadline {
             self.missed += 1;
+            if now.duration_since(self.deadline) > self.period * MAX_BEHIND {
+                self.stalls += 1;
+                self.deadline = now;
+            }
         } else {
             std::thread::sleep(self.deadline - now);
         }
         let late = Instant::now().saturating_duration_since(self.deadline);
         if self.lateness_us.len() == MAX_SAMPLES {
-            self.lateness_us.remove(0);
+            self.lateness_us.pop_front();
         }
-        self.lateness_us.push(u32::try_from(late.as_micros()).unwrap_or(u32::MAX));
+        self.lateness_us.push_back(u32::try_from(late.as_micros()).unwrap_or(u32::MAX));
     }
 
     /// The deadline of the last tick.
@@ -60,7 +83,7 @@ impl Pacer {
 
     /// Statistics so far.
     pub fn stats(&self) -> LatenessStats {
-        let mut v = self.lateness_us.clone();
+        let mut v: Vec<u32> = self.lateness_us.iter().copied().collect();
         v.sort_unstable();
         let pct = |p: f64| -> u32 {
             if v.is_empty() {
@@ -70,11 +93,12 @@ impl Pacer {
             v.get(i).copied().unwrap_or(0)
         };
         LatenessStats {
-            ticks: self.lateness_us.len() as u64,
+            ticks: self.ticks,
             p50_us: pct(0.5),
             p99_us: pct(0.99),
             max_us: v.last().copied().unwrap_or(0),
             missed_deadlines: self.missed,
+            stalls: self.stalls,
         }
     }
 }
@@ -82,6 +106,18 @@ impl Pacer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_stall_restarts_the_deadlines_instead_of_racing_to_catch_up() {
+        let period = Duration::from_millis(1);
+        let mut p = Pacer::new(period);
+        std::thread::sleep(period * (2 * MAX_BEHIND));
+        p.wait();
+        let s = p.stats();
+        assert_eq!((s.ticks, s.missed_deadlines, s.stalls), (1, 1, 1));
+        // The next deadline is one period after the stall, not 19 periods in the past.
+        assert!(p.deadline() + period > Instant::now() - period);
+    }
 
     #[test]
     fn deadlines_do_not_drift_with_the_work_time() {
@@ -96,6 +132,7 @@ mod tests {
         }
         assert_eq!(p.deadline(), start + 20 * period);
         assert!(Instant::now() >= start + 20 * period);
+        assert_eq!(p.stats().stalls, 0);
         let s = p.stats();
         assert_eq!(s.ticks, 20);
         assert!(s.p50_us <= s.p99_us && s.p99_us <= s.max_us);
