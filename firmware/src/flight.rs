@@ -498,7 +498,13 @@ impl<const N: usize> FlightCore<N> {
 
 /// A sample is fresh at `now` if it is not from the future and at most [`NAV_TIMEOUT_US`] old.
 pub fn nav_is_fresh(nav: &NavSample, now: Instant) -> bool {
-    nav.t_valid <= now && now.micros_since(nav.t_valid) <= NAV_TIMEOUT_US
+    valid_at(nav.t_valid, now)
+}
+
+/// A time of validity `t_valid` is usable at `now`: not in the future, at most
+/// [`NAV_TIMEOUT_US`] old.
+pub fn valid_at(t_valid: Instant, now: Instant) -> bool {
+    t_valid <= now && now.micros_since(t_valid) <= NAV_TIMEOUT_US
 }
 
 /// The eq. 56 inputs of the three GPs (see [`crate::gp_obs`] for the table).

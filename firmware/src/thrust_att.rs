@@ -7,7 +7,7 @@
 
 use nalgebra::Vector3;
 
-use crate::math::{GRAVITY_M_S2, clamp, sat};
+use crate::math::{GRAVITY_M_S2, clamp, finite3, sat};
 
 /// Limits of the conversion.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,7 +49,7 @@ pub fn thrust_attitude(
     r33_measured: f32,
     lim: &ThrustAttLimits,
 ) -> ThrustAttCmd {
-    if !(f_d_ned_m_s2.iter().all(|v| v.is_finite()) && yaw_rad.is_finite()) {
+    if !(finite3(f_d_ned_m_s2) && yaw_rad.is_finite()) {
         return ThrustAttCmd {
             thrust_n: clamp(lim.mass_kg * GRAVITY_M_S2, lim.thrust_min_n, lim.thrust_max_n),
             euler_rad: Vector3::zeros(),

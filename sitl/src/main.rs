@@ -38,6 +38,15 @@ enum SensorPreset {
     Realistic,
 }
 
+impl From<SensorPreset> for SensorConfig {
+    fn from(p: SensorPreset) -> Self {
+        match p {
+            SensorPreset::Ideal => SensorConfig::default(),
+            SensorPreset::Realistic => SensorConfig::realistic(),
+        }
+    }
+}
+
 #[derive(Parser, Debug)]
 #[command(
     name = "plumb-sitl",
@@ -165,10 +174,7 @@ fn spec(scenario: ScenarioName, controller: Controller, v: &VehicleArgs) -> RunS
         s.plant.cable_m = l;
     }
     s.seed = v.seed;
-    s.sensors = match v.sensors {
-        SensorPreset::Ideal => SensorConfig::default(),
-        SensorPreset::Realistic => SensorConfig::realistic(),
-    };
+    s.sensors = v.sensors.into();
     s.sensors.delay_steps = v.sensor_delay;
     s.sensors.dropout_prob = v.dropout;
     s
@@ -358,10 +364,7 @@ fn serve_mode(a: &ServeArgs) -> Result<(), String> {
         plant,
         controller: a.controller,
         wind_ned_m_s: parse_wind(a.wind.as_deref())?,
-        sensors: match a.sensors {
-            SensorPreset::Ideal => SensorConfig::default(),
-            SensorPreset::Realistic => SensorConfig::realistic(),
-        },
+        sensors: a.sensors.into(),
         log_dir: a.log.clone(),
         duration_s: a.duration,
         status_line: std::io::stdout().is_terminal(),

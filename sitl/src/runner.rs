@@ -25,7 +25,7 @@ use crate::sensors::{SensorConfig, Sensors};
 /// Plant integration steps per control period: 10 → RK4 at 1 kHz (sheet §0: 1–2 ms).
 pub const PLANT_SUBSTEPS: u32 = 10;
 /// The control period in f64 seconds, exact (`DT_S` is its f32 rounding).
-const PERIOD_S: f64 = PERIOD_US as f64 / 1e6;
+pub const PERIOD_S: f64 = PERIOD_US as f64 / 1e6;
 /// The SOGP budget flown by the simulator (the flight core's default).
 pub const GP_BUDGET: usize = plumb_firmware::flight::DEFAULT_GP_BUDGET;
 

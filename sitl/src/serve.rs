@@ -27,7 +27,7 @@ use crate::ground::Ground;
 use crate::log::{Row, csv_header};
 use crate::pacer::{LatenessStats, Pacer};
 use crate::plant::{Plant, PlantParams};
-use crate::runner::{GP_BUDGET, log_row, v3};
+use crate::runner::{GP_BUDGET, PERIOD_S, log_row, v3};
 use crate::sensors::{SensorConfig, Sensors};
 use crate::udp::{MAX_DATAGRAM, UdpLink};
 
@@ -44,8 +44,6 @@ pub const API_REMOTE_BASE: u16 = 14540;
 /// Datagrams read per link and tick (10 ms): far above what a ground station sends.
 const MAX_DATAGRAMS_PER_TICK: usize = 64;
 
-/// The control period in f64 seconds.
-const PERIOD_S: f64 = PERIOD_US as f64 / 1e6;
 /// Plant steps per control period (RK4 at 1 kHz, as the headless runner).
 const PLANT_SUBSTEPS: u32 = crate::runner::PLANT_SUBSTEPS;
 

@@ -4,7 +4,7 @@
 use nalgebra::{Vector2, Vector3};
 use plumb_hal::Instant;
 
-use crate::flight::{NAV_TIMEOUT_US, Setpoint};
+use crate::flight::{Setpoint, valid_at};
 use crate::math::{clamp, e3, euler_zyx, finite3, wrap_pi};
 use crate::pos_ibks::PosRef;
 use crate::timing::DT_S;
@@ -628,7 +628,7 @@ impl Navigator {
         if !vs.is_finite() {
             return Err(NavRefusal::NoNavigation);
         }
-        if vs.t_valid > now || now.micros_since(vs.t_valid) > NAV_TIMEOUT_US {
+        if !valid_at(vs.t_valid, now) {
             return Err(NavRefusal::NavigationStale);
         }
         Ok(vs)
