@@ -19,7 +19,7 @@
 //! bit-identical outputs. Bad input never panics: a non-finite or stale sample is refused and
 //! counted, and the previous motor commands are held for that step.
 
-use nalgebra::Vector3;
+use nalgebra::{Vector2, Vector3};
 use plumb_hal::{Instant, MotorCommands, NavSample};
 
 use crate::actuator::MotorModel;
@@ -32,6 +32,7 @@ use crate::mixer::{Wrench, mix};
 use crate::params::{ParamError, ParamId, Params};
 use crate::pid::Pid;
 use crate::pos_ibks::{PosEstimate, PosRef, PositionIbks};
+use crate::swing::{RefShaper, RefXy, ShaperKind, SwingEstimate, SwingObserver, damping};
 use crate::thrust_att::thrust_attitude;
 use crate::timing::{DT_S, PERIOD_US};
 
@@ -105,6 +106,12 @@ pub struct Telemetry {
     pub thrust_limited: bool,
     /// The mixer gave up thrust, roll/pitch or yaw.
     pub mixer_saturated: bool,
+    /// The reference the position law tracked (the setpoint after the swing shaper) \[m, NED\].
+    pub ref_pos_ned_m: Vector3<f32>,
+    /// The swing observer's estimate.
+    pub swing: SwingEstimate,
+    /// Swing-damping acceleration added to f_d \[m/s², North, East\].
+    pub swing_acc_m_s2: Vector2<f32>,
 }
 
 /// What the core returns each period.
@@ -153,6 +160,8 @@ pub struct FlightCore<const N: usize = DEFAULT_GP_BUDGET> {
     ibks: PositionIbks,
     pid: Pid,
     gp: Option<GpObserver<N>>,
+    swing_obs: SwingObserver,
+    shaper: RefShaper,
     motors: MotorModel,
     prev: Option<Previous>,
     last_t_valid: Option<Instant>,
@@ -190,6 +199,9 @@ fn idle_telemetry(controller: Controller) -> Telemetry {
         tilt_limited: false,
         thrust_limited: false,
         mixer_saturated: false,
+        ref_pos_ned_m: Vector3::zeros(),
+        swing: SwingEstimate::default(),
+        swing_acc_m_s2: Vector2::zeros(),
     }
 }
 
@@ -209,6 +221,8 @@ impl<const N: usize> FlightCore<N> {
             ibks: PositionIbks::new(&Vector3::zeros()),
             pid: Pid::new(),
             gp,
+            swing_obs: SwingObserver::new(),
+            shaper: RefShaper::new(&Vector2::zeros()),
             motors: MotorModel::new(),
             prev: None,
             last_t_valid: None,
@@ -397,7 +411,14 @@ impl<const N: usize> FlightCore<N> {
             acc_ned_m_s2: a0,
             spec_thrust_0_ned_m_s2: at0,
         };
-        let r = self.setpoint.pos;
+        // The swing: observed from the residual, damped through f_d, avoided by shaping the reference.
+        let residual = a0 - GRAVITY_M_S2 * e3() - at0;
+        let airborne =
+            w0.thrust_n >= GP_TRAIN_MIN_THRUST_FRACTION * g.mass_kg * GRAVITY_M_S2 && !self.on_ground;
+        self.swing_obs.step(&residual, &a0, &g.swing, airborne, DT_S);
+        let swing = *self.swing_obs.estimate();
+        let swing_acc = damping(&swing, &g.swing);
+        let r = self.shaped_reference(&g);
         let features = gp_features(&est, &r, &eta, r_e3.z, &f_d_prev);
         let hover_n = g.mass_kg * GRAVITY_M_S2;
         let train = w0.thrust_n >= GP_TRAIN_MIN_THRUST_FRACTION * hover_n && !self.limited && !self.on_ground;
@@ -414,13 +435,23 @@ impl<const N: usize> FlightCore<N> {
         let gp_stats = self.gp.as_ref().map(|gp| gp.stats()).unwrap_or_default();
         let eff_inv = Vector3::repeat(1.0).component_div(&gp_eff);
         let f_d = match g.controller.law() {
-            PositionLaw::Ibks => self.ibks.step(&est, &r, &g.ibks, &eff_inv, DT_S).spec_thrust_cmd_ned_m_s2,
+            PositionLaw::Ibks => {
+                // The increment must not cancel the swinging part of the cable's pull (see
+                // `swing`): that cancellation is what leaves IBKS's payload swinging.
+                let mut est_i = est;
+                if g.swing.damping {
+                    let p = swing.cable_pull();
+                    est_i.acc_ned_m_s2 -= Vector3::new(p.x, p.y, 0.0);
+                }
+                self.ibks.step(&est_i, &r, &g.ibks, &eff_inv, DT_S).spec_thrust_cmd_ned_m_s2
+            }
             PositionLaw::Pid => {
                 let a_d = self.pid.step(&est, &r, &g.pid, self.limited || self.on_ground, DT_S);
                 (a_d - GRAVITY_M_S2 * e3()).component_mul(&eff_inv)
             }
             PositionLaw::Ibs => (ibs_accel(&est, &r, &g.ibs) - GRAVITY_M_S2 * e3()).component_mul(&eff_inv),
-        } - gp_corr;
+        } - gp_corr
+            + Vector3::new(swing_acc.x, swing_acc.y, 0.0);
 
         // 4. thrust and attitude command.
         let cmd = thrust_attitude(&f_d, self.setpoint.yaw_rad, r_e3.z, &g.thrust);
@@ -464,9 +495,29 @@ impl<const N: usize> FlightCore<N> {
                 tilt_limited: cmd.tilt_limited,
                 thrust_limited: cmd.thrust_limited,
                 mixer_saturated,
+                ref_pos_ned_m: r.pos_ned_m,
+                swing,
+                swing_acc_m_s2: swing_acc,
             },
         };
         self.last
+    }
+
+    /// The setpoint through the swing shaper on X–Y (unchanged when shaping is off).
+    fn shaped_reference(&mut self, g: &Gains) -> PosRef {
+        let mut r = self.setpoint.pos;
+        if !g.swing.generator && g.swing.shaper == ShaperKind::Off {
+            return r;
+        }
+        let sp = RefXy { pos: r.pos_ned_m.xy(), vel: r.vel_ned_m_s.xy(), acc: r.acc_ned_m_s2.xy() };
+        let x = self.shaper.step(&sp, &g.swing, DT_S);
+        r.pos_ned_m.x = x.pos.x;
+        r.pos_ned_m.y = x.pos.y;
+        r.vel_ned_m_s.x = x.vel.x;
+        r.vel_ned_m_s.y = x.vel.y;
+        r.acc_ned_m_s2.x = x.acc.x;
+        r.acc_ned_m_s2.y = x.acc.y;
+        r
     }
 
     /// Start the cascade at the measured state (bumpless: no filter starts with an error).
@@ -479,6 +530,8 @@ impl<const N: usize> FlightCore<N> {
             omega_0_frd_rad_s: nav.gyro_frd_rad_s,
         });
         self.ibks.reset(&nav.vel_ned_m_s);
+        self.shaper.reset(&nav.pos_ned_m.xy(), &nav.vel_ned_m_s.xy());
+        self.swing_obs.reset();
         self.pid.reset();
         self.prev = None;
         self.limited = false;

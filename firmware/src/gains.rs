@@ -13,6 +13,7 @@ use crate::mixer::Airframe;
 use crate::params::{ParamId as P, Params};
 use crate::pid::PidGains;
 use crate::pos_ibks::PosIbksGains;
+use crate::swing::{ShaperKind, SwingGains};
 use crate::thrust_att::ThrustAttLimits;
 use crate::timing::DT_S;
 
@@ -137,6 +138,8 @@ pub struct Gains {
     pub thrust: ThrustAttLimits,
     /// SOGP observer.
     pub gp: GpConfig,
+    /// Payload-swing observer, damping and reference shaping.
+    pub swing: SwingGains,
 }
 
 /// Largest ω_n·h of one filter sub-step (sheet (2.1): keep ω_n h ≤ 0.1).
@@ -229,6 +232,19 @@ impl Gains {
             y_max_m_s2: Vector3::new(v(P::PLB_GP_YMAX_XY), v(P::PLB_GP_YMAX_XY), v(P::PLB_GP_YMAX_Z)),
             eps_u_m_s2: v(P::PLB_GP_EPS_U),
         };
+        let swing = SwingGains {
+            damping: v(P::PLB_SW_DAMP) >= 0.5,
+            shaper: ShaperKind::from_param(v(P::PLB_SW_SHAPER)),
+            generator: v(P::PLB_SW_GEN) >= 0.5,
+            cable_m: v(P::PLB_SW_L),
+            k_angle: v(P::PLB_SW_KQ),
+            k_rate: v(P::PLB_SW_KR),
+            obs_factor: v(P::PLB_SW_OBS_K),
+            acc_max_m_s2: v(P::PLB_SW_ACC_MAX),
+            ref_wn_rad_s: v(P::PLB_SW_REF_WN),
+            ref_vel_max_m_s: v(P::MPC_XY_VEL_MAX),
+            ref_acc_max_m_s2: v(P::PLB_SW_REF_ACC),
+        };
         Gains {
             controller,
             airframe,
@@ -241,6 +257,7 @@ impl Gains {
             pid,
             thrust,
             gp,
+            swing,
         }
     }
 }

@@ -32,6 +32,7 @@ pub mod params;
 pub mod pid;
 pub mod pos_ibks;
 pub mod sogp;
+pub mod swing;
 pub mod thrust_att;
 pub mod timing;
 

@@ -221,6 +221,27 @@ params! {
     /// Smallest |delta u| accepted for an effectiveness sample (eq. 53 with the absolute value).
     PLB_GP_EPS_U: Float = 0.05, unit "m/s^2", min 1e-4, max 10.0;
 
+    /// Payload-swing damping (swing-rate feedback from the IMU residual): 0 off, 1 on.
+    PLB_SW_DAMP: Int = 1.0, unit "", min 0.0, max 1.0;
+    /// Input shaper of the X-Y reference at the cable's frequency: 0 off, 1 ZV, 2 ZVD, 3 EI.
+    PLB_SW_SHAPER: Int = 2.0, unit "", min 0.0, max 3.0;
+    /// X-Y reference generator (speed/acceleration limits before the shaper): 0 off, 1 on.
+    PLB_SW_GEN: Int = 1.0, unit "", min 0.0, max 1.0;
+    /// Cable length the swing observer and the shaper assume (suspension point to payload).
+    PLB_SW_L: Float = 0.5, unit "m", min 0.1, max 3.0;
+    /// Swing angle gain k_q: moves the vehicle toward the payload's offset.
+    PLB_SW_KQ: Float = 0.7, unit "", min -1.0, max 2.0;
+    /// Swing rate gain k_r (twice the damping ratio given to an ideal acceleration source).
+    PLB_SW_KR: Float = 0.2, unit "", min 0.0, max 4.0;
+    /// Swing observer poles, as a multiple of the pendulum frequency sqrt(g/L).
+    PLB_SW_OBS_K: Float = 2.0, unit "", min 0.5, max 10.0;
+    /// Bound of the swing-damping acceleration.
+    PLB_SW_ACC_MAX: Float = 3.0, unit "m/s^2", min 0.0, max 10.0;
+    /// Natural frequency of the X-Y reference generator (critically damped).
+    PLB_SW_REF_WN: Float = 2.5, unit "rad/s", min 0.2, max 10.0;
+    /// Acceleration limit of the X-Y reference generator (speed limit: MPC_XY_VEL_MAX).
+    PLB_SW_REF_ACC: Float = 4.0, unit "m/s^2", min 0.1, max 15.0;
+
     /// Takeoff altitude above home when a takeoff gives none (NAV_TAKEOFF with NaN altitude).
     MIS_TAKEOFF_ALT: Float = 2.5, unit "m", min 0.5, max 500.0;
     /// RTL return altitude above home: RTL first climbs to it if lower.

@@ -1,0 +1,574 @@
+//! Payload-swing control: the part of the cascade that knows the vehicle carries a pendulum.
+//!
+//! Three separately switchable pieces, each with its own parameters in the one table
+//! (`PLB_SW_*`), in front of and beside the unchanged base laws (PID, IBS, IBKS):
+//!
+//! 1. [`SwingObserver`], the swing from the IMU alone. The acceleration residual the SOGP
+//!    already uses, `y = a₀ − (g e3 + a_T,0)`, is the cable's pull on the vehicle divided by its
+//!    mass, `(T_c/m_Q) q` (sheet §3.5, `swing.md`), plus whatever else the nominal model misses
+//!    (wind, drag, thrust error). Its direction is the cable's: `q_m = y_h/|y|` needs neither
+//!    the payload's mass nor the cable's length. A pendulum model per horizontal axis,
+//!    `q̈ = −(g_eff/L) q − a_h/L` (small angles, suspension point accelerating with the
+//!    measured `a_h`, `g_eff = g − a_z`), corrected by `q_m` (a Luenberger observer with poles at
+//!    `PLB_SW_OBS_K · ω₀`), gives the swing rate `q̇` without differencing a noisy signal. `L` is
+//!    the setting `PLB_SW_L`; `ω₀ = √(g/L)`. With no payload (`|y|` below `Y_GATE_LO`) the
+//!    observer and everything it drives fade out.
+//! 2. [`damping`], the swing-rate feedback: `Δa_h = g (k_q q̂ + k_r q̂̇/ω₀)`, added to the
+//!    horizontal specific-thrust command of every law. For a suspension point that follows its
+//!    acceleration command (`ẍ = a`), `L q̈ + g q = −a`: with `a ∋ g k_r q̇/ω₀` the pendulum gets
+//!    the damping ratio `k_r/2` (at `ω₀`). The position loop and the actuator lag shift it; the
+//!    defaults come from a root-locus over L = 0.3–2 m with the setting 50 % off (closing note).
+//!    `k_q > 0` moves the vehicle toward the payload's offset (ArduPilot's idea), which keeps
+//!    long cables damped when the pendulum and the position loop share a frequency.
+//! 3. [`RefShaper`], the reference the laws track on X–Y: a rate- and acceleration-limited
+//!    second-order generator (so no law is handed a step it can only follow by saturating the
+//!    tilt, which no shaper survives), then an input shaper (ZV, ZVD or EI, `Singer & Seering
+//!    1990`, `Singhose`) at `ω₀`, whose impulses cancel the swing the motion would leave.
+//!
+//! Why IBKS needs this most: its increment closes on the measured acceleration `a₀`, so it
+//! cancels the cable's pull on the vehicle as a disturbance. The vehicle then moves as its
+//! command says whatever the payload does: nothing takes energy out of the pendulum (the
+//! vehicle's compliance is what damps it under PID/IBS), and with the actuator lag the
+//! cancellation arrives late, in phase with the payload's velocity, which pumps energy in. The
+//! damping term puts back, on purpose and with the right phase, what that cancellation removed.
+//!
+//! Every output is finite and bounded (`PLB_SW_ACC_MAX`); a non-finite input resets the state.
+
+use nalgebra::{Vector2, Vector3};
+
+use crate::math::{GRAVITY_M_S2, clamp};
+
+/// Below this |y| \[m/s²\] there is no payload to observe (≈ 0.5 kg under 17 kg): the swing
+/// terms are off. Full strength from [`Y_GATE_HI`].
+pub const Y_GATE_LO: f32 = 0.3;
+/// |y| from which the swing terms act fully \[m/s²\] (≈ 1.4 kg under 17 kg).
+pub const Y_GATE_HI: f32 = 0.8;
+/// Longest shaper span the history holds \[periods\]: one period of a 3.2 m pendulum
+/// (2π √(3.2/g) = 3.59 s), above the 3 m the `PLB_SW_L` range allows. 6 floats each: 8.6 KiB.
+pub const SHAPER_HISTORY: usize = 360;
+
+/// Which input shaper.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShaperKind {
+    /// No shaping: the generator's output only.
+    Off,
+    /// Zero vibration: 2 impulses over half a period.
+    Zv,
+    /// Zero vibration and derivative: 3 impulses over a period; ≤ 5 % residual within ±20 %.
+    Zvd,
+    /// Extra insensitive (V = 5 %): 3 impulses over a period, wider tolerance than ZVD.
+    Ei,
+}
+
+impl ShaperKind {
+    /// From the parameter value (0 off, 1 ZV, 2 ZVD, 3 EI).
+    pub fn from_param(v: f32) -> ShaperKind {
+        match v as u8 {
+            1 => ShaperKind::Zv,
+            2 => ShaperKind::Zvd,
+            3 => ShaperKind::Ei,
+            _ => ShaperKind::Off,
+        }
+    }
+
+    /// The impulses `(time as a fraction of the period 2π/ω, amplitude)`; the amplitudes sum
+    /// to 1. Undamped design (the pendulum's own damping is negligible).
+    pub fn impulses(self) -> ([(f32, f32); 3], usize) {
+        /// Tolerated residual vibration of the EI shaper at its design frequency.
+        const EI_V: f32 = 0.05;
+        match self {
+            ShaperKind::Off => ([(0.0, 1.0), (0.0, 0.0), (0.0, 0.0)], 1),
+            ShaperKind::Zv => ([(0.0, 0.5), (0.5, 0.5), (0.0, 0.0)], 2),
+            ShaperKind::Zvd => ([(0.0, 0.25), (0.5, 0.5), (1.0, 0.25)], 3),
+            ShaperKind::Ei => {
+                ([(0.0, (1.0 + EI_V) / 4.0), (0.5, (1.0 - EI_V) / 2.0), (1.0, (1.0 + EI_V) / 4.0)], 3)
+            }
+        }
+    }
+
+    /// Closed-form residual vibration of an undamped mode at `omega` for a shaper designed at
+    /// `omega_design`: `|Σ A_i e^{jω t_i}|` (1 without shaping).
+    pub fn residual_vibration(self, omega: f32, omega_design: f32) -> f32 {
+        let (imp, n) = self.impulses();
+        let period = 2.0 * core::f32::consts::PI / omega_design;
+        let (mut c, mut s) = (0.0f32, 0.0f32);
+        for (frac, a) in imp.iter().take(n) {
+            let phase = omega * frac * period;
+            c += a * libm::cosf(phase);
+            s += a * libm::sinf(phase);
+        }
+        libm::sqrtf(c * c + s * s)
+    }
+}
+
+/// Gains and switches of the swing part (sheet-free: Plumb's own; see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SwingGains {
+    /// Swing-rate feedback on.
+    pub damping: bool,
+    /// Input shaper of the X–Y reference.
+    pub shaper: ShaperKind,
+    /// Reference generator on (rate/acceleration limits before the shaper).
+    pub generator: bool,
+    /// Cable length the observer and the shaper assume \[m\].
+    pub cable_m: f32,
+    /// Angle gain k_q \[-\].
+    pub k_angle: f32,
+    /// Rate gain k_r \[-\] (twice the damping ratio it gives an ideal acceleration source).
+    pub k_rate: f32,
+    /// Observer poles at this multiple of ω₀ \[-\].
+    pub obs_factor: f32,
+    /// Bound of |Δa_h| \[m/s²\].
+    pub acc_max_m_s2: f32,
+    /// Generator natural frequency \[rad/s\] (critically damped).
+    pub ref_wn_rad_s: f32,
+    /// Generator horizontal speed limit \[m/s\].
+    pub ref_vel_max_m_s: f32,
+    /// Generator horizontal acceleration limit \[m/s²\].
+    pub ref_acc_max_m_s2: f32,
+}
+
+impl SwingGains {
+    /// ω₀ = √(g/L) \[rad/s\].
+    pub fn omega0(&self) -> f32 {
+        libm::sqrtf(GRAVITY_M_S2 / self.cable_m.max(0.05))
+    }
+}
+
+/// The observer's estimate, world-horizontal (North, East).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SwingEstimate {
+    /// Horizontal components of the cable's unit vector q (≈ swing angle per axis) \[-\].
+    pub q: Vector2<f32>,
+    /// Their rate \[1/s\].
+    pub q_dot: Vector2<f32>,
+    /// The measured q_m this step \[-\].
+    pub q_meas: Vector2<f32>,
+    /// 0..1: how much a payload is seen (|y| between the gates).
+    pub gate: f32,
+    /// The slow part of q (a low-pass over one pendulum period): steady cable angles (wind,
+    /// drag, a steady acceleration), which are not swing \[-\].
+    pub q_slow: Vector2<f32>,
+    /// |y| this step: the cable's pull per unit vehicle mass, T_c/m_Q \[m/s²\].
+    pub pull_m_s2: f32,
+}
+
+impl SwingEstimate {
+    /// The swinging part of the cable's pull on the vehicle \[m/s², North, East\]: what an
+    /// incremental law must not cancel (module doc).
+    pub fn swing_pull(&self) -> Vector2<f32> {
+        (self.q - self.q_slow) * (self.pull_m_s2 * self.gate)
+    }
+
+    /// The whole horizontal pull of the cable as the observer explains it \[m/s², North, East\].
+    pub fn cable_pull(&self) -> Vector2<f32> {
+        self.q * (self.pull_m_s2 * self.gate)
+    }
+}
+
+/// Pendulum observer of the swing from the acceleration residual (module doc, part 1).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SwingObserver {
+    est: SwingEstimate,
+}
+
+impl SwingObserver {
+    /// At rest, no payload seen.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Forget the swing (engage, disarm, a bad sample).
+    pub fn reset(&mut self) {
+        self.est = SwingEstimate::default();
+    }
+
+    /// The current estimate.
+    pub fn estimate(&self) -> &SwingEstimate {
+        &self.est
+    }
+
+    /// One period: `residual` is `y = a₀ − (g e3 + a_T,0)`, `acc` the measured `a₀` \[m/s²,
+    /// NED\]. `airborne` false (on the ground, idling) holds the estimate at zero.
+    pub fn step(
+        &mut self,
+        residual: &Vector3<f32>,
+        acc: &Vector3<f32>,
+        g: &SwingGains,
+        airborne: bool,
+        dt_s: f32,
+    ) {
+        let finite = residual.iter().chain(acc.iter()).all(|x| x.is_finite());
+        if !finite || !airborne {
+            self.reset();
+            return;
+        }
+        let norm = residual.norm();
+        let gate = clamp((norm - Y_GATE_LO) / (Y_GATE_HI - Y_GATE_LO), 0.0, 1.0);
+        if gate <= 0.0 {
+            self.reset();
+            return;
+        }
+        let q_meas = Vector2::new(residual.x, residual.y) / norm;
+        let l = g.cable_m.max(0.05);
+        // Effective gravity of the pendulum: the suspension point's vertical acceleration adds.
+        let g_eff = clamp(GRAVITY_M_S2 - acc.z, 0.3 * GRAVITY_M_S2, 2.0 * GRAVITY_M_S2);
+        let w0_sq = g_eff / l;
+        let wo = g.obs_factor * libm::sqrtf(w0_sq);
+        // s² + l1 s + (ω₀² + l2) = s² + 2ζ ω_o s + ω_o², ζ = 0.7.
+        let l1 = 1.4 * wo;
+        let l2 = wo * wo - w0_sq;
+        let a_h = Vector2::new(acc.x, acc.y);
+        let e = q_meas - self.est.q;
+        // Semi-implicit Euler: rate first, then angle with the new rate (stable for ω dt < 2).
+        let q_dot = self.est.q_dot + dt_s * (-w0_sq * self.est.q - a_h / l + l2 * e);
+        let q = self.est.q + dt_s * (q_dot + l1 * e);
+        // One-pole low-pass with a time constant of one pendulum period.
+        let tau = 2.0 * core::f32::consts::PI / libm::sqrtf(w0_sq);
+        let q_slow = self.est.q_slow + (dt_s / (tau + dt_s)) * (q - self.est.q_slow);
+        if q.iter().chain(q_dot.iter()).chain(q_slow.iter()).all(|x| x.is_finite()) {
+            self.est = SwingEstimate { q, q_dot, q_meas, gate, q_slow, pull_m_s2: norm };
+        } else {
+            self.reset();
+        }
+    }
+}
+
+/// The swing-damping acceleration Δa_h \[m/s², North, East\] (module doc, part 2).
+pub fn damping(est: &SwingEstimate, g: &SwingGains) -> Vector2<f32> {
+    if !g.damping {
+        return Vector2::zeros();
+    }
+    let w0 = g.omega0();
+    let a = -g.k_angle * est.swing_pull() + GRAVITY_M_S2 * g.k_rate * est.gate * est.q_dot / w0;
+    let n = a.norm();
+    if !n.is_finite() {
+        Vector2::zeros()
+    } else if n > g.acc_max_m_s2 {
+        a * (g.acc_max_m_s2 / n)
+    } else {
+        a
+    }
+}
+
+/// Horizontal reference: position, velocity, acceleration \[m, m/s, m/s², North, East\].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RefXy {
+    /// Position.
+    pub pos: Vector2<f32>,
+    /// Velocity.
+    pub vel: Vector2<f32>,
+    /// Acceleration.
+    pub acc: Vector2<f32>,
+}
+
+impl RefXy {
+    fn to_array(self) -> [f32; 6] {
+        [self.pos.x, self.pos.y, self.vel.x, self.vel.y, self.acc.x, self.acc.y]
+    }
+
+    fn from_array(a: &[f32; 6]) -> Self {
+        let [px, py, vx, vy, ax, ay] = *a;
+        RefXy { pos: Vector2::new(px, py), vel: Vector2::new(vx, vy), acc: Vector2::new(ax, ay) }
+    }
+}
+
+/// The X–Y reference shaper (module doc, part 3): generator, then input shaper.
+#[derive(Debug, Clone)]
+pub struct RefShaper {
+    gen_state: RefXy,
+    hist: [[f32; 6]; SHAPER_HISTORY],
+    /// Index of the newest entry of `hist`.
+    head: usize,
+}
+
+impl RefShaper {
+    /// At rest at `pos`.
+    pub fn new(pos: &Vector2<f32>) -> Self {
+        let mut s = Self { gen_state: RefXy::default(), hist: [[0.0; 6]; SHAPER_HISTORY], head: 0 };
+        s.reset(pos, &Vector2::zeros());
+        s
+    }
+
+    /// Restart at the measured position and velocity (bumpless engage).
+    pub fn reset(&mut self, pos: &Vector2<f32>, vel: &Vector2<f32>) {
+        self.gen_state = RefXy { pos: *pos, vel: *vel, acc: Vector2::zeros() };
+        let a = self.gen_state.to_array();
+        self.hist = [a; SHAPER_HISTORY];
+        self.head = 0;
+    }
+
+    /// The generator: track `sp` (with its feed-forward) within the limits; a feasible smooth
+    /// setpoint passes unchanged once the errors are zero.
+    fn generate(&mut self, sp: &RefXy, g: &SwingGains, dt_s: f32) -> RefXy {
+        if !g.generator {
+            return *sp;
+        }
+        let w = g.ref_wn_rad_s;
+        let s = self.gen_state;
+        let mut a = sp.acc + w * w * (sp.pos - s.pos) + 2.0 * w * (sp.vel - s.vel);
+        let an = a.norm();
+        if an > g.ref_acc_max_m_s2 {
+            a *= g.ref_acc_max_m_s2 / an;
+        }
+        let mut v = s.vel + dt_s * a;
+        let vn = v.norm();
+        if vn > g.ref_vel_max_m_s {
+            v *= g.ref_vel_max_m_s / vn;
+            a = (v - s.vel) / dt_s;
+        }
+        let p = s.pos + dt_s * 0.5 * (s.vel + v);
+        self.gen_state = RefXy { pos: p, vel: v, acc: a };
+        self.gen_state
+    }
+
+    /// The entry `delay_s` ago, interpolated between periods (0: the newest).
+    fn at(&self, delay_s: f32, dt_s: f32) -> [f32; 6] {
+        let k = clamp(delay_s / dt_s, 0.0, (SHAPER_HISTORY - 1) as f32);
+        let k0 = libm::floorf(k);
+        let frac = k - k0;
+        let k0 = k0 as usize;
+        let idx = |back: usize| (self.head + SHAPER_HISTORY - back.min(SHAPER_HISTORY - 1)) % SHAPER_HISTORY;
+        let a = self.hist.get(idx(k0)).copied().unwrap_or_default();
+        let b = self.hist.get(idx(k0 + 1)).copied().unwrap_or(a);
+        let mut out = [0.0; 6];
+        for ((o, x), y) in out.iter_mut().zip(a.iter()).zip(b.iter()) {
+            *o = x + frac * (y - x);
+        }
+        out
+    }
+
+    /// One period: the shaped reference for the setpoint `sp`. A non-finite setpoint keeps the
+    /// previous reference (the core refuses those before they get here).
+    pub fn step(&mut self, sp: &RefXy, g: &SwingGains, dt_s: f32) -> RefXy {
+        let finite = sp.to_array().iter().all(|x| x.is_finite());
+        let r = if finite { self.generate(sp, g, dt_s) } else { self.gen_state };
+        self.head = (self.head + 1) % SHAPER_HISTORY;
+        if let Some(slot) = self.hist.get_mut(self.head) {
+            *slot = r.to_array();
+        }
+        let (imp, n) = g.shaper.impulses();
+        if n <= 1 {
+            return r;
+        }
+        let period = 2.0 * core::f32::consts::PI / g.omega0();
+        let mut out = [0.0f32; 6];
+        for (frac, amp) in imp.iter().take(n) {
+            let e = self.at(frac * period, dt_s);
+            for (o, x) in out.iter_mut().zip(e.iter()) {
+                *o += amp * x;
+            }
+        }
+        RefXy::from_array(&out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use std::println;
+
+    use super::*;
+
+    const DT: f32 = 0.01;
+
+    fn gains(l: f32) -> SwingGains {
+        SwingGains {
+            damping: true,
+            shaper: ShaperKind::Zvd,
+            generator: false,
+            cable_m: l,
+            k_angle: 0.0,
+            k_rate: 0.6,
+            obs_factor: 2.0,
+            acc_max_m_s2: 5.0,
+            ref_wn_rad_s: 2.5,
+            ref_vel_max_m_s: 3.0,
+            ref_acc_max_m_s2: 4.0,
+        }
+    }
+
+    /// A planar pendulum (exact, not small-angle) under a suspension point with acceleration
+    /// a(t); returns (angle, rate). θ is the cable's angle from the vertical toward +x.
+    fn pendulum(theta: f64, rate: f64, a: f64, l: f64, h: f64) -> (f64, f64) {
+        // L θ̈ = −g sin θ − a cos θ; RK4.
+        let g = GRAVITY_M_S2 as f64;
+        let f = |th: f64, _w: f64| (-g * th.sin() - a * th.cos()) / l;
+        let (k1t, k1w) = (rate, f(theta, rate));
+        let (k2t, k2w) = (rate + 0.5 * h * k1w, f(theta + 0.5 * h * k1t, rate + 0.5 * h * k1w));
+        let (k3t, k3w) = (rate + 0.5 * h * k2w, f(theta + 0.5 * h * k2t, rate + 0.5 * h * k2w));
+        let (k4t, k4w) = (rate + h * k3w, f(theta + h * k3t, rate + h * k3w));
+        (
+            theta + h / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t),
+            rate + h / 6.0 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w),
+        )
+    }
+
+    /// The observer, fed only the residual a vehicle of mass m_q would measure, recovers the
+    /// angle and rate of a swinging payload; with accelerometer noise the error stays bounded.
+    fn observe(noise: f32, l_setting: f32) -> (f32, f32) {
+        let (l, m_q, m_l) = (1.0f64, 17.0f64, 10.0f64);
+        let g = GRAVITY_M_S2 as f64;
+        let gains = gains(l_setting);
+        let mut obs = SwingObserver::new();
+        let (mut th, mut w) = (0.35f64, 0.0f64);
+        let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+        let mut normal = || {
+            // Sum of 12 uniforms − 6: unit variance, deterministic.
+            let mut s = 0.0f32;
+            for _ in 0..12 {
+                rng ^= rng << 13;
+                rng ^= rng >> 7;
+                rng ^= rng << 17;
+                s += (rng >> 40) as f32 / (1u64 << 24) as f32;
+            }
+            s - 6.0
+        };
+        let (mut worst_q, mut worst_rate) = (0.0f32, 0.0f32);
+        for k in 0..1500 {
+            let t = k as f64 * DT as f64;
+            // The vehicle weaves: a ±1 m/s² acceleration at 0.7 rad/s.
+            let a = 1.0 * (0.7 * t).sin();
+            for _ in 0..10 {
+                let (t2, w2) = pendulum(th, w, a, l, DT as f64 / 10.0);
+                th = t2;
+                w = w2;
+            }
+            // Tension of a pendulum under an accelerating point (planar): m_L (g cos θ − a sin θ + L θ̇²).
+            let tension = m_l * (g * th.cos() - a * th.sin() + l * w * w);
+            let y = Vector3::new(
+                (tension * th.sin() / m_q) as f32 + noise * normal(),
+                noise * normal(),
+                (tension * th.cos() / m_q) as f32 + noise * normal(),
+            );
+            let acc = Vector3::new(a as f32, 0.0, 0.0);
+            obs.step(&y, &acc, &gains, true, DT);
+            if t > 3.0 {
+                let e = obs.estimate();
+                worst_q = worst_q.max((e.q.x - th.sin() as f32).abs());
+                worst_rate = worst_rate.max((e.q_dot.x - (th.cos() * w) as f32).abs());
+            }
+        }
+        (worst_q, worst_rate)
+    }
+
+    #[test]
+    fn observer_recovers_angle_and_rate_from_the_residual_alone() {
+        // 20° of swing, ω ≈ 3.1 rad/s: q̇ peaks near 1.1 /s.
+        let (q, r) = observe(0.0, 1.0);
+        println!("ideal: |q − sin θ| ≤ {q:.4}, |q̇ − d/dt sin θ| ≤ {r:.4} 1/s");
+        // Bound: 0.02 in q (≈ 1.1°, the small-angle model against a 20° swing) and 0.08 1/s.
+        assert!(q < 0.02 && r < 0.08, "ideal sensors: {q} {r}");
+        // 0.05 m/s² white noise per sample (the realistic IMU preset).
+        let (q, r) = observe(0.05, 1.0);
+        println!("noisy: |q − sin θ| ≤ {q:.4}, |q̇ − d/dt sin θ| ≤ {r:.4} 1/s");
+        assert!(q < 0.03 && r < 0.15, "noisy sensors: {q} {r}");
+        // Cable setting 50 % off: the measurement still pins the angle.
+        let (q, r) = observe(0.0, 0.5);
+        println!("L setting 50 % short: {q:.4}, {r:.4}");
+        assert!(q < 0.06 && r < 0.7, "L off: {q} {r}");
+    }
+
+    #[test]
+    fn no_payload_means_no_swing_terms() {
+        let g = gains(0.5);
+        let mut obs = SwingObserver::new();
+        // A residual of noise only (0.1 m/s²): below the gate.
+        for k in 0..100 {
+            let s = if k % 2 == 0 { 0.1 } else { -0.1 };
+            obs.step(&Vector3::new(s, -s, 0.05), &Vector3::zeros(), &g, true, DT);
+            assert_eq!(damping(obs.estimate(), &g), Vector2::zeros());
+        }
+        obs.step(&Vector3::new(f32::NAN, 0.0, 5.0), &Vector3::zeros(), &g, true, DT);
+        assert_eq!(*obs.estimate(), SwingEstimate::default());
+    }
+
+    #[test]
+    fn damping_pushes_along_the_swing_rate_and_is_bounded() {
+        let g = gains(0.5);
+        let est =
+            SwingEstimate { q_dot: Vector2::new(0.5, -0.2), gate: 1.0, pull_m_s2: 5.0, ..Default::default() };
+        let a = damping(&est, &g);
+        assert!(a.x > 0.0 && a.y < 0.0, "{a:?}");
+        let big = SwingEstimate { q_dot: Vector2::new(50.0, 0.0), ..est };
+        assert!((damping(&big, &g).norm() - g.acc_max_m_s2).abs() < 1e-4);
+        let off = SwingGains { damping: false, ..g };
+        assert_eq!(damping(&est, &off), Vector2::zeros());
+    }
+
+    /// Residual swing of an undamped pendulum after a shaped unit-velocity move, against the
+    /// closed form |Σ A_i e^{jω t_i}| times the unshaped residual.
+    fn residual_after_move(kind: ShaperKind, omega: f32, omega_design: f32) -> (f32, f32) {
+        let l_design = GRAVITY_M_S2 / (omega_design * omega_design);
+        let g = SwingGains { shaper: kind, generator: false, cable_m: l_design, ..gains(l_design) };
+        let mut shaper = RefShaper::new(&Vector2::zeros());
+        // The pendulum (linear, true frequency ω) driven by the shaped acceleration of a
+        // reference that steps its velocity 0 → 1 m/s at t = 0 (acceleration impulse of 1/dt).
+        let (mut th, mut w) = (0.0f32, 0.0f32);
+        let mut prev_v = 0.0f32;
+        let l = GRAVITY_M_S2 / (omega * omega);
+        let mut peak = 0.0f32;
+        for k in 0..1200 {
+            let v_sp = if k >= 1 { 1.0 } else { 0.0 };
+            let sp = RefXy { pos: Vector2::zeros(), vel: Vector2::new(v_sp, 0.0), acc: Vector2::zeros() };
+            let r = shaper.step(&sp, &g, DT);
+            let a = (r.vel.x - prev_v) / DT;
+            prev_v = r.vel.x;
+            // Exact ZOH of θ̈ = −ω² θ − a/L over one period.
+            let (c, s) = (libm::cosf(omega * DT), libm::sinf(omega * DT));
+            let th_eq = -a / (l * omega * omega);
+            let (d, dd) = (th - th_eq, w);
+            th = th_eq + d * c + dd / omega * s;
+            w = -d * omega * s + dd * c;
+            if k as f32 * DT > 4.0 {
+                peak = peak.max(libm::sqrtf(th * th + (w / omega) * (w / omega)));
+            }
+        }
+        // Unshaped: a velocity step Δv gives the amplitude Δv ω/(g) ... = Δv/(L ω).
+        let unshaped = 1.0 / (l * omega);
+        (peak / unshaped, kind.residual_vibration(omega, omega_design))
+    }
+
+    #[test]
+    fn shapers_leave_the_closed_form_residual_at_and_around_their_frequency() {
+        let wd = 4.43;
+        for kind in [ShaperKind::Zv, ShaperKind::Zvd, ShaperKind::Ei] {
+            for f in [0.8f32, 1.0, 1.2] {
+                let (sim, closed) = residual_after_move(kind, wd * f, wd);
+                println!("{kind:?} at {f:.1} ω_d: simulated {sim:.4}, closed form {closed:.4}");
+                assert!((sim - closed).abs() < 0.01, "{kind:?} {f}: {sim} vs {closed}");
+            }
+        }
+        // The textbook figures: ZV leaves 0 at ω_d and cos(0.4π) = 0.309 at ±20 %; ZVD 0.0955.
+        assert!(ShaperKind::Zv.residual_vibration(4.43, 4.43) < 1e-3);
+        assert!((ShaperKind::Zv.residual_vibration(1.2 * 4.43, 4.43) - 0.309).abs() < 2e-3);
+        assert!((ShaperKind::Zvd.residual_vibration(0.8 * 4.43, 4.43) - 0.0955).abs() < 2e-3);
+        assert!((ShaperKind::Ei.residual_vibration(4.43, 4.43) - 0.05).abs() < 2e-3);
+        assert!((ShaperKind::Off.residual_vibration(3.0, 4.43) - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn generator_respects_its_limits_and_passes_a_feasible_setpoint() {
+        let g = SwingGains { shaper: ShaperKind::Off, generator: true, ..gains(0.5) };
+        let mut s = RefShaper::new(&Vector2::zeros());
+        let sp = RefXy { pos: Vector2::new(5.0, 5.0), ..Default::default() };
+        let mut last = RefXy::default();
+        for _ in 0..1000 {
+            last = s.step(&sp, &g, DT);
+            assert!(last.vel.norm() <= g.ref_vel_max_m_s + 1e-4);
+            assert!(last.acc.norm() <= g.ref_acc_max_m_s2 + 1e-3);
+        }
+        assert!((last.pos - sp.pos).norm() < 1e-3, "{last:?}");
+        // A slow ramp within the limits is followed without lag once started on it.
+        let mut s = RefShaper::new(&Vector2::zeros());
+        s.reset(&Vector2::zeros(), &Vector2::new(1.0, 0.0));
+        for k in 1..500 {
+            let t = k as f32 * DT;
+            let sp = RefXy { pos: Vector2::new(t, 0.0), vel: Vector2::new(1.0, 0.0), acc: Vector2::zeros() };
+            let r = s.step(&sp, &g, DT);
+            // Within one period's travel (the generator integrates toward this step's setpoint).
+            assert!((r.pos.x - t).abs() < 0.011, "t {t}: {}", r.pos.x);
+            assert!(r.acc.norm() < 0.5, "t {t}: {:?}", r.acc);
+        }
+    }
+}
