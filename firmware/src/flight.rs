@@ -32,7 +32,7 @@ use crate::mixer::{Wrench, mix};
 use crate::params::{ParamError, ParamId, Params};
 use crate::pid::Pid;
 use crate::pos_ibks::{PosEstimate, PosRef, PositionIbks};
-use crate::swing::{RefShaper, RefXy, ShaperKind, SwingEstimate, SwingObserver, damping};
+use crate::swing::{RefShaper, RefXy, ShaperKind, SwingEstimate, SwingObserver, damping, reference_offset};
 use crate::thrust_att::thrust_attitude;
 use crate::timing::{DT_S, PERIOD_US};
 
@@ -418,7 +418,10 @@ impl<const N: usize> FlightCore<N> {
         self.swing_obs.step(&residual, &a0, &g.swing, airborne, DT_S);
         let swing = *self.swing_obs.estimate();
         let swing_acc = damping(&swing, &g.swing);
-        let r = self.shaped_reference(&g);
+        let mut r = self.shaped_reference(&g);
+        let offset = reference_offset(&swing, &g.swing);
+        r.pos_ned_m.x += offset.x;
+        r.pos_ned_m.y += offset.y;
         let features = gp_features(&est, &r, &eta, r_e3.z, &f_d_prev);
         let hover_n = g.mass_kg * GRAVITY_M_S2;
         let train = w0.thrust_n >= GP_TRAIN_MIN_THRUST_FRACTION * hover_n && !self.limited && !self.on_ground;
@@ -443,7 +446,16 @@ impl<const N: usize> FlightCore<N> {
                     let p = swing.cable_pull();
                     est_i.acc_ned_m_s2 -= Vector3::new(p.x, p.y, 0.0);
                 }
-                self.ibks.step(&est_i, &r, &g.ibks, &eff_inv, DT_S).spec_thrust_cmd_ned_m_s2
+                // The generator knows its acceleration: hand IBKS the reference velocity advanced
+                // by its velocity command filter's lag (2ζ/ω_n), so the filtered command arrives
+                // on time instead of 0.25 s late (which made IBKS overshoot the shaped move).
+                let mut r_i = r;
+                if g.swing.generator {
+                    for (axis, cf) in g.ibks.vel_cf.iter().enumerate().take(2) {
+                        r_i.vel_ned_m_s[axis] += 2.0 * cf.zeta / cf.wn_rad_s * r.acc_ned_m_s2[axis];
+                    }
+                }
+                self.ibks.step(&est_i, &r_i, &g.ibks, &eff_inv, DT_S).spec_thrust_cmd_ned_m_s2
             }
             PositionLaw::Pid => {
                 let a_d = self.pid.step(&est, &r, &g.pid, self.limited || self.on_ground, DT_S);

@@ -239,6 +239,7 @@ impl Gains {
             cable_m: v(P::PLB_SW_L),
             k_angle: v(P::PLB_SW_KQ),
             k_rate: v(P::PLB_SW_KR),
+            k_offset: v(P::PLB_SW_KOFF),
             obs_factor: v(P::PLB_SW_OBS_K),
             acc_max_m_s2: v(P::PLB_SW_ACC_MAX),
             ref_wn_rad_s: v(P::PLB_SW_REF_WN),

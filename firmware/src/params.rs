@@ -233,12 +233,14 @@ params! {
     PLB_SW_KQ: Float = 0.7, unit "", min -1.0, max 2.0;
     /// Swing rate gain k_r (twice the damping ratio given to an ideal acceleration source).
     PLB_SW_KR: Float = 0.2, unit "", min 0.0, max 4.0;
+    /// Payload-offset gain: the X-Y reference moves toward the payload's swinging offset, times the cable length.
+    PLB_SW_KOFF: Float = 0.3, unit "", min 0.0, max 2.0;
     /// Swing observer poles, as a multiple of the pendulum frequency sqrt(g/L).
     PLB_SW_OBS_K: Float = 2.0, unit "", min 0.5, max 10.0;
     /// Bound of the swing-damping acceleration.
     PLB_SW_ACC_MAX: Float = 3.0, unit "m/s^2", min 0.0, max 10.0;
     /// Natural frequency of the X-Y reference generator (critically damped).
-    PLB_SW_REF_WN: Float = 2.5, unit "rad/s", min 0.2, max 10.0;
+    PLB_SW_REF_WN: Float = 3.0, unit "rad/s", min 0.2, max 10.0;
     /// Acceleration limit of the X-Y reference generator (speed limit: MPC_XY_VEL_MAX).
     PLB_SW_REF_ACC: Float = 4.0, unit "m/s^2", min 0.1, max 15.0;
 

@@ -116,6 +116,8 @@ pub struct SwingGains {
     pub k_angle: f32,
     /// Rate gain k_r \[-\] (twice the damping ratio it gives an ideal acceleration source).
     pub k_rate: f32,
+    /// Payload-offset gain k_o \[-\]: the reference moves by k_o L (q − q̄).
+    pub k_offset: f32,
     /// Observer poles at this multiple of ω₀ \[-\].
     pub obs_factor: f32,
     /// Bound of |Δa_h| \[m/s²\].
@@ -249,6 +251,18 @@ pub fn damping(est: &SwingEstimate, g: &SwingGains) -> Vector2<f32> {
     } else {
         a
     }
+}
+
+/// The payload-offset term \[m, North, East\]: the X–Y reference moves by `k_o L (q − q̄)`,
+/// toward where the payload swings out (ArduPilot's slung-payload idea). Through the position
+/// law's own stiffness this lets the vehicle follow a slow pendulum, which is where the
+/// acceleration terms of [`damping`] are weakest (long cables, light payloads).
+pub fn reference_offset(est: &SwingEstimate, g: &SwingGains) -> Vector2<f32> {
+    if !g.damping {
+        return Vector2::zeros();
+    }
+    let o = (est.q - est.q_slow) * (g.k_offset * g.cable_m * est.gate);
+    if o.iter().all(|x| x.is_finite()) { o } else { Vector2::zeros() }
 }
 
 /// Horizontal reference: position, velocity, acceleration \[m, m/s, m/s², North, East\].
@@ -385,6 +399,7 @@ mod tests {
             ref_wn_rad_s: 2.5,
             ref_vel_max_m_s: 3.0,
             ref_acc_max_m_s2: 4.0,
+            k_offset: 0.3,
         }
     }
 

@@ -258,7 +258,8 @@ pub fn log_row(
         euler_rad: [euler.0, euler.1, euler.2],
         omega_frd_rad_s: s.omega_frd_rad_s.into(),
         cmd_ned_m,
-        setpoint_ned_m,
+        // What the position law tracked: the setpoint after the core's swing shaper.
+        setpoint_ned_m: if tel.armed { v3(&tel.ref_pos_ned_m) } else { setpoint_ned_m },
         thrust_cmd_n: tel.thrust_cmd_n as f64,
         euler_cmd_rad: v3(&tel.att.euler_cmd_rad),
         motor_cmd: out.motors.speed.map(f64::from),
