@@ -14,4 +14,6 @@ pub mod runner;
 pub mod scenario;
 pub mod sensors;
 pub mod serve;
+pub mod sweep;
 pub mod udp;
+pub mod wind;

@@ -11,6 +11,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::{Parser, Subcommand, ValueEnum};
 use plumb_firmware::Controller;
+use plumb_firmware::params::ParamId;
 use plumb_sitl::log::csv_header;
 use plumb_sitl::plot;
 use plumb_sitl::report::{compare_table, run_summary};
@@ -18,6 +19,7 @@ use plumb_sitl::runner::{RunOutput, RunSpec, run};
 use plumb_sitl::scenario::ScenarioName;
 use plumb_sitl::sensors::SensorConfig;
 use plumb_sitl::serve::{ServeConfig, banner, serve};
+use plumb_sitl::wind::WindConfig;
 
 /// Parse a controller name (one of `Controller::ALL`'s names).
 fn controller_parser() -> impl clap::builder::TypedValueParser<Value = Controller> {
@@ -120,9 +122,18 @@ struct VehicleArgs {
     /// Probability that a sensor sample is lost [0..1]
     #[arg(long, default_value_t = 0.0)]
     dropout: f64,
-    /// Seed of the sensor noise
+    /// Seed of the sensor noise and of the gusts
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Steady wind as SPEED[,FROM] [m/s, deg from North the wind blows from, as PX4's SIM_WIND_DIR]
+    #[arg(long)]
+    wind: Option<String>,
+    /// Gust RMS per horizontal axis [m/s]: seeded Dryden-like turbulence (README "Wind and gusts")
+    #[arg(long, default_value_t = 0.0)]
+    gust: f64,
+    /// Override a core parameter, NAME=VALUE (repeatable), e.g. --param PLB_GP_KXY=0.5
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    params: Vec<String>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -164,7 +175,7 @@ enum Command {
     },
 }
 
-fn spec(scenario: ScenarioName, controller: Controller, v: &VehicleArgs) -> RunSpec {
+fn spec(scenario: ScenarioName, controller: Controller, v: &VehicleArgs) -> Result<RunSpec, String> {
     let mut s = RunSpec::new(scenario, controller);
     if let Some(m) = v.payload_kg {
         s.plant.payload_kg = m;
@@ -177,7 +188,23 @@ fn spec(scenario: ScenarioName, controller: Controller, v: &VehicleArgs) -> RunS
     s.sensors = v.sensors.into();
     s.sensors.delay_steps = v.sensor_delay;
     s.sensors.dropout_prob = v.dropout;
-    s
+    let (speed, from_deg) = parse_wind(v.wind.as_deref())?;
+    if !(v.gust.is_finite() && v.gust >= 0.0) {
+        return Err(format!("--gust {}: expected a gust RMS in m/s, >= 0", v.gust));
+    }
+    s.wind = WindConfig::from_speed_dir(speed, from_deg, v.gust);
+    s.params = v.params.iter().map(|p| parse_param(p)).collect::<Result<_, _>>()?;
+    Ok(s)
+}
+
+/// One `--param NAME=VALUE`: the name must be a core parameter other than `PLB_CTRL` (which
+/// `--controller` sets) and the value must pass the table's range check.
+fn parse_param(text: &str) -> Result<(ParamId, f32), String> {
+    let Some((name, value)) = text.split_once('=') else {
+        return Err(format!("--param {text:?}: expected NAME=VALUE, e.g. PLB_GP_KXY=0.5"));
+    };
+    let (name, value) = (name.trim(), value.trim());
+    plumb_sitl::sweep::param_override(name, value).map_err(|e| format!("--param {text:?}: {e}"))
 }
 
 /// Create `dir` and check that it takes a file.
@@ -255,7 +282,7 @@ fn execute(cli: Cli) -> Result<(), String> {
             if let Some(dir) = &out {
                 writable_dir(dir)?;
             }
-            let s = spec(scenario, controller, &vehicle);
+            let s = spec(scenario, controller, &vehicle)?;
             let result = run(&s).map_err(|e| e.to_string())?;
             if let Some(dir) = &out {
                 write_csv(&dir.join(format!("{}-{}.csv", scenario.name(), s.controller.name())), &result)?;
@@ -275,6 +302,8 @@ fn execute(cli: Cli) -> Result<(), String> {
             if let Some(dir) = &out {
                 writable_dir(dir)?;
             }
+            // Check the arguments before the first run.
+            spec(scenario, Controller::Pid, &vehicle)?;
             let bar = if json { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(6) };
             bar.set_style(
                 indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg}")
@@ -283,7 +312,7 @@ fn execute(cli: Cli) -> Result<(), String> {
             let mut results = Vec::new();
             for c in Controller::ALL {
                 bar.set_message(c.name());
-                let s = spec(scenario, c, &vehicle);
+                let s = spec(scenario, c, &vehicle)?;
                 let r = run(&s).map_err(|e| e.to_string())?;
                 if let Some(dir) = &out {
                     write_csv(&dir.join(format!("{}-{}.csv", scenario.name(), c.name())), &r)?;
@@ -332,8 +361,10 @@ fn parse_home(arg: Option<&str>) -> Result<(f64, f64, f32), String> {
     }
 }
 
-fn parse_wind(arg: Option<&str>) -> Result<[f64; 3], String> {
-    let Some(text) = arg else { return Ok([0.0; 3]) };
+/// `--wind SPEED[,FROM]` as (speed \[m/s\], from \[deg\]); no argument is still air. The one
+/// parser of serve mode, `run` and `compare`.
+fn parse_wind(arg: Option<&str>) -> Result<(f64, f64), String> {
+    let Some(text) = arg else { return Ok((0.0, 0.0)) };
     let bad = || format!("--wind {text:?}: expected SPEED[,FROM] in m/s and degrees, e.g. 3,270");
     let parts: Vec<f64> =
         text.split(',').map(|p| p.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| bad())?;
@@ -345,25 +376,27 @@ fn parse_wind(arg: Option<&str>) -> Result<[f64; 3], String> {
     if !(speed.is_finite() && speed >= 0.0 && from_deg.is_finite()) {
         return Err(bad());
     }
-    // The air moves toward the opposite of where it comes from.
-    let to = (from_deg + 180.0).to_radians();
-    Ok([speed * to.cos(), speed * to.sin(), 0.0])
+    Ok((speed, from_deg))
 }
 
 fn serve_mode(a: &ServeArgs) -> Result<(), String> {
-    let plant = plumb_sitl::plant::PlantParams {
+    let (speed, from_deg) = parse_wind(a.wind.as_deref())?;
+    let wind = WindConfig::from_speed_dir(speed, from_deg, 0.0);
+    let mut plant = plumb_sitl::plant::PlantParams {
         payload_kg: a.payload_kg,
         payload_min_kg: plumb_sitl::scenario::SPRAY_RESIDUAL_KG.min(a.payload_kg.max(0.0)),
         cable_m: a.cable_m,
         ..Default::default()
     };
+    // Without drag the wind would not act on the vehicle (plant docs).
+    wind.apply_drag(&mut plant);
     let cfg = ServeConfig {
         instance: a.instance,
         speed: a.speed,
         home: parse_home(a.home.as_deref())?,
         plant,
         controller: a.controller,
-        wind_ned_m_s: parse_wind(a.wind.as_deref())?,
+        wind_ned_m_s: wind.mean_ned_m_s,
         sensors: a.sensors.into(),
         log_dir: a.log.clone(),
         duration_s: a.duration,

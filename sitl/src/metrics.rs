@@ -114,6 +114,11 @@ pub struct AxisMetrics {
     /// window sample). `None` if the last window sample is outside the band, or without a step
     /// window.
     pub settling_time_s: Option<f64>,
+    /// Time \[s\] from t_on until `|y − target| ≤` [`ARRIVAL_POS_TOL_M`] *and* the payload swing
+    /// α ≤ [`ARRIVAL_SWING_MAX_RAD`] for every remaining sample of the hold `[t_on, t_off)` (see
+    /// [`arrival_time`]). `None` if that never happens, or without a step window. The swing is
+    /// not part of an [`AxisTrace`]: [`axis_metrics`] leaves this `None` and the runner fills it.
+    pub arrival_s: Option<f64>,
 }
 
 /// Why a metric could not be computed.
@@ -268,6 +273,7 @@ pub fn axis_metrics(trace: &AxisTrace, step: Option<&StepWindow>) -> Result<Axis
         undershoot_pct: s.undershoot_pct,
         rise_time_s: s.rise_time_s,
         settling_time_s: s.settling_time_s,
+        arrival_s: None,
     };
     let all_finite = [m.rms_m, m.error_rms_m, m.iae_m_s]
         .into_iter()
@@ -394,6 +400,86 @@ pub fn first_step(trace: &AxisTrace, tol: f64) -> Result<Option<StepWindow>, Met
         None => t[t.len() - 1] + h,
     };
     Ok(Some(StepWindow { t_on_s: t[k_on], t_off_s, y0: r0, target }))
+}
+
+/// Length of the end-of-run window of the residual swing and of the attitude oscillation \[s\]
+/// (`notes/swing.md`, "Measuring it honestly": a planar swing passes the vertical twice per
+/// period, so one sample says nothing; the largest value over the last 2 s does).
+pub const RESIDUAL_WINDOW_S: f64 = 2.0;
+/// Arrival: half-width of the position band around the commanded target \[m\].
+pub const ARRIVAL_POS_TOL_M: f64 = 0.1;
+/// Arrival: largest payload swing α \[rad\] (2°).
+pub const ARRIVAL_SWING_MAX_RAD: f64 = 2.0 * core::f64::consts::PI / 180.0;
+
+/// Index of the first sample of the last `window_s` of a run. Each sample stands for one period
+/// `h` (module docs), so the run covers `[t_0, t_{N−1} + h)` and the window is the samples with
+/// `t_k ≥ t_{N−1} + h − window_s`, snapped by half a period: the last 2 s of a 100 Hz run are its
+/// last 200 samples. Fewer than two samples: the window is all of them.
+pub fn tail_start(t_s: &[f64], window_s: f64) -> usize {
+    let n = t_s.len();
+    if n < 2 {
+        return 0;
+    }
+    let h = (t_s[n - 1] - t_s[0]) / (n - 1) as f64;
+    let from = t_s[n - 1] + h - window_s - 0.5 * h;
+    t_s.partition_point(|&t| t < from)
+}
+
+/// Largest value of `xs` over the last `window_s` of the run (see [`tail_start`]); NaN if a value
+/// there is not finite (a diverged run must not read as a small one), `None` for no samples.
+pub fn tail_max(t_s: &[f64], xs: &[f64], window_s: f64) -> Option<f64> {
+    let tail = xs.get(tail_start(t_s, window_s)..)?;
+    if tail.is_empty() {
+        return None;
+    }
+    if tail.iter().any(|x| !x.is_finite()) {
+        return Some(f64::NAN);
+    }
+    Some(tail.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+}
+
+/// Peak-to-peak `max − min` of `xs` over the last `window_s` of the run; NaN if a value there is
+/// not finite, `None` for no samples.
+pub fn tail_peak_to_peak(t_s: &[f64], xs: &[f64], window_s: f64) -> Option<f64> {
+    let tail = xs.get(tail_start(t_s, window_s)..)?;
+    let hi = tail_max(t_s, xs, window_s)?;
+    let lo = tail.iter().copied().fold(f64::INFINITY, f64::min);
+    Some(hi - lo)
+}
+
+/// Arrival time of one commanded axis: the time from `w.t_on_s` to the first sample of the
+/// window `[t_on, t_off)` (bounds snapped as in [`axis_metrics`]) from which on, to the end of
+/// the window, every sample has `|y − target| ≤ pos_tol` and `swing_rad ≤ swing_tol_rad`
+/// ("arrived" = in position *and* the payload calm, for the rest of the hold). 0 if that holds
+/// from the first window sample; `None` if the last window sample breaks it, a value is not
+/// finite, the window is empty or the inputs are inconsistent. Sample resolution, no
+/// interpolation: the result is late by less than one period.
+pub fn arrival_time(
+    t_s: &[f64],
+    y: &[f64],
+    swing_rad: &[f64],
+    w: &StepWindow,
+    pos_tol: f64,
+    swing_tol_rad: f64,
+) -> Option<f64> {
+    let n = t_s.len();
+    if y.len() != n || swing_rad.len() != n || n < 2 || !w.t_on_s.is_finite() || !w.target.is_finite() {
+        return None;
+    }
+    let h = (t_s[n - 1] - t_s[0]) / (n - 1) as f64;
+    let half = 0.5 * h;
+    let k_on = t_s.partition_point(|&t| t < w.t_on_s - half);
+    let k_end = if w.t_off_s == f64::INFINITY { n } else { t_s.partition_point(|&t| t < w.t_off_s - half) };
+    if k_end <= k_on {
+        return None;
+    }
+    // NaN compares false: a non-finite sample counts as "not arrived".
+    let ok = |k: usize| (y[k] - w.target).abs() <= pos_tol && swing_rad[k] <= swing_tol_rad;
+    match (k_on..k_end).rev().find(|&k| !ok(k)) {
+        None => Some((t_s[k_on] - w.t_on_s).max(0.0)),
+        Some(j) if j + 1 == k_end => None,
+        Some(j) => Some(t_s[j + 1] - w.t_on_s),
+    }
 }
 
 #[cfg(test)]
@@ -761,6 +847,94 @@ mod tests {
             assert_eq!(axis_metrics(&p.trace(), Some(&w)), Err(e), "{w:?}");
         }
         assert!(!MetricsError::EmptyWindow.to_string().is_empty());
+    }
+
+    /// Decaying swing `α0 e^{−σ t} |cos ω t|` after `T_ON_S` (a planar pendulum released at its
+    /// largest angle, seen as the angle from the vertical).
+    fn decaying_swing(t: f64, alpha0: f64, sigma: f64, w: f64) -> f64 {
+        let s = (t - T_ON_S).max(0.0);
+        alpha0 * (-sigma * s).exp() * (w * s).cos().abs()
+    }
+
+    #[test]
+    fn residual_swing_is_the_amplitude_when_the_last_sample_passes_the_vertical() {
+        // A 1 s planar swing of 6°: |sin| peaks at 0.25 s + k·0.5 s, on the 100 Hz grid, and
+        // the last sample (15.99 s… shifted to 16 s − h) is near the vertical.
+        let amp = 6.0_f64.to_radians();
+        let t = times(RATE_HZ, T_END_S);
+        let alpha: Vec<f64> =
+            t.iter().map(|&tk| amp * (std::f64::consts::TAU * (tk + 0.01)).sin().abs()).collect();
+        let last = *alpha.last().unwrap();
+        assert!(last < 0.01 * amp, "the last sample reads near 0: {last}");
+        assert_eq!(tail_start(&t, RESIDUAL_WINDOW_S), t.len() - 200);
+        assert_close(tail_max(&t, &alpha, RESIDUAL_WINDOW_S).unwrap(), amp, 1e-12, "residual");
+        assert_close(tail_peak_to_peak(&t, &alpha, RESIDUAL_WINDOW_S).unwrap(), amp, 1e-12, "pp");
+        // A swing that died before the window does not count.
+        let early: Vec<f64> = t.iter().map(|&tk| if tk < 13.0 { amp } else { 0.0 }).collect();
+        assert_eq!(tail_max(&t, &early, RESIDUAL_WINDOW_S), Some(0.0));
+        let mut bad = alpha.clone();
+        bad[t.len() - 3] = f64::NAN;
+        assert!(tail_max(&t, &bad, RESIDUAL_WINDOW_S).unwrap().is_nan());
+        assert_eq!(tail_max(&[], &[], RESIDUAL_WINDOW_S), None);
+    }
+
+    #[test]
+    fn arrival_waits_for_the_decaying_swing_and_matches_its_analytic_time() {
+        // Position: first-order, in the 0.1 m band after τ ln(A/0.1) = 0.8 ln 50 = 3.13 s.
+        // Swing: 20° decaying at σ = 0.8/s with ω = 4.43 rad/s; it stays below 2° after the
+        // last lobe crossing, found on the analytic signal by bisection.
+        let (alpha0, sigma, w) = (20.0_f64.to_radians(), 0.8, 4.43);
+        let swing = |t: f64| decaying_swing(t, alpha0, sigma, w);
+        let p = pulse(RATE_HZ, 0.0, PULSE_M, |t| first_order(t, TAU_S));
+        let alpha: Vec<f64> = p.t.iter().map(|&tk| swing(tk)).collect();
+        let tol = ARRIVAL_SWING_MAX_RAD;
+        // The envelope meets 2° at ln(10)/σ = 2.88 s; the last lobe above 2° is the one of the
+        // last peak s = nπ/ω with envelope > tol; its falling crossing is the arrival.
+        let n_last = ((10.0_f64.ln() / sigma) * w / std::f64::consts::PI).floor();
+        let peak = T_ON_S + n_last * std::f64::consts::PI / w;
+        let falling = |t: f64| -swing(t);
+        let t_swing = bisect(falling, -tol, peak, peak + 0.5 * std::f64::consts::PI / w);
+        let t_pos = T_ON_S + TAU_S * (PULSE_M / ARRIVAL_POS_TOL_M).ln();
+        // Both conditions must hold: the later of the two times binds.
+        let got = arrival_time(&p.t, &p.y, &alpha, &p.step, ARRIVAL_POS_TOL_M, tol).unwrap();
+        let want = t_pos.max(t_swing) - T_ON_S;
+        assert!(got >= want - 1e-9 && got < want + 1.0 / RATE_HZ, "got {got}, want {want}");
+        // A slower swing (σ = 0.4/s) makes the swing the binding condition.
+        let slow = |t: f64| decaying_swing(t, alpha0, 0.4, w);
+        let alpha_slow: Vec<f64> = p.t.iter().map(|&tk| slow(tk)).collect();
+        let n_last = ((10.0_f64.ln() / 0.4) * w / std::f64::consts::PI).floor();
+        let peak = T_ON_S + n_last * std::f64::consts::PI / w;
+        let t_slow = bisect(|t| -slow(t), -tol, peak, peak + 0.5 * std::f64::consts::PI / w);
+        assert!(t_slow > t_pos, "swing binds: {t_slow} vs {t_pos}");
+        let got = arrival_time(&p.t, &p.y, &alpha_slow, &p.step, ARRIVAL_POS_TOL_M, tol).unwrap();
+        let want = t_slow - T_ON_S;
+        assert!(got >= want - 1e-9 && got < want + 1.0 / RATE_HZ, "got {got}, want {want}");
+    }
+
+    #[test]
+    fn arrival_is_none_when_the_swing_or_the_error_is_still_out_at_the_end_of_the_hold() {
+        let p = pulse(RATE_HZ, 0.0, PULSE_M, |t| first_order(t, TAU_S));
+        let calm = vec![0.0; p.t.len()];
+        let got = arrival_time(&p.t, &p.y, &calm, &p.step, ARRIVAL_POS_TOL_M, ARRIVAL_SWING_MAX_RAD);
+        assert!(got.is_some());
+        // A swing of 3° on the last hold sample only.
+        let mut late = calm.clone();
+        late[idx(T_OFF_S, RATE_HZ) - 1] = 3.0_f64.to_radians();
+        assert_eq!(arrival_time(&p.t, &p.y, &late, &p.step, ARRIVAL_POS_TOL_M, ARRIVAL_SWING_MAX_RAD), None);
+        // After the hold (the way back) nothing counts.
+        let mut after = calm.clone();
+        after[idx(T_OFF_S, RATE_HZ)] = 1.0;
+        assert_eq!(arrival_time(&p.t, &p.y, &after, &p.step, ARRIVAL_POS_TOL_M, ARRIVAL_SWING_MAX_RAD), got);
+        // A response short of the band never arrives; a NaN never counts as arrived.
+        let short = pulse(RATE_HZ, 0.0, PULSE_M, |t| 0.9 * first_order(t, TAU_S));
+        assert_eq!(arrival_time(&short.t, &short.y, &calm, &short.step, ARRIVAL_POS_TOL_M, 1.0), None);
+        let mut nan = calm.clone();
+        nan[idx(T_OFF_S, RATE_HZ) - 1] = f64::NAN;
+        assert_eq!(arrival_time(&p.t, &p.y, &nan, &p.step, ARRIVAL_POS_TOL_M, 1.0), None);
+        // Already there at t_on: 0.
+        let there = vec![PULSE_M; p.t.len()];
+        assert_eq!(arrival_time(&p.t, &there, &calm, &p.step, ARRIVAL_POS_TOL_M, 1.0), Some(0.0));
+        assert_eq!(arrival_time(&p.t, &p.y[1..], &calm, &p.step, ARRIVAL_POS_TOL_M, 1.0), None);
     }
 
     /// Arbitrary traces on a 100 Hz grid with a random step window.

@@ -34,14 +34,14 @@ pub fn run_summary(s: &Summary) -> String {
     );
     let _ = writeln!(
         o,
-        "{:<13} {:>7} {:>9} {:>9} {:>8} {:>8} {:>7} {:>9}",
-        "axis", "RMS m", "errRMS m", "IAE m·s", "OS %", "US %", "rise s", "settle s"
+        "{:<13} {:>7} {:>9} {:>9} {:>8} {:>8} {:>7} {:>9} {:>9}",
+        "axis", "RMS m", "errRMS m", "IAE m·s", "OS %", "US %", "rise s", "settle s", "arrive s"
     );
     for (i, name) in AXIS_NAMES.iter().enumerate() {
         let a = axis_of(s, i);
         let _ = writeln!(
             o,
-            "{:<13} {:>7.3} {:>9.3} {:>9.3} {:>8} {:>8} {:>7} {:>9}",
+            "{:<13} {:>7.3} {:>9.3} {:>9.3} {:>8} {:>8} {:>7} {:>9} {:>9}",
             name,
             a.rms_m,
             a.error_rms_m,
@@ -49,13 +49,24 @@ pub fn run_summary(s: &Summary) -> String {
             opt(a.overshoot_pct, 2),
             opt(a.undershoot_pct, 2),
             opt(a.rise_time_s, 3),
-            opt(a.settling_time_s, 2)
+            opt(a.settling_time_s, 2),
+            opt(a.arrival_s, 2)
         );
     }
     let _ = writeln!(
         o,
-        "swing max {:.2}° final {:.2}°, tilt max {:.1}° (roll/pitch {:.1}°), payload at end {:.2} kg",
-        s.swing.max_deg, s.swing.final_deg, s.tilt_max_deg, s.roll_pitch_max_deg, s.final_payload_kg
+        "swing peak {:.2}°, residual (last 2 s) {:.2}°; tilt max {:.1}° (roll/pitch {:.1}°), \
+         attitude p-p last 2 s {:.2}°",
+        s.swing.peak_deg,
+        s.swing.residual_deg,
+        s.tilt_max_deg,
+        s.roll_pitch_max_deg,
+        s.attitude_pp_last2s_deg
+    );
+    let _ = writeln!(
+        o,
+        "final position error {:.3} m horizontal, {:.3} m vertical; payload at end {:.2} kg",
+        s.final_pos_error_m.horizontal, s.final_pos_error_m.vertical, s.final_payload_kg
     );
     if let Some(g) = s.sogp {
         let _ = writeln!(
@@ -113,15 +124,33 @@ pub fn compare_table(scenario: &str, runs: &[Summary]) -> String {
     }
     let _ = writeln!(
         o,
-        "\n{:<10} {:>10} {:>10} {:>9} {:>12} {:>8}",
-        "", "swing max°", "final°", "tilt max°", "IAE x+y+z", "RTF"
+        "\n{:<10} {:>11} {:>10} {:>9} {:>8} {:>8} {:>8} {:>8} {:>12} {:>8}",
+        "",
+        "swing peak°",
+        "residual°",
+        "tilt max°",
+        "att pp°",
+        "arrive x",
+        "arrive y",
+        "arrive z",
+        "IAE x+y+z",
+        "RTF"
     );
     for s in runs {
         let iae = s.axes.x.iae_m_s + s.axes.y.iae_m_s + s.axes.z.iae_m_s;
         let _ = writeln!(
             o,
-            "{:<10} {:>10.2} {:>10.2} {:>9.1} {:>12.3} {:>8.0}",
-            s.controller, s.swing.max_deg, s.swing.final_deg, s.tilt_max_deg, iae, s.realtime_factor
+            "{:<10} {:>11.2} {:>10.2} {:>9.1} {:>8.2} {:>8} {:>8} {:>8} {:>12.3} {:>8.0}",
+            s.controller,
+            s.swing.peak_deg,
+            s.swing.residual_deg,
+            s.tilt_max_deg,
+            s.attitude_pp_last2s_deg,
+            opt(s.axes.x.arrival_s, 2),
+            opt(s.axes.y.arrival_s, 2),
+            opt(s.axes.z.arrival_s, 2),
+            iae,
+            s.realtime_factor
         );
     }
     o

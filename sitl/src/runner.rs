@@ -17,10 +17,14 @@ use plumb_hal::{Instant, Motors, NavSample, NavSource};
 
 use crate::board::SimBoard;
 use crate::log::Row;
-use crate::metrics::{AxisMetrics, AxisTrace, axis_metrics};
+use crate::metrics::{
+    ARRIVAL_POS_TOL_M, ARRIVAL_SWING_MAX_RAD, AxisMetrics, AxisTrace, RESIDUAL_WINDOW_S, arrival_time,
+    axis_metrics, tail_max, tail_peak_to_peak,
+};
 use crate::plant::{Plant, PlantParams};
 use crate::scenario::{Prefilter, SPRAY_PREFILTER_WN, SPRAY_RESIDUAL_KG, ScenarioName};
 use crate::sensors::{SensorConfig, Sensors};
+use crate::wind::{Wind, WindConfig};
 
 /// Plant integration steps per control period: 10 → RK4 at 1 kHz (sheet §0: 1–2 ms).
 pub const PLANT_SUBSTEPS: u32 = 10;
@@ -46,6 +50,8 @@ pub struct RunSpec {
     pub params: Vec<(ParamId, f32)>,
     /// Stop after this much simulated time instead of the scenario's length \[s\].
     pub duration_s: Option<f64>,
+    /// Steady wind and gusts (still air by default); wind brings drag, see [`crate::wind`].
+    pub wind: WindConfig,
 }
 
 impl RunSpec {
@@ -64,6 +70,7 @@ impl RunSpec {
             plant,
             params: Vec::new(),
             duration_s: None,
+            wind: WindConfig::default(),
         }
     }
 }
@@ -75,6 +82,8 @@ pub enum RunError {
     Plant(String),
     /// A sensor figure is invalid.
     Sensors(String),
+    /// A wind figure is invalid.
+    Wind(String),
     /// A core parameter was refused.
     Param(String),
 }
@@ -82,7 +91,9 @@ pub enum RunError {
 impl std::fmt::Display for RunError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            RunError::Plant(m) | RunError::Sensors(m) | RunError::Param(m) => f.write_str(m),
+            RunError::Plant(m) | RunError::Sensors(m) | RunError::Wind(m) | RunError::Param(m) => {
+                f.write_str(m)
+            }
         }
     }
 }
@@ -100,13 +111,38 @@ pub struct Axes {
     pub z: AxisMetrics,
 }
 
-/// Payload swing over the run.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+/// Payload swing α (the cable's angle from the vertical) over the run.
+///
+/// In JSON, `max_deg` and `final_deg` are kept as aliases of `peak_deg` and `residual_deg`:
+/// `final_deg` used to be the last sample, which reads near 0 whenever a planar swing passes
+/// the vertical, and now means the residual.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Swing {
-    /// Largest α \[deg\].
-    pub max_deg: f64,
-    /// α at the end \[deg\].
-    pub final_deg: f64,
+    /// Largest α over the whole run \[deg\].
+    pub peak_deg: f64,
+    /// Largest α over the last [`RESIDUAL_WINDOW_S`] of the run \[deg\].
+    pub residual_deg: f64,
+}
+
+impl serde::Serialize for Swing {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct as _;
+        let mut m = s.serialize_struct("Swing", 4)?;
+        m.serialize_field("peak_deg", &self.peak_deg)?;
+        m.serialize_field("residual_deg", &self.residual_deg)?;
+        m.serialize_field("max_deg", &self.peak_deg)?;
+        m.serialize_field("final_deg", &self.residual_deg)?;
+        m.end()
+    }
+}
+
+/// Position error against the raw waypoint at the end of the run \[m\].
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct PosError {
+    /// Horizontal distance (North, East).
+    pub horizontal: f64,
+    /// Vertical distance.
+    pub vertical: f64,
 }
 
 /// The SOGP at the end of the run.
@@ -147,6 +183,11 @@ pub struct Summary {
     pub tilt_max_deg: f64,
     /// Largest |roll| and |pitch| \[deg\] (the paper's per-axis limit is 30°).
     pub roll_pitch_max_deg: f64,
+    /// Attitude oscillation: peak-to-peak roll and pitch over the last [`RESIDUAL_WINDOW_S`],
+    /// the larger of the two \[deg\].
+    pub attitude_pp_last2s_deg: f64,
+    /// Position error against the raw waypoint at the last sample \[m\].
+    pub final_pos_error_m: PosError,
     /// Every logged value was finite.
     pub all_finite: bool,
     /// Plant steps with a slack cable (tension < 0).
@@ -173,6 +214,9 @@ pub fn v3(v: &nalgebra::Vector3<f32>) -> [f64; 3] {
 pub fn run(spec: &RunSpec) -> Result<RunOutput, RunError> {
     spec.plant.validate().map_err(|e| RunError::Plant(e.to_string()))?;
     spec.sensors.validate().map_err(RunError::Sensors)?;
+    spec.wind.validate().map_err(RunError::Wind)?;
+    let mut plant_params = spec.plant;
+    spec.wind.apply_drag(&mut plant_params);
     let mut params = Params::new();
     params
         .set(ParamId::PLB_CTRL, spec.controller.param_value())
@@ -181,11 +225,12 @@ pub fn run(spec: &RunSpec) -> Result<RunOutput, RunError> {
         params.set(*id, *v).map_err(|e| RunError::Param(format!("{} = {v}: {e:?}", id.info().name)))?;
     }
     // The vehicle starts at its no-payload trim: the controllers do not know the payload.
-    let initial = Plant::hover_state(&spec.plant, false);
-    let plant = Plant::new(spec.plant, initial).map_err(|e| RunError::Plant(e.to_string()))?;
+    let initial = Plant::hover_state(&plant_params, false);
+    let plant = Plant::new(plant_params, initial).map_err(|e| RunError::Plant(e.to_string()))?;
     let mut core: Box<FlightCore<GP_BUDGET>> = Box::new(FlightCore::new(params));
     core.arm_in_hover();
     let mut board = SimBoard::new(plant, Sensors::new(spec.sensors, spec.seed));
+    let mut wind = Wind::new(spec.wind, spec.seed);
 
     let sc = spec.scenario;
     let duration_s = spec.duration_s.unwrap_or(sc.duration_s()).clamp(0.0, sc.duration_s());
@@ -217,6 +262,7 @@ pub fn run(spec: &RunSpec) -> Result<RunOutput, RunError> {
         // A finite setpoint is never refused; a refusal would keep the previous one.
         let _ = core.set_setpoint(Setpoint { pos: sp, yaw_rad: 0.0 });
         board.set_time(now);
+        board.inputs.wind_ned_m_s = wind.next(PERIOD_S);
         // The simulated board's read cannot fail; if it did, the core would get the previous
         // sample again and refuse it once stale, as on a board.
         let nav = board.read().unwrap_or(last_nav);
@@ -282,6 +328,7 @@ fn summarise(
     plant: &Plant,
 ) -> Summary {
     let t: Vec<f64> = rows.iter().map(|r| r.t_s).collect();
+    let alpha: Vec<f64> = rows.iter().map(|r| r.alpha_rad).collect();
     let windows = spec.scenario.windows();
     let axis = |i: usize| {
         // Altitude is up: the paper's Z values are positive.
@@ -290,7 +337,7 @@ fn summarise(
         let c: Vec<f64> = rows.iter().map(|r| sign * r.cmd_ned_m[i]).collect();
         let trace = AxisTrace { t_s: &t, y: &y, r: &c };
         // A non-finite signal has no metrics: report NaN (JSON null) and let all_finite say why.
-        axis_metrics(&trace, windows[i].as_ref()).unwrap_or(AxisMetrics {
+        let mut m = axis_metrics(&trace, windows[i].as_ref()).unwrap_or(AxisMetrics {
             rms_m: f64::NAN,
             error_rms_m: f64::NAN,
             iae_m_s: f64::NAN,
@@ -298,7 +345,12 @@ fn summarise(
             undershoot_pct: None,
             rise_time_s: None,
             settling_time_s: None,
-        })
+            arrival_s: None,
+        });
+        m.arrival_s = windows[i]
+            .as_ref()
+            .and_then(|w| arrival_time(&t, &y, &alpha, w, ARRIVAL_POS_TOL_M, ARRIVAL_SWING_MAX_RAD));
+        m
     };
     let all_finite = rows.iter().all(|r| r.values().iter().all(|v| v.is_finite()));
     let deg = |r: f64| r.to_degrees();
@@ -307,6 +359,22 @@ fn summarise(
         .map(|r| (r.euler_rad[0].cos() * r.euler_rad[1].cos()).clamp(-1.0, 1.0).acos())
         .fold(0.0, f64::max);
     let rp_max = rows.iter().map(|r| r.euler_rad[0].abs().max(r.euler_rad[1].abs())).fold(0.0, f64::max);
+    let tail_pp = |i: usize| {
+        let xs: Vec<f64> = rows.iter().map(|r| r.euler_rad[i]).collect();
+        tail_peak_to_peak(&t, &xs, RESIDUAL_WINDOW_S).unwrap_or(0.0)
+    };
+    // NaN-propagating max: a diverged attitude must not read as a calm one.
+    let (pp_roll, pp_pitch) = (tail_pp(0), tail_pp(1));
+    let attitude_pp = if pp_roll.is_nan() || pp_pitch.is_nan() { f64::NAN } else { pp_roll.max(pp_pitch) };
+    let final_pos_error_m = match rows.last() {
+        Some(r) => {
+            let d = |i: usize| r.pos_ned_m[i] - r.cmd_ned_m[i];
+            PosError { horizontal: d(0).hypot(d(1)), vertical: d(2).abs() }
+        }
+        None => PosError { horizontal: 0.0, vertical: 0.0 },
+    };
+    let peak =
+        if alpha.iter().any(|a| a.is_nan()) { f64::NAN } else { alpha.iter().copied().fold(0.0, f64::max) };
     Summary {
         scenario: spec.scenario.name(),
         controller: spec.controller.name(),
@@ -315,8 +383,8 @@ fn summarise(
         realtime_factor: if wall_s > 0.0 { sim_time_s / wall_s } else { f64::INFINITY },
         axes: Axes { x: axis(0), y: axis(1), z: axis(2) },
         swing: Swing {
-            max_deg: deg(rows.iter().map(|r| r.alpha_rad).fold(0.0, f64::max)),
-            final_deg: deg(rows.last().map(|r| r.alpha_rad).unwrap_or(0.0)),
+            peak_deg: deg(peak),
+            residual_deg: deg(tail_max(&t, &alpha, RESIDUAL_WINDOW_S).unwrap_or(0.0)),
         },
         sogp: gp.map(|g| SogpSummary {
             budget: GP_BUDGET,
@@ -327,6 +395,8 @@ fn summarise(
         }),
         tilt_max_deg: deg(tilt_max),
         roll_pitch_max_deg: deg(rp_max),
+        attitude_pp_last2s_deg: deg(attitude_pp),
+        final_pos_error_m,
         all_finite,
         slack_steps: plant.slack_steps,
         final_payload_kg: if plant.state.payload_attached { plant.state.payload_kg } else { 0.0 },

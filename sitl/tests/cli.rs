@@ -47,7 +47,21 @@ fn run_json_prints_exactly_one_object_with_the_documented_fields() {
     }
     // Only z was commanded to move: the step metrics of x and y are null.
     assert!(v["axes"]["x"]["overshoot_pct"].is_null() && !v["axes"]["z"]["rise_time_s"].is_null());
-    assert!(v["swing"]["max_deg"].is_number() && v["swing"]["final_deg"].is_number());
+    for key in ["peak_deg", "residual_deg", "max_deg", "final_deg"] {
+        assert!(v["swing"][key].is_number(), "swing.{key} missing");
+    }
+    // The aliases: max is the peak, final is the residual (largest over the last 2 s).
+    assert_eq!(v["swing"]["max_deg"], v["swing"]["peak_deg"]);
+    assert_eq!(v["swing"]["final_deg"], v["swing"]["residual_deg"]);
+    assert!(v["swing"]["residual_deg"].as_f64() <= v["swing"]["peak_deg"].as_f64());
+    for key in ["tilt_max_deg", "attitude_pp_last2s_deg"] {
+        assert!(v[key].is_number(), "{key} missing");
+    }
+    assert!(
+        v["final_pos_error_m"]["horizontal"].is_number() && v["final_pos_error_m"]["vertical"].is_number()
+    );
+    // Arrival on the commanded axis only.
+    assert!(v["axes"]["z"].get("arrival_s").is_some() && v["axes"]["x"]["arrival_s"].is_null());
     assert!(v["sogp"]["updates"].as_u64().unwrap() > 0);
     assert_eq!(v["scenario"], "payload-step-z");
 }
@@ -70,6 +84,18 @@ fn bad_arguments_get_a_clear_error_and_a_non_zero_exit() {
     );
     fails_with(&["run", "--scenario", "payload-step-x", "--controller", "pid", "--cable-m", "0"], "cable_m");
     fails_with(&["run", "--scenario", "step-x", "--controller", "pid", "--dropout", "2"], "dropout_prob");
+    fails_with(&["run", "--scenario", "step-x", "--controller", "pid", "--wind", "3,x"], "--wind");
+    fails_with(&["run", "--scenario", "step-x", "--controller", "pid", "--gust", "-1"], "--gust");
+    fails_with(&["compare", "--scenario", "step-x", "--param", "PLB_NOPE=1"], "PLB_NOPE");
+    fails_with(
+        &["run", "--scenario", "step-x", "--controller", "pid", "--param", "PLB_GP_KXY=3"],
+        "PLB_GP_KXY",
+    );
+    fails_with(&["run", "--scenario", "step-x", "--controller", "pid", "--param", "PLB_CTRL=1"], "PLB_CTRL");
+    fails_with(
+        &["run", "--scenario", "step-x", "--controller", "pid", "--param", "PLB_GP_KXY"],
+        "NAME=VALUE",
+    );
     // A directory inside a regular file cannot be created.
     let file = std::env::temp_dir().join(format!("plumb-cli-test-{}", std::process::id()));
     std::fs::write(&file, b"x").unwrap();
@@ -97,4 +123,24 @@ fn run_out_writes_the_step_log_and_the_plots() {
         assert!(bytes.starts_with(b"\x89PNG") && bytes.len() > 10_000, "{png}");
     }
     let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn wind_gusts_and_params_change_the_run_and_repeat_with_the_seed() {
+    let json = |extra: &[&str]| -> serde_json::Value {
+        let mut args = vec!["run", "--scenario", "payload-step-y", "--controller", "pid-sogp", "--json"];
+        args.extend_from_slice(extra);
+        let out = sitl(&args);
+        assert!(out.status.success(), "{extra:?}: {}", String::from_utf8_lossy(&out.stderr));
+        let mut v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        v.as_object_mut().unwrap().remove("realtime_factor");
+        v
+    };
+    let calm = json(&[]);
+    let windy = json(&["--wind", "8,90", "--gust", "2", "--seed", "5"]);
+    assert_ne!(calm["axes"], windy["axes"]);
+    assert_eq!(windy, json(&["--wind", "8,90", "--gust", "2", "--seed", "5"]));
+    assert_ne!(windy, json(&["--wind", "8,90", "--gust", "2", "--seed", "6"]));
+    let tuned = json(&["--param", "PLB_GP_KXY=0.5", "--param", "PLB_PID_D_XY=3.0"]);
+    assert_ne!(calm["axes"], tuned["axes"]);
 }
