@@ -173,13 +173,27 @@ enum Command {
         #[command(flatten)]
         vehicle: VehicleArgs,
     },
+    /// Fly a grid of cases on all cores and check them against the grid's limits
+    ///
+    /// Writes runs.csv and runs.jsonl (one row per run) and summary.txt into --out, prints the
+    /// pass/fail tables, and exits with 1 if any run fails its limits (README "Sweeps").
+    Sweep {
+        /// The grid: factors, design and limits (see sitl/grids/)
+        #[arg(long)]
+        grid: PathBuf,
+        /// Worker threads (default: the available parallelism)
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Output directory (default: sweep-<grid name>)
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 fn spec(scenario: ScenarioName, controller: Controller, v: &VehicleArgs) -> Result<RunSpec, String> {
     let mut s = RunSpec::new(scenario, controller);
     if let Some(m) = v.payload_kg {
-        s.plant.payload_kg = m;
-        s.plant.payload_min_kg = s.plant.payload_min_kg.min(m.max(0.0));
+        s.set_payload_kg(m);
     }
     if let Some(l) = v.cable_m {
         s.plant.cable_m = l;
@@ -255,6 +269,16 @@ fn compare_plots(dir: &Path, scenario: ScenarioName, results: &[RunOutput]) -> R
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Some(Command::Sweep { grid, jobs, out }) = &cli.command {
+        return match sweep(grid, *jobs, out.as_deref()) {
+            Ok(true) => ExitCode::SUCCESS,
+            Ok(false) => ExitCode::from(1),
+            Err(msg) => {
+                eprintln!("plumb-sitl: error: {msg}");
+                ExitCode::from(2)
+            }
+        };
+    }
     match execute(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(msg) => {
@@ -264,9 +288,46 @@ fn main() -> ExitCode {
     }
 }
 
+/// `sweep`: Ok(true) if every run met its limits.
+fn sweep(grid: &Path, jobs: Option<usize>, out: Option<&Path>) -> Result<bool, String> {
+    use plumb_sitl::sweep::{Plan, evaluate, run_all, summary_table, write_outputs};
+    let plan = Plan::load(grid)?;
+    let dir = match out {
+        Some(d) => d.to_path_buf(),
+        None => PathBuf::from(format!(
+            "sweep-{}",
+            grid.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "grid".into())
+        )),
+    };
+    writable_dir(&dir)?;
+    let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
+    eprintln!(
+        "plumb-sitl: sweep {}: {} runs on {jobs} workers into {}",
+        grid.display(),
+        plan.cases.len(),
+        dir.display()
+    );
+    // Drawn on stderr, and only on a terminal.
+    let bar = indicatif::ProgressBar::new(plan.cases.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} elapsed, ETA {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let results = run_all(&plan, jobs, &bar);
+    bar.finish_and_clear();
+    let outcomes = evaluate(&plan, &results);
+    write_outputs(&dir, &outcomes)?;
+    let table = summary_table(&plan, &outcomes);
+    let path = dir.join("summary.txt");
+    std::fs::write(&path, &table).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    print!("{table}");
+    Ok(outcomes.iter().all(|o| o.pass()))
+}
+
 fn execute(cli: Cli) -> Result<(), String> {
     match cli.command {
         None => serve_mode(&cli.serve),
+        Some(Command::Sweep { .. }) => Err("sweep is handled before execute".into()),
         Some(Command::List) => {
             println!("scenarios:");
             for s in ScenarioName::ALL {

@@ -117,7 +117,8 @@ pub struct AxisMetrics {
     /// Time \[s\] from t_on until `|y − target| ≤` [`ARRIVAL_POS_TOL_M`] *and* the payload swing
     /// α ≤ [`ARRIVAL_SWING_MAX_RAD`] for every remaining sample of the hold `[t_on, t_off)` (see
     /// [`arrival_time`]). `None` if that never happens, or without a step window. The swing is
-    /// not part of an [`AxisTrace`]: [`axis_metrics`] leaves this `None` and the runner fills it.
+    /// not part of an [`AxisTrace`]: [`axis_metrics`] leaves this `None` and the runner fills it,
+    /// ending the hold early at the next change of the raw waypoint on any axis.
     pub arrival_s: Option<f64>,
 }
 

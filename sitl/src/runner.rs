@@ -18,8 +18,8 @@ use plumb_hal::{Instant, Motors, NavSample, NavSource};
 use crate::board::SimBoard;
 use crate::log::Row;
 use crate::metrics::{
-    ARRIVAL_POS_TOL_M, ARRIVAL_SWING_MAX_RAD, AxisMetrics, AxisTrace, RESIDUAL_WINDOW_S, arrival_time,
-    axis_metrics, tail_max, tail_peak_to_peak,
+    ARRIVAL_POS_TOL_M, ARRIVAL_SWING_MAX_RAD, AxisMetrics, AxisTrace, RESIDUAL_WINDOW_S, StepWindow,
+    arrival_time, axis_metrics, tail_max, tail_peak_to_peak,
 };
 use crate::plant::{Plant, PlantParams};
 use crate::scenario::{Prefilter, SPRAY_PREFILTER_WN, SPRAY_RESIDUAL_KG, ScenarioName};
@@ -72,6 +72,12 @@ impl RunSpec {
             duration_s: None,
             wind: WindConfig::default(),
         }
+    }
+
+    /// Fly `kg` of payload instead of the scenario's (0: none); the spraying floor follows it.
+    pub fn set_payload_kg(&mut self, kg: f64) {
+        self.plant.payload_kg = kg;
+        self.plant.payload_min_kg = self.plant.payload_min_kg.min(kg.max(0.0));
     }
 }
 
@@ -347,9 +353,16 @@ fn summarise(
             settling_time_s: None,
             arrival_s: None,
         });
-        m.arrival_s = windows[i]
-            .as_ref()
-            .and_then(|w| arrival_time(&t, &y, &alpha, w, ARRIVAL_POS_TOL_M, ARRIVAL_SWING_MAX_RAD));
+        // The hold of a waypoint ends with the step's window or at the next change of the raw
+        // waypoint on any axis, whichever is first: spraying's X hold at 5 m ends when the lane
+        // change starts at 24 s, and that manoeuvre's swing belongs to Y's arrival.
+        m.arrival_s = windows[i].as_ref().and_then(|w| {
+            let k_on = t.partition_point(|&tk| tk < w.t_on_s - 0.5 * PERIOD_S);
+            let cmd_on = rows.get(k_on)?.cmd_ned_m;
+            let next = rows[k_on..].iter().find(|r| r.cmd_ned_m != cmd_on).map_or(f64::INFINITY, |r| r.t_s);
+            let hold = StepWindow { t_off_s: w.t_off_s.min(next), ..*w };
+            arrival_time(&t, &y, &alpha, &hold, ARRIVAL_POS_TOL_M, ARRIVAL_SWING_MAX_RAD)
+        });
         m
     };
     let all_finite = rows.iter().all(|r| r.values().iter().all(|v| v.is_finite()));

@@ -1,0 +1,97 @@
+//! `plumb-sitl sweep` through the real binary, and the committed grids.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use plumb_firmware::params::ParamId;
+use plumb_sitl::sweep::Plan;
+
+fn sitl(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_plumb-sitl")).args(args).output().expect("binary runs")
+}
+
+fn temp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("plumb-sweep-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Two short payload steps, pid and pid-sogp: four runs of 3 s.
+fn tiny(limits: &str) -> String {
+    format!(
+        "duration_s = 3.0\n[matrix]\nscenarios = [\"payload-step-x\"]\ncontrollers = [\"pid\", \"pid-sogp\"]\n\
+         cable_m = [0.5, 1.0]\n[limits]\nall_finite = true\n{limits}\n"
+    )
+}
+
+fn sweep(dir: &Path, grid: &str, jobs: &str) -> std::process::Output {
+    let file = dir.join("grid.toml");
+    std::fs::write(&file, grid).unwrap();
+    let out = dir.join(format!("out-{jobs}"));
+    sitl(&["sweep", "--grid", file.to_str().unwrap(), "--jobs", jobs, "--out", out.to_str().unwrap()])
+}
+
+#[test]
+fn a_sweep_that_meets_its_limits_exits_0_and_writes_a_row_per_run_independent_of_jobs() {
+    let dir = temp("pass");
+    let grid = tiny("residual_swing_deg_max = 90.0\nsogp_iae_vs_base_max_pct = 1000.0");
+    let one = sweep(&dir, &grid, "1");
+    assert!(one.status.success(), "{}", String::from_utf8_lossy(&one.stderr));
+    let two = sweep(&dir, &grid, "2");
+    assert!(two.status.success());
+    assert!(String::from_utf8_lossy(&one.stdout).contains("4 pass, 0 fail"));
+    for f in ["runs.csv", "runs.jsonl", "summary.txt"] {
+        let a = std::fs::read(dir.join("out-1").join(f)).unwrap();
+        let b = std::fs::read(dir.join("out-2").join(f)).unwrap();
+        assert!(a == b, "{f} differs between --jobs 1 and --jobs 2");
+    }
+    let csv = std::fs::read_to_string(dir.join("out-1/runs.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 4);
+    let jsonl = std::fs::read_to_string(dir.join("out-1/runs.jsonl")).unwrap();
+    let rows: Vec<serde_json::Value> = jsonl.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(rows.len(), 4);
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(r["case"]["index"], i);
+        assert_eq!(r["pass"], true);
+        assert!(r["summary"]["swing"]["residual_deg"].is_number());
+        assert!(r["summary"].get("realtime_factor").is_none(), "wall-clock figures stay out");
+    }
+    assert!(rows[1]["iae_vs_base_pct"].is_number() && rows[0]["iae_vs_base_pct"].is_null());
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_sweep_with_a_failed_limit_exits_1_and_names_the_limit() {
+    let dir = temp("fail");
+    // No payload step of 3 s keeps its swing below 0.01°.
+    let out = sweep(&dir, &tiny("peak_swing_deg_max = 0.01"), "2");
+    assert_eq!(out.status.code(), Some(1));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("0 pass, 4 fail") && text.contains("peak_swing_deg_max"), "{text}");
+    let csv = std::fs::read_to_string(dir.join("out-2/runs.csv")).unwrap();
+    assert!(csv.lines().skip(1).all(|l| l.contains(",false,peak_swing_deg_max=")), "{csv}");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_bad_grid_exits_2_before_any_run() {
+    let dir = temp("bad");
+    let out = sweep(&dir, &tiny("residual_swing_max = 1.0"), "1");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("residual_swing_max"));
+    assert!(!dir.join("out-1/runs.csv").exists());
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn the_committed_grids_load() {
+    let grids = concat!(env!("CARGO_MANIFEST_DIR"), "/grids");
+    let nominal = Plan::load(&Path::new(grids).join("nominal.toml")).unwrap();
+    assert_eq!(nominal.cases.len(), 4 * 6);
+    let ranges = Plan::load(&Path::new(grids).join("ranges.toml"));
+    match ParamId::from_name("PLB_SW_L") {
+        Some(_) => assert_eq!(ranges.unwrap().cases.len(), 360 * 4 * 6),
+        None => assert!(ranges.unwrap_err().contains("PLB_SW_L")),
+    }
+}
