@@ -914,6 +914,9 @@ fn worst(xs: impl Iterator<Item = f64>) -> f64 {
     xs.fold(f64::NEG_INFINITY, |a, x| if a.is_nan() || x.is_nan() { f64::NAN } else { a.max(x) })
 }
 
+/// The level of one factor in a case, as text.
+type LevelOf = fn(&Case) -> String;
+
 /// The text tables: totals, failures per limit, passes per controller and scenario, the worst
 /// values per controller, and the SOGP-vs-base comparison.
 pub fn summary_table(plan: &Plan, outcomes: &[Outcome]) -> String {
@@ -993,6 +996,42 @@ pub fn summary_table(plan: &Plan, outcomes: &[Outcome]) -> String {
             num(worst(ss.iter().map(|s| s.final_pos_error_m.vertical)), 3),
             num(worst(ss.iter().map(|s| arrival(s))), 2),
         );
+    }
+
+    // Passes per level of every factor that varies: where in the ranges the failures are.
+    let levels: [(&str, LevelOf); 10] = [
+        ("payload_kg", |c| c.payload_kg.map_or("scenario".into(), |m| m.to_string())),
+        ("cable_m", |c| c.cable_m.to_string()),
+        ("sensors", |c| c.sensors.clone()),
+        ("sensor_delay", |c| c.sensor_delay.to_string()),
+        ("dropout", |c| c.dropout.to_string()),
+        ("wind", |c| format!("{}@{}", c.wind_m_s, c.wind_from_deg)),
+        ("gust", |c| c.gust_m_s.to_string()),
+        ("seed", |c| c.seed.to_string()),
+        ("params", |c| c.params_set.to_string()),
+        ("cable_factor", |c| c.cable_setting_factor.map_or("-".into(), |f| f.to_string())),
+    ];
+    let mut header = false;
+    for (name, level) in levels {
+        let mut by: BTreeMap<String, (usize, usize)> = BTreeMap::new();
+        for x in outcomes {
+            let e = by.entry(level(&x.case)).or_default();
+            e.0 += usize::from(x.pass());
+            e.1 += 1;
+        }
+        if by.len() < 2 {
+            continue;
+        }
+        if !header {
+            let _ = writeln!(
+                o,
+                "
+pass by factor level"
+            );
+            header = true;
+        }
+        let cells: Vec<String> = by.iter().map(|(k, (p, n))| format!("{k}: {p}/{n}")).collect();
+        let _ = writeln!(o, "{name:<13} {}", cells.join("  "));
     }
 
     // SOGP against base.
