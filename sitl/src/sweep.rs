@@ -479,8 +479,9 @@ fn balanced_column(n: usize, k: usize, rng: &mut SplitMix64) -> Vec<usize> {
     col
 }
 
-/// The points: level indices of the ten factors, per point.
-fn design_points(levels: &[usize; 10], design: &Design) -> Result<Vec<[usize; 10]>, String> {
+/// The points of a design: the level index of each of the ten [`FACTORS`], per point, given the
+/// number of levels of each.
+pub fn design_points(levels: &[usize; 10], design: &Design) -> Result<Vec<[usize; 10]>, String> {
     match design.kind {
         DesignKind::Full => {
             let total: usize = levels.iter().product();

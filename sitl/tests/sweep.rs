@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use plumb_firmware::params::ParamId;
-use plumb_sitl::sweep::Plan;
+use plumb_sitl::sweep::{FACTORS, Grid, Plan, design_points};
 
 fn sitl(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_plumb-sitl")).args(args).output().expect("binary runs")
@@ -95,3 +95,47 @@ fn the_committed_grids_load() {
         None => assert!(ranges.unwrap_err().contains("PLB_SW_L")),
     }
 }
+
+#[test]
+fn the_ranges_design_balances_every_factor_and_covers_every_pair_of_levels() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/grids/ranges.toml")).unwrap();
+    let grid: Grid = toml::from_str(&text).unwrap();
+    let m = &grid.matrix;
+    let levels = [
+        m.payload_kg.len(),
+        m.cable_m.len(),
+        m.sensors.len(),
+        m.sensor_delay.len(),
+        m.dropout.len(),
+        m.wind.len(),
+        m.gust.len(),
+        m.seeds.len(),
+        m.params.len(),
+        m.cable_setting_factor.len(),
+    ];
+    let points = design_points(&levels, &grid.design).unwrap();
+    let n = points.len();
+    for (f, &k) in levels.iter().enumerate() {
+        for level in 0..k {
+            let count = points.iter().filter(|p| p[f] == level).count();
+            assert_eq!(count, n / k, "{} level {level}", FACTORS[f]);
+        }
+    }
+    let mut fewest = usize::MAX;
+    for a in 0..FACTORS.len() {
+        for b in a + 1..FACTORS.len() {
+            for la in 0..levels[a] {
+                for lb in 0..levels[b] {
+                    let c = points.iter().filter(|p| p[a] == la && p[b] == lb).count();
+                    fewest = fewest.min(c);
+                }
+            }
+        }
+    }
+    println!("fewest points per pair of levels: {fewest}");
+    assert!(fewest >= MIN_PAIR_POINTS, "a pair of levels has only {fewest} points");
+}
+
+/// Every pair of levels of any two factors of ranges.toml is flown in at least this many points
+/// (the grid's comment says so).
+const MIN_PAIR_POINTS: usize = 8;
