@@ -19,7 +19,6 @@ extern crate std;
 
 pub mod actuator;
 pub mod att_ibks;
-pub mod autopilot;
 pub mod cmd_filter;
 pub mod flight;
 pub mod gains;

@@ -66,6 +66,7 @@
 #![no_std]
 #![forbid(unsafe_code)]
 
+pub mod autopilot;
 mod commands;
 mod endpoint;
 pub mod frame;
@@ -81,6 +82,7 @@ mod wire;
 #[cfg(test)]
 mod tests;
 
+pub use autopilot::{Autopilot, AutopilotVehicle};
 pub use commands::*;
 pub use endpoint::{Config, Endpoint, FIRMWARE_VERSION_TYPE_DEV, Link, LinkStats, Peer, sw_version};
 pub use geo::{GlobalPosition, Home};

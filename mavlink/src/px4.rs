@@ -3,6 +3,11 @@
 //! `custom_mode` is a little-endian overlay of a 16-bit reserved half, the 8-bit main mode and
 //! the 8-bit sub mode: `custom_mode = sub << 24 | main << 16` (PX4 `px4_custom_mode.h`, MAVSDK
 //! `px4_custom_mode.hpp`). Sub modes only exist for main mode AUTO (4).
+//!
+//! The navigator's [`FlightMode`]s are six of these; this file is the only place that knows
+//! which (see [`Px4Mode::flight_mode`]).
+
+use plumb_firmware::nav::FlightMode;
 
 /// PX4 main mode AUTO, the only one with sub modes.
 pub const PX4_MAIN_AUTO: u8 = 4;
@@ -102,6 +107,32 @@ impl Px4Mode {
         let [_, _, main, sub] = custom_mode.to_le_bytes();
         Self::from_main_sub(main, sub)
     }
+
+    /// The navigator's mode, if Plumb flies this one.
+    pub const fn flight_mode(self) -> Option<FlightMode> {
+        Some(match self {
+            Px4Mode::AutoLoiter => FlightMode::Hold,
+            Px4Mode::AutoTakeoff => FlightMode::Takeoff,
+            Px4Mode::AutoMission => FlightMode::Mission,
+            Px4Mode::AutoRtl => FlightMode::Rtl,
+            Px4Mode::AutoLand => FlightMode::Land,
+            Px4Mode::Offboard => FlightMode::Offboard,
+            _ => return None,
+        })
+    }
+}
+
+impl From<FlightMode> for Px4Mode {
+    fn from(m: FlightMode) -> Self {
+        match m {
+            FlightMode::Hold => Px4Mode::AutoLoiter,
+            FlightMode::Takeoff => Px4Mode::AutoTakeoff,
+            FlightMode::Mission => Px4Mode::AutoMission,
+            FlightMode::Rtl => Px4Mode::AutoRtl,
+            FlightMode::Land => Px4Mode::AutoLand,
+            FlightMode::Offboard => Px4Mode::Offboard,
+        }
+    }
 }
 
 #[cfg(test)]
@@ -133,6 +164,15 @@ mod tests {
             assert_eq!(mode.custom_mode(), word, "{mode:?}");
             assert_eq!(Px4Mode::from_custom_mode(word), Some(mode));
         }
+    }
+
+    #[test]
+    fn every_flight_mode_is_a_px4_mode_and_back() {
+        for m in FlightMode::ALL {
+            assert_eq!(Px4Mode::from(m).flight_mode(), Some(m));
+        }
+        assert_eq!(Px4Mode::AutoReady.flight_mode(), None);
+        assert_eq!(Px4Mode::Posctl.flight_mode(), None);
     }
 
     #[test]

@@ -334,7 +334,6 @@ pub(crate) fn extended_sys_state(landed: LandedState) -> MavMessage {
         // A multicopter: MAVSDK refuses VTOL transitions while this is UNDEFINED.
         vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
         landed_state: match landed {
-            LandedState::Undefined => MavLandedState::MAV_LANDED_STATE_UNDEFINED,
             LandedState::OnGround => MavLandedState::MAV_LANDED_STATE_ON_GROUND,
             LandedState::InAir => MavLandedState::MAV_LANDED_STATE_IN_AIR,
             LandedState::Takeoff => MavLandedState::MAV_LANDED_STATE_TAKEOFF,

@@ -8,6 +8,11 @@ use crate::geo::Home;
 use crate::px4::Px4Mode;
 use plumb_hal::Instant;
 
+// The flight core's own types, sent as they are (the wire numbers are mapped where messages are
+// built, in `streams` and `params`).
+pub use plumb_firmware::nav::{LandedState, MISSION_CAPACITY, MissionState};
+pub use plumb_firmware::params::ParamKind;
+
 /// Longest STATUSTEXT text (the MAVLink field is 50 bytes; longer texts are cut, not chunked).
 pub const STATUSTEXT_LEN: usize = 50;
 
@@ -18,11 +23,6 @@ pub const EVENT_QUEUE_LEN: usize = 16;
 
 /// A queue the vehicle may use for its events; [`Vehicle::next_event`] pops from it.
 pub type EventQueue = heapless::Deque<Event, EVENT_QUEUE_LEN>;
-
-/// Mission capacity in items. Budget: one item is 32 bytes, so the endpoint's upload staging
-/// list is 2 KiB (and the vehicle's accepted copy another 2 KiB); 64 items hold a survey of
-/// ~20 waypoints with speed and delay items, which is far beyond a slung-payload sortie.
-pub const MISSION_CAPACITY: usize = 64;
 
 /// A mission list of at most [`MISSION_CAPACITY`] items, for the vehicle's accepted copy.
 pub type MissionList = heapless::Vec<MissionItem, MISSION_CAPACITY>;
@@ -160,22 +160,6 @@ impl Outcome {
     }
 }
 
-/// Landed state for EXTENDED_SYS_STATE (MAVSDK's `arm()` and `in_air` need it).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum LandedState {
-    /// Unknown.
-    #[default]
-    Undefined,
-    /// On the ground.
-    OnGround,
-    /// Flying.
-    InAir,
-    /// Taking off.
-    Takeoff,
-    /// Landing.
-    Landing,
-}
-
 /// Overall system state for HEARTBEAT `system_status` (MAV_STATE).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SystemState {
@@ -207,22 +191,6 @@ pub struct VehicleStatus {
     pub landed: LandedState,
     /// System state.
     pub state: SystemState,
-}
-
-/// MISSION_CURRENT `mission_state`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum MissionState {
-    /// No mission loaded.
-    #[default]
-    NoMission,
-    /// A mission is loaded and has not started.
-    NotStarted,
-    /// Executing.
-    Active,
-    /// Paused (not in mission mode, not complete).
-    Paused,
-    /// The last item has been done.
-    Complete,
 }
 
 /// GPS fix type.
@@ -368,15 +336,6 @@ impl Default for Telemetry {
             throttle: 0.0,
         }
     }
-}
-
-/// A parameter's kind (sent as MAV_PARAM_TYPE_INT32 or REAL32, PX4 bytewise encoding).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ParamKind {
-    /// A real number.
-    Float,
-    /// An integer, held as an exact integer in the `f32` value.
-    Int,
 }
 
 /// One parameter, as [`Vehicle::param`] shows it.

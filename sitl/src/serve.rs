@@ -15,11 +15,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant as WallClock};
 
-use plumb_firmware::autopilot::Autopilot;
 use plumb_firmware::params::ParamId;
 use plumb_firmware::timing::PERIOD_US;
 use plumb_firmware::{Controller, Params};
 use plumb_hal::{ByteLink, Instant, Motors, NavSource, PayloadSample};
+use plumb_mavlink::Autopilot;
 use plumb_mavlink::{Home, Link};
 
 use crate::board::SimBoard;

@@ -9,7 +9,6 @@ pub mod canned;
 
 use nalgebra::{UnitQuaternion, Vector3};
 use plumb_firmware::att_ibks::{AttEstimate, AttGains, AttitudeIbks};
-use plumb_firmware::autopilot::Autopilot;
 use plumb_firmware::gains::Gains;
 use plumb_firmware::gp_obs::{GP_INPUTS, GpStats};
 use plumb_firmware::math::GRAVITY_M_S2;
@@ -17,6 +16,7 @@ use plumb_firmware::pos_ibks::{PosEstimate, PosRef};
 use plumb_firmware::timing::{LOOP_RATE_HZ, PERIOD_US};
 use plumb_firmware::{Controller, FlightCore, Inputs, Params};
 use plumb_hal::{Instant, NavSample, PayloadSample};
+use plumb_mavlink::Autopilot;
 use plumb_mavlink::frame::{FrameReader, ReaderStats, STX_V1, STX_V2};
 use plumb_mavlink::{Home, LINK_COUNT, Link, STREAMS};
 

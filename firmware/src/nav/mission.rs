@@ -4,8 +4,7 @@
 //! Frame: positions are local NED \[m\] about the local origin, which sits at home level
 //! ([`plumb_hal::NavSample`]), so an item's altitude above ground is `−z`. Takeoff altitudes
 //! are above home. The MAVLink layer converts `MISSION_ITEM_INT` (degE7, relative altitude)
-//! into these items and maps [`ItemError`] to `MAV_MISSION_RESULT` with
-//! [`ItemError::mav_mission_result`].
+//! into these items and maps [`ItemError`] to `MAV_MISSION_RESULT`.
 
 use heapless::Vec;
 use nalgebra::{Vector2, Vector3};
@@ -89,24 +88,6 @@ pub enum ItemError {
     NoSpace,
     /// No item has this index.
     Sequence,
-}
-
-impl ItemError {
-    /// The `MAV_MISSION_RESULT` for this error: INVALID_PARAM1 6, INVALID_PARAM2 7,
-    /// INVALID_PARAM4 9, INVALID_PARAM5_X 10, INVALID_PARAM6_Y 11, INVALID_PARAM7 12,
-    /// NO_SPACE 4, INVALID_SEQUENCE 13.
-    pub const fn mav_mission_result(self) -> u8 {
-        match self {
-            ItemError::Time => 6,
-            ItemError::AcceptRadius | ItemError::Speed => 7,
-            ItemError::Yaw => 9,
-            ItemError::North => 10,
-            ItemError::East => 11,
-            ItemError::Altitude => 12,
-            ItemError::NoSpace => 4,
-            ItemError::Sequence => 13,
-        }
-    }
 }
 
 fn check_ne(north: f32, east: f32) -> Result<(), ItemError> {
@@ -252,19 +233,6 @@ pub enum MissionState {
     Complete,
 }
 
-impl MissionState {
-    /// `MISSION_STATE` value: NO_MISSION 1, NOT_STARTED 2, ACTIVE 3, PAUSED 4, COMPLETE 5.
-    pub const fn mav_mission_state(self) -> u8 {
-        match self {
-            MissionState::NoMission => 1,
-            MissionState::NotStarted => 2,
-            MissionState::Active => 3,
-            MissionState::Paused => 4,
-            MissionState::Complete => 5,
-        }
-    }
-}
-
 /// What `MISSION_CURRENT` reports.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MissionProgress {
@@ -335,10 +303,6 @@ mod tests {
         for (item, err) in cases {
             assert_eq!(item.validate(), Err(err), "{item:?}");
         }
-        // The MAVLink mapping stays inside MAV_MISSION_RESULT (0..=15).
-        assert_eq!(ItemError::Altitude.mav_mission_result(), 12);
-        assert_eq!(ItemError::NoSpace.mav_mission_result(), 4);
-        assert_eq!(ItemError::Time.mav_mission_result(), 6);
     }
 
     #[test]

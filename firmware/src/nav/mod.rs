@@ -7,10 +7,7 @@
 //! armed, the mode, the landed state, the mission progress and the events. Commands (arm, mode,
 //! takeoff, mission, offboard setpoints) are methods that answer at once with `Ok` or a
 //! [`NavRefusal`] whose [`reason`](NavRefusal::reason) is the STATUSTEXT. No I/O, no clock, no
-//! heap, no panics; nothing here knows MAVLink (the MAVLink layer maps the numbers:
-//! [`FlightMode::px4_custom_mode`], [`LandedState::mav_landed_state`],
-//! [`MissionState::mav_mission_state`], [`ItemError::mav_mission_result`],
-//! [`NavRefusal::mav_result`]).
+//! heap, no panics; nothing here knows MAVLink or PX4's numbers (`plumb-mavlink` maps them).
 //!
 //! Frames and units: local NED about home level, metres, m/s, radians; altitudes are above home
 //! (`z_ned = home_z − alt`); times are [`plumb_hal::Instant`] microseconds. Parameters are read
@@ -18,8 +15,8 @@
 //!
 //! # Modes
 //!
-//! PX4's encoding ([`FlightMode`]): AUTO (main 4) with sub modes TAKEOFF 2, LOITER 3 (Hold),
-//! MISSION 4, RTL 5, LAND 6; OFFBOARD (main 6). The vehicle boots disarmed in Hold.
+//! [`FlightMode`]: PX4's AUTO.TAKEOFF, AUTO.LOITER (Hold), AUTO.MISSION, AUTO.RTL, AUTO.LAND
+//! and OFFBOARD. The vehicle boots disarmed in Hold.
 //!
 //! | Mode | In the air | On the ground, armed |
 //! |---|---|---|

@@ -203,7 +203,7 @@ fn arm_is_refused_with_a_reason_until_the_checks_pass() {
 
     sim.nav.land();
     assert_eq!(sim.nav.arm(sim.now()), Err(NavRefusal::ModeNotArmable));
-    assert_eq!(NavRefusal::ModeNotArmable.mav_result(), 4);
+    assert!(NavRefusal::ModeNotArmable.is_prearm());
     assert_eq!(sim.nav.set_mode(FlightMode::Mission, sim.now()), Err(NavRefusal::NoMission));
     assert_eq!(sim.nav.set_mode(FlightMode::Offboard, sim.now()), Err(NavRefusal::NoOffboardSetpoint));
     assert_eq!(sim.nav.set_mode(FlightMode::Rtl, sim.now()), Err(NavRefusal::NoHome));

@@ -224,16 +224,16 @@ impl NavRefusal {
         }
     }
 
-    /// The `MAV_RESULT` for the COMMAND_ACK: FAILED (4) for pre-arm refusals (as PX4 and
-    /// ArduPilot), DENIED (2) otherwise. Never 7 to 9, which abort MAVSDK 4.1.
-    pub const fn mav_result(self) -> u8 {
-        match self {
+    /// A pre-arm check failed (the command failed), as opposed to a command refused in this
+    /// state.
+    pub const fn is_prearm(self) -> bool {
+        matches!(
+            self,
             NavRefusal::NoNavigation
-            | NavRefusal::NavigationStale
-            | NavRefusal::NotLevel
-            | NavRefusal::FailsafeActive
-            | NavRefusal::ModeNotArmable => 4,
-            _ => 2,
-        }
+                | NavRefusal::NavigationStale
+                | NavRefusal::NotLevel
+                | NavRefusal::FailsafeActive
+                | NavRefusal::ModeNotArmable
+        )
     }
 }

@@ -3,9 +3,10 @@
 //! A board (or the SITL) does three things per period: hands over the bytes each link received
 //! ([`Autopilot::receive`]), runs [`Autopilot::step`] with the navigation sample (motor commands
 //! out), and sends what [`Autopilot::transmit`] produces. Everything here is glue: the
-//! navigator decides modes, missions and setpoints ([`crate::nav`]), the core flies the setpoint
-//! ([`crate::flight`]), and `plumb-mavlink` speaks the protocol; this module maps between their
-//! types and units (MAVLink global positions ↔ local NED about home, PX4 modes ↔ flight modes).
+//! navigator decides modes, missions and setpoints ([`plumb_firmware::nav`]), the core flies the setpoint
+//! ([`plumb_firmware::flight`]), and the endpoint speaks the protocol; this module maps between
+//! their types and units (MAVLink global positions ↔ local NED about home, PX4 modes ↔ flight
+//! modes).
 //!
 //! Switching the controller configuration (`PLB_CTRL`, and the `PLB_GP_*` settings of the SOGP)
 //! is accepted while disarmed, or in the air in Hold when hovering (speed below
@@ -14,19 +15,19 @@
 //! in a hover and a jerk on the payload in a manoeuvre.
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use plumb_firmware::flight::{DEFAULT_GP_BUDGET, FlightCore, Inputs, Outputs, nav_is_fresh};
+use plumb_firmware::math::{e3, euler_zyx};
+use plumb_firmware::nav::{
+    self, FlightMode, ItemError, LandedState, NavConfig, NavEvent, NavRefusal, Navigator, OffboardSetpoint,
+    VehicleState,
+};
+use plumb_firmware::params::{PARAM_COUNT, ParamError, ParamId, Params};
 use plumb_hal::{Instant, NavSample, PayloadSample};
-use plumb_mavlink::{
-    self as mav, CmdResult, Endpoint, Event, EventQueue, Home, Link, MissionCommand, MissionError,
-    MissionList, Outcome, Px4Mode, Reposition, Severity, SpeedKind, StatusText, Vehicle, VehicleStatus,
-};
 
-use crate::flight::{DEFAULT_GP_BUDGET, FlightCore, Inputs, Outputs, nav_is_fresh};
-use crate::math::{e3, euler_zyx};
-use crate::nav::{
-    self, FlightMode, ItemError, LandedState, MissionState, NavConfig, NavEvent, NavRefusal, Navigator,
-    OffboardSetpoint, VehicleState,
+use crate::{
+    self as mav, Endpoint, Event, EventQueue, Home, Link, MissionCommand, MissionError, MissionList, Outcome,
+    Px4Mode, Reposition, Severity, SpeedKind, StatusText, Vehicle, VehicleStatus,
 };
-use crate::params::{ParamError, ParamId, ParamKind, Params};
 
 /// `PLB_CTRL` may change while armed only in Hold below this speed \[m/s\].
 pub const SWITCH_MAX_SPEED_M_S: f32 = 0.5;
@@ -59,30 +60,9 @@ pub struct Autopilot<const N: usize = DEFAULT_GP_BUDGET> {
     vehicle: AutopilotVehicle<N>,
 }
 
-fn px4_mode(m: FlightMode) -> Px4Mode {
-    match m {
-        FlightMode::Hold => Px4Mode::AutoLoiter,
-        FlightMode::Takeoff => Px4Mode::AutoTakeoff,
-        FlightMode::Mission => Px4Mode::AutoMission,
-        FlightMode::Rtl => Px4Mode::AutoRtl,
-        FlightMode::Land => Px4Mode::AutoLand,
-        FlightMode::Offboard => Px4Mode::Offboard,
-    }
-}
-
-fn landed(s: LandedState) -> mav::LandedState {
-    match s {
-        LandedState::OnGround => mav::LandedState::OnGround,
-        LandedState::InAir => mav::LandedState::InAir,
-        LandedState::Takeoff => mav::LandedState::Takeoff,
-        LandedState::Landing => mav::LandedState::Landing,
-    }
-}
-
 fn refusal(r: NavRefusal) -> Outcome {
-    let result = if r.mav_result() == 4 { CmdResult::Failed } else { CmdResult::Denied };
-    let severity = if result == CmdResult::Failed { Severity::Critical } else { Severity::Warning };
-    Outcome::with_text(result, severity, r.reason())
+    // Pre-arm failures are FAILED and critical, as PX4 and ArduPilot send them.
+    if r.is_prearm() { Outcome::failed(r.reason()) } else { Outcome::denied(r.reason()) }
 }
 
 fn outcome(r: Result<(), NavRefusal>) -> Outcome {
@@ -166,8 +146,8 @@ impl<const N: usize> AutopilotVehicle<N> {
         let armed = self.nav.is_armed();
         self.status = VehicleStatus {
             armed,
-            mode: px4_mode(self.nav.mode()),
-            landed: landed(self.nav.landed_state()),
+            mode: self.nav.mode().into(),
+            landed: self.nav.landed_state(),
             state: if armed { mav::SystemState::Active } else { mav::SystemState::Standby },
         };
     }
@@ -226,13 +206,7 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
         };
         let progress = self.nav.mission_progress();
         t.mission_current = progress.current;
-        t.mission_state = match progress.state {
-            MissionState::NoMission => mav::MissionState::NoMission,
-            MissionState::NotStarted => mav::MissionState::NotStarted,
-            MissionState::Active => mav::MissionState::Active,
-            MissionState::Paused => mav::MissionState::Paused,
-            MissionState::Complete => mav::MissionState::Complete,
-        };
+        t.mission_state = progress.state;
         if let Some(p) = &self.payload {
             t.payload = mav::Payload {
                 swing_alpha_rad: p.swing_alpha_rad,
@@ -278,14 +252,8 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
     }
 
     fn set_mode(&mut self, mode: Px4Mode) -> Outcome {
-        let m = match mode {
-            Px4Mode::AutoLoiter => FlightMode::Hold,
-            Px4Mode::AutoTakeoff => FlightMode::Takeoff,
-            Px4Mode::AutoMission => FlightMode::Mission,
-            Px4Mode::AutoRtl => FlightMode::Rtl,
-            Px4Mode::AutoLand => FlightMode::Land,
-            Px4Mode::Offboard => FlightMode::Offboard,
-            _ => return Outcome::denied("Mode not available on Plumb"),
+        let Some(m) = mode.flight_mode() else {
+            return Outcome::denied("Mode not available on Plumb");
         };
         let r = self.nav.set_mode(m, self.now);
         self.refresh_status();
@@ -322,17 +290,13 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
     }
 
     fn param_count(&self) -> u16 {
-        crate::params::PARAM_COUNT as u16
+        PARAM_COUNT as u16
     }
 
     fn param(&self, index: u16) -> Option<mav::Param<'_>> {
         let id = ParamId::from_index(usize::from(index))?;
         let info = id.info();
-        let kind = match info.kind {
-            ParamKind::Float => mav::ParamKind::Float,
-            ParamKind::Int => mav::ParamKind::Int,
-        };
-        Some(mav::Param { name: info.name, kind, value: self.core.params().get(id) })
+        Some(mav::Param { name: info.name, kind: info.kind, value: self.core.params().get(id) })
     }
 
     fn param_set(&mut self, index: u16, value: f32) -> Result<(), mav::ParamSetError> {
@@ -445,7 +409,7 @@ impl<const N: usize> Autopilot<N> {
             status: VehicleStatus {
                 armed: false,
                 mode: Px4Mode::AutoLoiter,
-                landed: mav::LandedState::OnGround,
+                landed: LandedState::OnGround,
                 state: mav::SystemState::Standby,
             },
             events: EventQueue::new(),
@@ -551,8 +515,9 @@ impl<const N: usize> Autopilot<N> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::math::GRAVITY_M_S2;
-    use crate::timing::PERIOD_US;
+    use crate::CmdResult;
+    use plumb_firmware::math::GRAVITY_M_S2;
+    use plumb_firmware::timing::PERIOD_US;
 
     const HOME: Home = Home { lat_e7: 473_977_420, lon_e7: 85_455_940, alt_amsl_m: 488.0 };
 
