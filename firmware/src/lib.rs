@@ -6,9 +6,9 @@
 //! Slung Payload"; equation numbers in the docs are the paper's ("eq. 41") and those of the
 //! project's corrected equation sheet ("(2.9)", `shared/notes/math.md`).
 //!
-//! `#![no_std]`, no allocation, no panics on the loop path. The one entry point of a board is
-//! [`flight::FlightCore::step`]: a deterministic 100 Hz step, sensors in, motor commands out,
-//! time passed in. Each law is a pure module: state, command and gains in, output out.
+//! `#![no_std]`, no allocation, no panics on the loop path. A board runs [`tick::BoardLoop::tick`]
+//! every 10 ms; at its heart is [`flight::FlightCore::step`]: a deterministic 100 Hz step, sensors
+//! in, motor commands out, time passed in. Each law is a pure module: state, command and gains in, output out.
 //!
 //! Frames: world NED, body FRD; SI units and radians inside.
 #![no_std]
@@ -32,6 +32,7 @@ pub mod pid;
 pub mod pos_ibks;
 pub mod sogp;
 pub mod thrust_att;
+pub mod tick;
 pub mod timing;
 
 #[cfg(test)]

@@ -1,8 +1,9 @@
 //! The traits between the Plumb flight core and a board.
 //!
-//! The core (`plumb-firmware`) needs five things from a board: navigation and IMU samples, motor
-//! outputs, a byte link for MAVLink, parameter storage and a clock. Each is a small, fallible
-//! trait here, named for its role. The SITL implements them on the host; a Cortex-M board
+//! The core (`plumb-firmware`) needs these things from a board: navigation and IMU samples, motor
+//! outputs, a byte link for MAVLink, parameter storage and a clock, and for the ground station the
+//! payload, battery, GPS receiver and sensor health. Each is a small, fallible trait here, named
+//! for its role; [`Readings`] is what one tick read from them. The SITL implements them on the host; a Cortex-M board
 //! implements them over its drivers. Nothing here allocates.
 //!
 //! Frames and units follow the flight core: world frame NED, body frame FRD, SI units, radians.
@@ -139,6 +140,112 @@ pub trait PayloadSensor {
     fn read(&mut self) -> Result<PayloadSample, Self::Error>;
 }
 
+/// Battery state, as the board's power monitor measures it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BatteryStatus {
+    /// Pack voltage \[V\].
+    pub voltage_v: f32,
+    /// Current drawn \[A\], if measured.
+    pub current_a: Option<f32>,
+    /// Remaining charge as a fraction in `[0, 1]`, if estimated.
+    pub remaining: Option<f32>,
+    /// Charge consumed since boot \[A h\], if measured.
+    pub consumed_ah: Option<f32>,
+}
+
+/// A battery monitor (a power module on a board, the simulated pack in SITL).
+pub trait PowerMonitor {
+    /// The board's error type.
+    type Error: Error;
+    /// The newest battery state.
+    fn battery(&mut self) -> Result<BatteryStatus, Self::Error>;
+}
+
+/// GPS fix type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum GpsFix {
+    /// No receiver.
+    NoGps,
+    /// Receiver without a fix.
+    #[default]
+    NoFix,
+    /// 2D fix.
+    Fix2d,
+    /// 3D fix.
+    Fix3d,
+}
+
+/// The GPS receiver's quality of fix.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct GpsStatus {
+    /// Fix type.
+    pub fix: GpsFix,
+    /// Satellites used.
+    pub satellites: u8,
+    /// Horizontal dilution of precision, if known.
+    pub hdop: Option<f32>,
+    /// Vertical dilution of precision, if known.
+    pub vdop: Option<f32>,
+}
+
+/// A GPS receiver's status (the position itself reaches the core through [`NavSource`]).
+pub trait GpsReceiver {
+    /// The board's error type.
+    type Error: Error;
+    /// The newest receiver status.
+    fn gps_status(&mut self) -> Result<GpsStatus, Self::Error>;
+}
+
+/// Which sensors and outputs the board's drivers find healthy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SensorHealth {
+    /// 3D gyro.
+    pub gyro: bool,
+    /// 3D accelerometer.
+    pub accel: bool,
+    /// Magnetometer.
+    pub mag: bool,
+    /// Barometer.
+    pub baro: bool,
+    /// GPS receiver.
+    pub gps: bool,
+    /// Motor outputs (ESCs).
+    pub motors: bool,
+    /// Battery monitor.
+    pub battery: bool,
+}
+
+/// The board's view of its own sensors' health.
+pub trait HealthMonitor {
+    /// The board's error type.
+    type Error: Error;
+    /// The health now.
+    fn health(&mut self) -> Result<SensorHealth, Self::Error>;
+}
+
+/// What one tick read from the board: the navigation sample, and whatever the optional sensors
+/// gave (`None`: no such sensor, or its read failed).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Readings {
+    /// Navigation/IMU sample.
+    pub nav: NavSample,
+    /// Payload sensor.
+    pub payload: Option<PayloadSample>,
+    /// Battery monitor.
+    pub battery: Option<BatteryStatus>,
+    /// GPS receiver status.
+    pub gps: Option<GpsStatus>,
+    /// Sensor health.
+    pub health: Option<SensorHealth>,
+}
+
+impl Readings {
+    /// A navigation sample and nothing else.
+    pub fn nav(nav: NavSample) -> Self {
+        Self { nav, payload: None, battery: None, gps: None, health: None }
+    }
+}
+
 /// Number of motors of the quad-X airframe.
 pub const MOTOR_COUNT: usize = 4;
 
@@ -197,6 +304,8 @@ pub trait ParamStorage {
 pub trait Clock {
     /// The current time.
     fn now(&self) -> Instant;
+    /// Return at `deadline` (at once if it has passed): the loop's `deadline += period` wait.
+    fn wait_until(&mut self, deadline: Instant);
 }
 
 #[cfg(test)]

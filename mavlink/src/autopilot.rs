@@ -22,7 +22,8 @@ use plumb_firmware::nav::{
     VehicleState,
 };
 use plumb_firmware::params::{PARAM_COUNT, ParamError, ParamId, Params};
-use plumb_hal::{Instant, NavSample, PayloadSample};
+use plumb_firmware::tick::Stack;
+use plumb_hal::{GpsFix, GpsStatus, Instant, NavSample, Readings};
 
 use crate::{
     self as mav, Endpoint, Event, EventQueue, Home, Link, MissionCommand, MissionError, MissionList, Outcome,
@@ -35,9 +36,6 @@ pub const SWITCH_MAX_SPEED_M_S: f32 = 0.5;
 /// DO_CHANGE_SPEED's "return to the default speed" value.
 const DEFAULT_SPEED: f32 = -2.0;
 
-/// The battery the SITL vehicle reports (no battery model yet): a 12S pack at storage voltage.
-const BATTERY_VOLTAGE_V: f32 = 46.8;
-
 /// The vehicle side of the MAVLink endpoint: the core and the navigator.
 #[derive(Debug, Clone)]
 pub struct AutopilotVehicle<const N: usize> {
@@ -47,7 +45,8 @@ pub struct AutopilotVehicle<const N: usize> {
     /// The accepted mission as uploaded, for download (one navigator item per MAVLink item).
     mission: MissionList,
     last_nav: Option<NavSample>,
-    payload: Option<PayloadSample>,
+    /// The board's last readings besides navigation (payload, battery, GPS, health).
+    board: Readings,
     thrust_0_n: f32,
     status: VehicleStatus,
     events: EventQueue,
@@ -179,35 +178,28 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
             t.q_frd_to_ned = [q.w, q.i, q.j, q.k];
             t.rates_frd_rad_s = n.gyro_frd_rad_s.into();
         }
+        // The board says what its sensors are worth; a stale estimate makes them all unusable.
         let ok = self.nav_fresh();
+        let h = self.board.health.unwrap_or_default();
         t.health = mav::Health {
-            gyro: ok,
-            accel: ok,
-            mag: ok,
-            baro: ok,
-            gps: ok,
+            gyro: ok && h.gyro,
+            accel: ok && h.accel,
+            mag: ok && h.mag,
+            baro: ok && h.baro,
+            gps: ok && h.gps,
             ahrs: ok,
-            motors: true,
-            battery: true,
+            motors: h.motors,
+            battery: h.battery,
             rc: None,
             prearm: ok && !self.nav.is_armed(),
         };
-        t.gps = mav::Gps {
-            fix: if ok { mav::GpsFix::Fix3d } else { mav::GpsFix::NoFix },
-            satellites: if ok { 14 } else { 0 },
-            hdop: Some(0.7),
-            vdop: Some(1.0),
-        };
-        t.battery = mav::Battery {
-            voltage_v: BATTERY_VOLTAGE_V,
-            current_a: None,
-            remaining: Some(1.0),
-            consumed_ah: None,
-        };
+        let gps = self.board.gps.unwrap_or_default();
+        t.gps = if ok { gps } else { GpsStatus { fix: GpsFix::NoFix, satellites: 0, ..gps } };
+        t.battery = self.board.battery.unwrap_or_default();
         let progress = self.nav.mission_progress();
         t.mission_current = progress.current;
         t.mission_state = progress.state;
-        if let Some(p) = &self.payload {
+        if let Some(p) = &self.board.payload {
             t.payload = mav::Payload {
                 swing_alpha_rad: p.swing_alpha_rad,
                 swing_beta_rad: p.swing_beta_rad,
@@ -404,7 +396,7 @@ impl<const N: usize> Autopilot<N> {
             home,
             mission: MissionList::new(),
             last_nav: None,
-            payload: None,
+            board: Readings::nav(NavSample::at_rest(Instant::default(), 0.0)),
             thrust_0_n: 0.0,
             status: VehicleStatus {
                 armed: false,
@@ -419,23 +411,28 @@ impl<const N: usize> Autopilot<N> {
         Self { endpoint: Endpoint::new(mav::Config::new(system_id)), vehicle }
     }
 
-    /// Bytes received on `link`.
-    pub fn receive(&mut self, link: Link, bytes: &[u8], now: Instant) {
+    /// A tick starts at `now`: what the links received, the step and the transmit that follow
+    /// all happen at this time.
+    pub fn begin(&mut self, now: Instant) {
         self.vehicle.now = now;
-        self.endpoint.handle(link, bytes, now, &mut self.vehicle);
+    }
+
+    /// Bytes received on `link`.
+    pub fn receive(&mut self, link: Link, bytes: &[u8]) {
+        self.endpoint.handle(link, bytes, self.vehicle.now, &mut self.vehicle);
     }
 
     /// What is due on the links now (streams, replies, events).
-    pub fn transmit(&mut self, now: Instant, sink: &mut impl FnMut(Link, &[u8])) {
-        self.vehicle.now = now;
-        self.endpoint.poll(now, &mut self.vehicle, sink);
+    pub fn transmit(&mut self, sink: &mut impl FnMut(Link, &[u8])) {
+        self.endpoint.poll(self.vehicle.now, &mut self.vehicle, sink);
     }
 
     /// One control period: the navigator, then the core.
-    pub fn step(&mut self, nav_sample: &NavSample, payload: Option<&PayloadSample>, now: Instant) -> Outputs {
+    pub fn step(&mut self, readings: &Readings) -> Outputs {
         let v = &mut self.vehicle;
-        v.now = now;
-        v.payload = payload.copied();
+        let now = v.now;
+        let nav_sample = &readings.nav;
+        v.board = *readings;
         if nav_sample.is_finite() {
             v.last_nav = Some(*nav_sample);
         }
@@ -512,6 +509,27 @@ impl<const N: usize> Autopilot<N> {
     }
 }
 
+/// The board tick's view: links by their index in [`Link::ALL`].
+impl<const N: usize> Stack for Autopilot<N> {
+    fn begin(&mut self, now: Instant) {
+        Autopilot::begin(self, now);
+    }
+
+    fn receive(&mut self, link: usize, bytes: &[u8]) {
+        if let Some(&l) = Link::ALL.get(link) {
+            Autopilot::receive(self, l, bytes);
+        }
+    }
+
+    fn step(&mut self, readings: &Readings) -> Outputs {
+        Autopilot::step(self, readings)
+    }
+
+    fn transmit(&mut self, sink: &mut dyn FnMut(usize, &[u8])) {
+        Autopilot::transmit(self, &mut |l, bytes| sink(l.index(), bytes));
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -526,7 +544,8 @@ mod tests {
         let mut now = Instant::default();
         for _ in 0..10 {
             now = now.add_micros(PERIOD_US);
-            ap.step(&NavSample::at_rest(now, GRAVITY_M_S2), None, now);
+            ap.begin(now);
+            ap.step(&Readings::nav(NavSample::at_rest(now, GRAVITY_M_S2)));
         }
         (ap, now)
     }
@@ -541,7 +560,8 @@ mod tests {
             // The shaped setpoint climbs to the takeoff altitude (the vehicle here stays put).
             for _ in 0..3000 {
                 now = now.add_micros(PERIOD_US);
-                ap.step(&NavSample::at_rest(now, GRAVITY_M_S2), None, now);
+                ap.begin(now);
+                ap.step(&Readings::nav(NavSample::at_rest(now, GRAVITY_M_S2)));
             }
             let z = ap.navigator().setpoint().pos.pos_ned_m.z;
             assert!((-z - expected_alt).abs() < 0.05, "param7 {param7}: setpoint at {} m", -z);
@@ -563,7 +583,8 @@ mod tests {
         for _ in 0..200 {
             t = t.add_micros(PERIOD_US);
             s.t_valid = t;
-            ap.step(&s, None, t);
+            ap.begin(t);
+            ap.step(&Readings::nav(s));
         }
         assert!(!ap.navigator().is_landed());
         assert_eq!(ap.vehicle.param_set(idx, 4.0), Err(mav::ParamSetError::PermissionDenied));

@@ -3,11 +3,12 @@
 
 use crate::geo::Home;
 use crate::vehicle::{
-    Battery, GpsFix, LandedState, MissionState, Severity, StatusText, SystemState, Telemetry, VehicleStatus,
+    LandedState, MissionState, Severity, StatusText, SystemState, Telemetry, VehicleStatus,
 };
 use crate::{Config, px4::Px4Mode};
 use mavlink::MessageData;
 use mavlink::dialects::common::*;
+use plumb_hal::{BatteryStatus, GpsFix};
 
 /// A stream of the default set: message id and default interval.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -325,7 +326,7 @@ fn battery_mv(v: f32) -> u16 {
     if mv.is_finite() && (0.0..65535.0).contains(&mv) { mv as u16 } else { u16::MAX }
 }
 
-fn battery_percent(b: &Battery) -> i8 {
+fn battery_percent(b: &BatteryStatus) -> i8 {
     b.remaining.filter(|r| r.is_finite()).map_or(-1, |r| (r * 100.0).clamp(0.0, 100.0) as i8)
 }
 
@@ -402,7 +403,7 @@ pub(crate) fn home_position(home: &Home) -> MavMessage {
     })
 }
 
-fn battery_status(b: &Battery) -> MavMessage {
+fn battery_status(b: &BatteryStatus) -> MavMessage {
     let mut voltages = [u16::MAX; 10];
     // Cell count unknown: the whole pack in the first cell, as PX4 does.
     voltages[0] = battery_mv(b.voltage_v);

@@ -7,7 +7,7 @@ use crate::frame::{Frame, FrameReader, FrameWriter, MAX_TX_FRAME_LEN};
 use crate::*;
 use mavlink::MessageData;
 use mavlink::dialects::common::{self as mav, MavMessage, MavMissionResult, MavMissionType, MavParamType};
-use plumb_hal::Instant;
+use plumb_hal::{BatteryStatus, GpsFix, GpsStatus, Instant};
 use proptest::prelude::*;
 use std::collections::VecDeque;
 use std::vec::Vec;
@@ -57,8 +57,8 @@ impl Mock {
             telem: Telemetry {
                 home: Some(ZURICH),
                 health: Health::ALL_OK,
-                gps: Gps { fix: GpsFix::Fix3d, satellites: 12, hdop: Some(0.8), vdop: Some(1.2) },
-                battery: Battery {
+                gps: GpsStatus { fix: GpsFix::Fix3d, satellites: 12, hdop: Some(0.8), vdop: Some(1.2) },
+                battery: BatteryStatus {
                     voltage_v: 50.4,
                     current_a: Some(12.5),
                     remaining: Some(0.9),

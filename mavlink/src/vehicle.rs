@@ -6,7 +6,7 @@
 
 use crate::geo::Home;
 use crate::px4::Px4Mode;
-use plumb_hal::Instant;
+use plumb_hal::{BatteryStatus, GpsStatus, Instant};
 
 // The flight core's own types, sent as they are (the wire numbers are mapped where messages are
 // built, in `streams` and `params`).
@@ -193,46 +193,6 @@ pub struct VehicleStatus {
     pub state: SystemState,
 }
 
-/// GPS fix type.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum GpsFix {
-    /// No receiver.
-    NoGps,
-    /// Receiver without a fix.
-    #[default]
-    NoFix,
-    /// 2D fix.
-    Fix2d,
-    /// 3D fix.
-    Fix3d,
-}
-
-/// GPS receiver state (GPS_RAW_INT).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Gps {
-    /// Fix type.
-    pub fix: GpsFix,
-    /// Satellites used.
-    pub satellites: u8,
-    /// Horizontal dilution of precision, if known.
-    pub hdop: Option<f32>,
-    /// Vertical dilution of precision, if known.
-    pub vdop: Option<f32>,
-}
-
-/// Battery state (SYS_STATUS, BATTERY_STATUS).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Battery {
-    /// Pack voltage \[V\].
-    pub voltage_v: f32,
-    /// Current drawn \[A\], if measured.
-    pub current_a: Option<f32>,
-    /// Remaining charge as a fraction in `[0, 1]`, if estimated.
-    pub remaining: Option<f32>,
-    /// Charge consumed since boot \[A h\], if measured.
-    pub consumed_ah: Option<f32>,
-}
-
 /// Health of the subsystems, mapped onto SYS_STATUS sensor bits (MAVSDK health, QGC).
 ///
 /// Each `true` sets the sensor's health bit; every listed sensor is reported present and
@@ -304,9 +264,9 @@ pub struct Telemetry {
     /// GLOBAL_POSITION_INT or GPS_RAW_INT position is sent).
     pub home: Option<Home>,
     /// Battery.
-    pub battery: Battery,
-    /// GPS.
-    pub gps: Gps,
+    pub battery: BatteryStatus,
+    /// GPS receiver.
+    pub gps: GpsStatus,
     /// Sequence number of the current mission item.
     pub mission_current: u16,
     /// Mission progress.
@@ -327,8 +287,8 @@ impl Default for Telemetry {
             q_frd_to_ned: [1.0, 0.0, 0.0, 0.0],
             rates_frd_rad_s: [0.0; 3],
             home: None,
-            battery: Battery::default(),
-            gps: Gps::default(),
+            battery: BatteryStatus::default(),
+            gps: GpsStatus::default(),
             mission_current: 0,
             mission_state: MissionState::NoMission,
             payload: Payload::default(),

@@ -1,11 +1,49 @@
 //! The simulated board: the `plumb-hal` traits implemented over the plant, as a Cortex-M board
 //! implements them over its drivers. The runner talks to the core only through these.
 
-use plumb_hal::{ErrorKind, Instant, MotorCommands, Motors, NavSample, NavSource};
+use plumb_hal::{
+    BatteryStatus, ErrorKind, GpsFix, GpsReceiver, GpsStatus, HealthMonitor, Instant, MotorCommands, Motors,
+    NavSample, NavSource, PayloadSample, PayloadSensor, PowerMonitor, SensorHealth,
+};
 
 use crate::ground::Ground;
 use crate::plant::{Inputs, Plant};
 use crate::sensors::Sensors;
+
+/// What the simulated vehicle's avionics report besides navigation: no battery or GPS model yet,
+/// so fixed figures a scenario may change.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Avionics {
+    /// Battery state: a 12S pack at storage voltage, full.
+    pub battery: BatteryStatus,
+    /// GPS receiver: a good 3D fix.
+    pub gps: GpsStatus,
+    /// Sensor health: all healthy.
+    pub health: SensorHealth,
+}
+
+impl Default for Avionics {
+    fn default() -> Self {
+        Self {
+            battery: BatteryStatus {
+                voltage_v: 46.8,
+                current_a: None,
+                remaining: Some(1.0),
+                consumed_ah: None,
+            },
+            gps: GpsStatus { fix: GpsFix::Fix3d, satellites: 14, hdop: Some(0.7), vdop: Some(1.0) },
+            health: SensorHealth {
+                gyro: true,
+                accel: true,
+                mag: true,
+                baro: true,
+                gps: true,
+                motors: true,
+                battery: true,
+            },
+        }
+    }
+}
 
 /// The plant with its sensors and the motor inputs currently applied.
 #[derive(Debug, Clone)]
@@ -20,6 +58,8 @@ pub struct SimBoard {
     pub ground: Option<Ground>,
     /// The vehicle rested on the ground after the last plant step.
     pub on_ground: bool,
+    /// Battery, GPS receiver and health.
+    pub avionics: Avionics,
     now: Instant,
 }
 
@@ -29,7 +69,15 @@ impl SimBoard {
         let w_max = plant.params.omega_max_rad_s;
         let inputs =
             Inputs { speed_cmd: plant.state.rotor_omega_rad_s.map(|w| w / w_max), ..Inputs::default() };
-        Self { plant, sensors, inputs, ground: None, on_ground: false, now: Instant::default() }
+        Self {
+            plant,
+            sensors,
+            inputs,
+            ground: None,
+            on_ground: false,
+            avionics: Avionics::default(),
+            now: Instant::default(),
+        }
     }
 
     /// Set the simulated time the next sample is taken at.
@@ -67,5 +115,45 @@ impl Motors for SimBoard {
             // The plant keeps the previous command; the caller learns why.
             Err(ErrorKind::OutOfRange)
         }
+    }
+}
+
+impl PayloadSensor for SimBoard {
+    type Error = ErrorKind;
+
+    /// The cable-angle encoder and load cell, ideal.
+    fn read(&mut self) -> Result<PayloadSample, ErrorKind> {
+        let (alpha, beta) = self.plant.swing_angles();
+        let s = &self.plant.state;
+        Ok(PayloadSample {
+            t_valid: self.now,
+            swing_alpha_rad: alpha as f32,
+            swing_beta_rad: beta as f32,
+            mass_kg: if s.payload_attached { s.payload_kg as f32 } else { 0.0 },
+        })
+    }
+}
+
+impl PowerMonitor for SimBoard {
+    type Error = ErrorKind;
+
+    fn battery(&mut self) -> Result<BatteryStatus, ErrorKind> {
+        Ok(self.avionics.battery)
+    }
+}
+
+impl GpsReceiver for SimBoard {
+    type Error = ErrorKind;
+
+    fn gps_status(&mut self) -> Result<GpsStatus, ErrorKind> {
+        Ok(self.avionics.gps)
+    }
+}
+
+impl HealthMonitor for SimBoard {
+    type Error = ErrorKind;
+
+    fn health(&mut self) -> Result<SensorHealth, ErrorKind> {
+        Ok(self.avionics.health)
     }
 }

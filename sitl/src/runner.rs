@@ -8,12 +8,12 @@
 
 use std::time::Instant as WallClock;
 
-use plumb_firmware::math::GRAVITY_M_S2;
 use plumb_firmware::params::ParamId;
 use plumb_firmware::pos_ibks::PosRef;
+use plumb_firmware::tick::{BoardLoop, Stack};
 use plumb_firmware::timing::{LOOP_RATE_HZ, PERIOD_US};
 use plumb_firmware::{Controller, FlightCore, Inputs, Outputs, Params, Setpoint};
-use plumb_hal::{Instant, Motors, NavSample, NavSource};
+use plumb_hal::{Instant, Readings};
 
 use crate::board::SimBoard;
 use crate::log::Row;
@@ -21,6 +21,7 @@ use crate::metrics::{AxisMetrics, AxisTrace, axis_metrics};
 use crate::plant::{Plant, PlantParams};
 use crate::scenario::{Prefilter, SPRAY_PREFILTER_WN, SPRAY_RESIDUAL_KG, ScenarioName};
 use crate::sensors::{SensorConfig, Sensors};
+use crate::udp::UdpLink;
 
 /// Plant integration steps per control period: 10 → RK4 at 1 kHz (sheet §0: 1–2 ms).
 pub const PLANT_SUBSTEPS: u32 = 10;
@@ -169,6 +170,23 @@ pub fn v3(v: &nalgebra::Vector3<f32>) -> [f64; 3] {
     [v.x as f64, v.y as f64, v.z as f64]
 }
 
+/// The flight core alone, as the headless runs fly it: the runner sets the setpoint (the
+/// offboard path), and there are no links.
+struct Headless {
+    core: Box<FlightCore<GP_BUDGET>>,
+    now: Instant,
+}
+
+impl Stack for Headless {
+    fn begin(&mut self, now: Instant) {
+        self.now = now;
+    }
+
+    fn step(&mut self, readings: &Readings) -> Outputs {
+        self.core.step(&Inputs { nav: readings.nav }, self.now)
+    }
+}
+
 /// Run one experiment headless, as fast as the machine allows.
 pub fn run(spec: &RunSpec) -> Result<RunOutput, RunError> {
     spec.plant.validate().map_err(|e| RunError::Plant(e.to_string()))?;
@@ -183,8 +201,10 @@ pub fn run(spec: &RunSpec) -> Result<RunOutput, RunError> {
     // The vehicle starts at its no-payload trim: the controllers do not know the payload.
     let initial = Plant::hover_state(&spec.plant, false);
     let plant = Plant::new(spec.plant, initial).map_err(|e| RunError::Plant(e.to_string()))?;
-    let mut core: Box<FlightCore<GP_BUDGET>> = Box::new(FlightCore::new(params));
-    core.arm_in_hover();
+    let mut stack = Headless { core: Box::new(FlightCore::new(params)), now: Instant::default() };
+    stack.core.arm_in_hover();
+    let mut board_loop = BoardLoop::<0>::new();
+    let mut no_links: [UdpLink; 0] = [];
     let mut board = SimBoard::new(plant, Sensors::new(spec.sensors, spec.seed));
 
     let sc = spec.scenario;
@@ -193,7 +213,6 @@ pub fn run(spec: &RunSpec) -> Result<RunOutput, RunError> {
     let h = PERIOD_S / PLANT_SUBSTEPS as f64;
     let w0 = sc.waypoint_ned_m(0.0);
     let mut pre = [Prefilter::new(SPRAY_PREFILTER_WN, w0[0]), Prefilter::new(SPRAY_PREFILTER_WN, w0[1])];
-    let mut last_nav = NavSample::at_rest(Instant::default(), GRAVITY_M_S2);
     let mut rows = Vec::with_capacity(steps as usize);
     let mut gp_last = None;
     let wall = WallClock::now();
@@ -215,20 +234,13 @@ pub fn run(spec: &RunSpec) -> Result<RunOutput, RunError> {
             }
         }
         // A finite setpoint is never refused; a refusal would keep the previous one.
-        let _ = core.set_setpoint(Setpoint { pos: sp, yaw_rad: 0.0 });
+        let _ = stack.core.set_setpoint(Setpoint { pos: sp, yaw_rad: 0.0 });
         board.set_time(now);
-        // The simulated board's read cannot fail; if it did, the core would get the previous
-        // sample again and refuse it once stale, as on a board.
-        let nav = board.read().unwrap_or(last_nav);
-        last_nav = nav;
-        let out = core.step(&Inputs { nav }, now);
-        let tel = out.telemetry;
+        let out = board_loop.tick(&mut board, &mut no_links, &mut stack, now);
         if spec.controller.sogp() {
-            gp_last = Some(tel.gp);
+            gp_last = Some(out.telemetry.gp);
         }
         rows.push(log_row(t, &board, wp, v3(&sp.pos_ned_m), &out));
-        // The core never commands a non-finite speed; if it did, the board keeps the last one.
-        let _ = board.write(&out.motors);
         board.inputs.flow_kg_s = sc.flow_kg_s(t);
         board.advance(PLANT_SUBSTEPS, h);
     }

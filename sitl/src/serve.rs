@@ -2,9 +2,10 @@
 //! speaking MAVLink over UDP with PX4's SITL port layout, for QGroundControl, MAVProxy,
 //! pymavlink and MAVSDK.
 //!
-//! One tick per 10 ms of simulated time: read every datagram both links received, hand them to
-//! the autopilot, step it with the sensor sample, apply its motor commands to the plant for
-//! 10 ms, send what the autopilot has to send, then wait for the tick's wall-clock deadline
+//! One board tick ([`BoardLoop::tick`]) per 10 ms of simulated time: read every datagram both
+//! links received, hand them to the autopilot, step it with the sensor sample, write its motor
+//! commands, send what it has to send; then the plant flies 10 ms and the loop waits for the
+//! tick's wall-clock deadline
 //! (`deadline += period / speed`). Simulated time only advances by ticks, so what the vehicle
 //! does does not depend on how busy the host is; only the pacing does.
 
@@ -13,19 +14,19 @@ use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant as WallClock};
+use std::time::Duration;
 
 use plumb_firmware::params::ParamId;
+use plumb_firmware::tick::BoardLoop;
 use plumb_firmware::timing::PERIOD_US;
 use plumb_firmware::{Controller, Params};
-use plumb_hal::{ByteLink, Instant, Motors, NavSource, PayloadSample};
-use plumb_mavlink::Autopilot;
-use plumb_mavlink::{Home, Link};
+use plumb_hal::{Clock, Instant};
+use plumb_mavlink::{Autopilot, Home};
 
 use crate::board::SimBoard;
 use crate::ground::Ground;
 use crate::log::{Row, csv_header};
-use crate::pacer::{LatenessStats, Pacer};
+use crate::pacer::{HostClock, LatenessStats, Pacer};
 use crate::plant::{Plant, PlantParams};
 use crate::runner::{GP_BUDGET, PERIOD_S, log_row, v3};
 use crate::sensors::{SensorConfig, Sensors};
@@ -41,8 +42,8 @@ pub const API_LOCAL_BASE: u16 = 14580;
 /// Base of the API link's remote port (MAVSDK's default 14540).
 pub const API_REMOTE_BASE: u16 = 14540;
 
-/// Datagrams read per link and tick (10 ms): far above what a ground station sends.
-const MAX_DATAGRAMS_PER_TICK: usize = 64;
+/// Wall time between two refreshes of the status line \[µs\].
+const STATUS_PERIOD_US: u64 = 500_000;
 
 /// Plant steps per control period (RK4 at 1 kHz, as the headless runner).
 const PLANT_SUBSTEPS: u32 = crate::runner::PLANT_SUBSTEPS;
@@ -172,56 +173,24 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
 
     let period = Duration::try_from_secs_f64(PERIOD_S / cfg.speed)
         .map_err(|_| format!("--speed {}: too slow or too fast to pace", cfg.speed))?;
-    let mut pacer = Pacer::new(period);
-    let mut buf = [0u8; MAX_DATAGRAM];
-    let mut last_status = WallClock::now();
+    let mut pacer = Pacer::new(HostClock::new(), period);
+    let mut board_loop = Box::new(BoardLoop::<MAX_DATAGRAM>::new());
+    let mut last_status = pacer.clock().now();
     let max_ticks = cfg.duration_s.map(|d| (d / PERIOD_S).round() as u64);
     let mut k: u64 = 0;
-    let mut last_nav = plumb_hal::NavSample::at_rest(Instant::default(), plumb_firmware::math::GRAVITY_M_S2);
     while !stop.load(Ordering::Relaxed) && max_ticks.is_none_or(|m| k < m) {
         let now = Instant::from_micros(k * PERIOD_US);
-        for (link, udp) in Link::ALL.iter().zip(links.iter_mut()) {
-            // What arrived since the last tick, at most MAX_DATAGRAMS_PER_TICK (a flood must not
-            // stall the loop); a read error counts as nothing read.
-            for _ in 0..MAX_DATAGRAMS_PER_TICK {
-                match udp.read(&mut buf) {
-                    Ok(n @ 1..) => ap.receive(*link, buf.get(..n).unwrap_or(&[]), now),
-                    _ => break,
-                }
-            }
-        }
         board.set_time(now);
-        // The simulated board's read cannot fail; if it did, the autopilot would get the
-        // previous sample again and refuse it once stale, as on a board.
-        let nav = board.read().unwrap_or(last_nav);
-        last_nav = nav;
-        let (alpha, beta) = board.plant.swing_angles();
-        let payload = PayloadSample {
-            t_valid: now,
-            swing_alpha_rad: alpha as f32,
-            swing_beta_rad: beta as f32,
-            mass_kg: if board.plant.state.payload_attached {
-                board.plant.state.payload_kg as f32
-            } else {
-                0.0
-            },
-        };
-        let out = ap.step(&nav, Some(&payload), now);
+        let out = board_loop.tick(&mut board, &mut links, &mut *ap, now);
         if let Some(w) = log.as_mut() {
             let sp = v3(&ap.navigator().setpoint().pos.pos_ned_m);
             let row: Row = log_row(now.as_secs_f64(), &board, sp, sp, &out);
             // A full disk must not stop the vehicle: the log is best effort.
             let _ = writeln!(w, "{}", row.csv_line());
         }
-        let _ = board.write(&out.motors);
         board.advance(PLANT_SUBSTEPS, PERIOD_S / PLANT_SUBSTEPS as f64);
-        ap.transmit(now, &mut |link, frame| {
-            if let Some(udp) = links.get_mut(link.index()) {
-                let _ = udp.write(frame);
-            }
-        });
-        if cfg.status_line && last_status.elapsed() >= Duration::from_millis(500) {
-            last_status = WallClock::now();
+        if cfg.status_line && pacer.clock().now().micros_since(last_status) >= STATUS_PERIOD_US {
+            last_status = pacer.clock().now();
             let nav_state = ap.navigator();
             print!(
                 "\r t {:7.1} s  {:<9} {:<8} alt {:6.2} m  swing {:5.1}°  payload {:5.2} kg ",
@@ -229,8 +198,8 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
                 nav_state.mode().name(),
                 if nav_state.is_armed() { "ARMED" } else { "disarmed" },
                 ap.altitude_m(),
-                alpha.to_degrees(),
-                payload.mass_kg
+                board.plant.swing_angles().0.to_degrees(),
+                if board.plant.state.payload_attached { board.plant.state.payload_kg } else { 0.0 }
             );
             let _ = std::io::stdout().flush();
         }

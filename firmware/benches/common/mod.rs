@@ -15,7 +15,7 @@ use plumb_firmware::math::GRAVITY_M_S2;
 use plumb_firmware::pos_ibks::{PosEstimate, PosRef};
 use plumb_firmware::timing::{LOOP_RATE_HZ, PERIOD_US};
 use plumb_firmware::{Controller, FlightCore, Inputs, Params};
-use plumb_hal::{Instant, NavSample, PayloadSample};
+use plumb_hal::{Instant, NavSample, PayloadSample, Readings};
 use plumb_mavlink::Autopilot;
 use plumb_mavlink::frame::{FrameReader, ReaderStats, STX_V1, STX_V2};
 use plumb_mavlink::{Home, LINK_COUNT, Link, STREAMS};
@@ -128,6 +128,11 @@ fn payload(now: Instant) -> PayloadSample {
     PayloadSample { t_valid: now, swing_alpha_rad: 0.05, swing_beta_rad: 1.2, mass_kg: canned::PAYLOAD_KG }
 }
 
+/// What the board of the MAVLink cases reads: at rest, with the payload sample.
+fn readings(now: Instant) -> Readings {
+    Readings { payload: Some(payload(now)), ..Readings::nav(NavSample::at_rest(now, GRAVITY_M_S2)) }
+}
+
 /// An autopilot (default parameters, `Autopilot<DEFAULT_GP_BUDGET>`) disarmed on the ground at
 /// home, at rest, whose next [`TelemetrySet::transmit`] sends the whole default stream set
 /// ([`STREAMS`]: 13 streams, 15 messages with the three NAMED_VALUE_FLOATs) on both links.
@@ -144,8 +149,9 @@ impl TelemetrySet {
         let mut now = Instant::default();
         for k in 0..TELEMETRY_WARMUP_S * u64::from(LOOP_RATE_HZ) {
             now = Instant::from_micros(k * PERIOD_US);
-            ap.step(&NavSample::at_rest(now, GRAVITY_M_S2), Some(&payload(now)), now);
-            ap.transmit(now, &mut |_, _| {});
+            ap.begin(now);
+            ap.step(&readings(now));
+            ap.transmit(&mut |_, _| {});
         }
         let mut set = Self { ap, now };
         set.advance();
@@ -159,12 +165,13 @@ impl TelemetrySet {
     pub fn advance(&mut self) {
         self.now = self.now.add_micros(longest_stream_interval_us());
         let now = self.now;
-        self.ap.step(&NavSample::at_rest(now, GRAVITY_M_S2), Some(&payload(now)), now);
+        self.ap.begin(now);
+        self.ap.step(&readings(now));
     }
 
     /// The encode work: [`Autopilot::transmit`] at the current instant, every frame to `sink`.
     pub fn transmit(&mut self, sink: &mut impl FnMut(Link, &[u8])) {
-        self.ap.transmit(self.now, sink);
+        self.ap.transmit(sink);
     }
 }
 
