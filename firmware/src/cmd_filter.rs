@@ -35,6 +35,8 @@
 
 use nalgebra::Vector3;
 
+use crate::math::sat;
+
 /// Largest `ω_n h` (h = sub-step length) accepted by [`FilterConfig::validate_for_dt`]: the sheet's
 /// accuracy bound for semi-implicit Euler (§2.1).
 pub const MAX_WN_SUBSTEP: f32 = 0.1;
@@ -73,6 +75,12 @@ pub enum FilterConfigError {
 }
 
 impl FilterConfig {
+    /// The fewest sub-steps that keep `ω_n h ≤ MAX_WN_SUBSTEP` over a control period `dt_s` \[s\]
+    /// (1 to 255).
+    pub fn substeps_for(wn_rad_s: f32, dt_s: f32) -> u8 {
+        libm::ceilf(wn_rad_s * dt_s / MAX_WN_SUBSTEP).max(1.0).min(f32::from(u8::MAX)) as u8
+    }
+
     /// Checks the ranges documented on the fields.
     pub fn validate(&self) -> Result<(), FilterConfigError> {
         if !(self.wn_rad_s.is_finite() && self.wn_rad_s > 0.0) {
@@ -116,12 +124,6 @@ pub struct Filtered {
     /// The raw input after the magnitude limit, `S_M(x_c^0)` \[u\]. Equal to `value` when the
     /// input was not finite (so a compensation drive `x_c − raw` is then zero).
     pub raw: f32,
-}
-
-/// Symmetric clamp `sat(x, a)` that cannot panic (`f32::clamp` panics on NaN bounds).
-#[inline]
-fn sat(x: f32, a: f32) -> f32 {
-    x.max(-a).min(a)
 }
 
 /// One command filter (2.1): state `q1` \[u\] and `q2` \[u/s\].

@@ -308,22 +308,18 @@ impl<const N: usize> FlightCore<N> {
             // A different law takes over: it starts from the measured state.
             self.engaged = false;
         }
-        if old.gp != self.gains.gp || self.gp.is_none() {
+        if old.gp != self.gains.gp {
             self.rebuild_gp();
         }
     }
 
-    /// Out of line: building a fresh observer needs its size again in stack, which the 100 Hz
-    /// step must not reserve on every call (it would double the core's RAM on an MCU).
-    #[inline(never)]
+    /// The new GP settings, in place (a fresh observer would need its size again in the step's
+    /// stack). The parameter ranges always give a valid configuration; were one invalid, the
+    /// observer would keep the old one.
     #[cold]
     fn rebuild_gp(&mut self) {
-        let ok = match self.gp.as_mut() {
-            Some(gp) => gp.reconfigure(&self.gains.gp).is_ok(),
-            None => false,
-        };
-        if !ok {
-            self.gp = GpObserver::new(&self.gains.gp).ok();
+        if let Some(gp) = self.gp.as_mut() {
+            let _ = gp.reconfigure(&self.gains.gp);
         }
     }
 

@@ -139,12 +139,14 @@ pub struct Gains {
     pub gp: GpConfig,
 }
 
-/// Largest ω_n·h of one filter sub-step (sheet (2.1): keep ω_n h ≤ 0.1).
-const MAX_WN_H: f32 = 0.1;
-
 fn filter(wn_rad_s: f32, zeta: f32, mag_limit: f32, rate_limit: f32) -> FilterConfig {
-    let n = libm::ceilf(wn_rad_s * DT_S / MAX_WN_H).max(1.0).min(u8::MAX as f32);
-    FilterConfig { wn_rad_s, zeta, mag_limit, rate_limit, substeps: n as u8 }
+    FilterConfig {
+        wn_rad_s,
+        zeta,
+        mag_limit,
+        rate_limit,
+        substeps: FilterConfig::substeps_for(wn_rad_s, DT_S),
+    }
 }
 
 impl Gains {

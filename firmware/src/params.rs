@@ -36,6 +36,10 @@ pub struct ParamInfo {
     pub default: f32,
     /// One-line description.
     pub description: &'static str,
+    /// Changing it replaces the law in force (the controller configuration, the SOGP's
+    /// settings): marked `law` in the table. The new law starts from empty integrators and
+    /// filters, so the autopilot allows it only disarmed or hovering.
+    pub rebuilds_law: bool,
 }
 
 /// Why a parameter could not be set.
@@ -57,7 +61,9 @@ pub enum ParamError {
 pub const PARAM_NAME_MAX: usize = 16;
 
 macro_rules! params {
-    ($( $(#[doc = $doc:literal])+ $name:ident : $kind:ident = $default:expr, unit $unit:literal, min $min:expr, max $max:expr; )+) => {
+    (@law) => { false };
+    (@law law) => { true };
+    ($( $(#[doc = $doc:literal])+ $name:ident : $kind:ident = $default:expr, unit $unit:literal, min $min:expr, max $max:expr $(, $law:ident)?; )+) => {
         /// Identifier of one parameter; its discriminant is its index in [`PARAM_TABLE`].
         #[allow(non_camel_case_types)]
         #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -78,6 +84,7 @@ macro_rules! params {
             max: $max,
             default: $default,
             description: concat!($($doc),+),
+            rebuilds_law: params!(@law $($law)?),
         }, )+ ];
 
         // Names fit MAVLink's 16-byte param_id, and every default lies in its range.
@@ -90,7 +97,7 @@ macro_rules! params {
 
 params! {
     /// Controller configuration: 0 PID, 1 PID+SOGP, 2 IBS, 3 IBS+SOGP, 4 IBKS, 5 IBKS+SOGP.
-    PLB_CTRL: Int = 5.0, unit "", min 0.0, max 5.0;
+    PLB_CTRL: Int = 5.0, unit "", min 0.0, max 5.0, law;
     /// Vehicle mass the controllers assume (m_hat; the paper tunes without the payload).
     PLB_MASS: Float = 17.0, unit "kg", min 0.5, max 200.0;
     /// Vehicle inertia about body x.
@@ -199,27 +206,27 @@ params! {
     PLB_PID_IMAX_Z: Float = 0.8 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 30.0;
 
     /// SOGP training target: 0 auto (effectiveness for IBKS, residual otherwise), 1 acceleration residual, 2 control effectiveness.
-    PLB_GP_TARGET: Int = 0.0, unit "", min 0.0, max 2.0;
+    PLB_GP_TARGET: Int = 0.0, unit "", min 0.0, max 2.0, law;
     /// SOGP RBF length scale, in normalised input units.
-    PLB_GP_LEN: Float = 1.0, unit "", min 0.05, max 20.0;
+    PLB_GP_LEN: Float = 1.0, unit "", min 0.05, max 20.0, law;
     /// SOGP signal variance sigma_f^2 of the residual target.
-    PLB_GP_SF2: Float = 4.0, unit "m^2/s^4", min 1e-4, max 1000.0;
+    PLB_GP_SF2: Float = 4.0, unit "m^2/s^4", min 1e-4, max 1000.0, law;
     /// SOGP noise variance sigma_0^2 of the residual target.
-    PLB_GP_SN2: Float = 0.04, unit "m^2/s^4", min 1e-6, max 100.0;
+    PLB_GP_SN2: Float = 0.04, unit "m^2/s^4", min 1e-6, max 100.0, law;
     /// SOGP signal variance of the effectiveness target (the deviation of zeta from nominal, eq. 52).
-    PLB_GP_ESF2: Float = 0.25, unit "", min 1e-4, max 100.0;
+    PLB_GP_ESF2: Float = 0.25, unit "", min 1e-4, max 100.0, law;
     /// SOGP noise variance of the effectiveness target.
-    PLB_GP_ESN2: Float = 0.05, unit "", min 1e-6, max 100.0;
+    PLB_GP_ESN2: Float = 0.05, unit "", min 1e-6, max 100.0, law;
     /// SOGP novelty tolerance epsilon_tol, relative to sigma_f^2.
-    PLB_GP_EPS: Float = 0.02, unit "", min 1e-6, max 0.9;
+    PLB_GP_EPS: Float = 0.02, unit "", min 1e-6, max 0.9, law;
     /// Horizontal gain k_xy of the residual correction (0: vertical only, see sheet 3.5).
-    PLB_GP_KXY: Float = 0.0, unit "", min 0.0, max 1.0;
+    PLB_GP_KXY: Float = 0.0, unit "", min 0.0, max 1.0, law;
     /// Bound of the horizontal GP correction.
-    PLB_GP_YMAX_XY: Float = 0.3 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 20.0;
+    PLB_GP_YMAX_XY: Float = 0.3 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 20.0, law;
     /// Bound of the vertical GP correction.
-    PLB_GP_YMAX_Z: Float = 0.8 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 30.0;
+    PLB_GP_YMAX_Z: Float = 0.8 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 30.0, law;
     /// Smallest |delta u| accepted for an effectiveness sample (eq. 53 with the absolute value).
-    PLB_GP_EPS_U: Float = 0.05, unit "m/s^2", min 1e-4, max 10.0;
+    PLB_GP_EPS_U: Float = 0.05, unit "m/s^2", min 1e-4, max 10.0, law;
 
     /// Takeoff altitude above home when a takeoff gives none (NAV_TAKEOFF with NaN altitude).
     MIS_TAKEOFF_ALT: Float = 2.5, unit "m", min 0.5, max 500.0;
@@ -406,5 +413,13 @@ mod tests {
         assert_eq!(p.set(ParamId::PLB_CTRL, 6.0), Err(ParamError::OutOfRange));
         assert_eq!(p.set_by_name("PLB_CTRL", 2.0), Ok(ParamId::PLB_CTRL));
         assert_eq!(p.set_by_name("NO_SUCH_PARAM", 1.0), Err(ParamError::UnknownName));
+    }
+
+    #[test]
+    fn the_controller_and_the_gp_settings_are_the_parameters_that_rebuild_the_law() {
+        for info in PARAM_TABLE {
+            let expected = info.name == "PLB_CTRL" || info.name.starts_with("PLB_GP_");
+            assert_eq!(info.rebuilds_law, expected, "{}", info.name);
+        }
     }
 }

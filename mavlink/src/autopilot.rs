@@ -23,7 +23,7 @@ use plumb_firmware::nav::{
 };
 use plumb_firmware::params::{PARAM_COUNT, ParamError, ParamId, Params};
 use plumb_firmware::tick::Stack;
-use plumb_hal::{GpsFix, GpsStatus, Instant, NavSample, Readings};
+use plumb_hal::{GpsFix, GpsStatus, Instant, MOTOR_COUNT, NavSample, Readings};
 
 use crate::{
     self as mav, Endpoint, Event, EventQueue, Home, Link, MissionCommand, MissionError, MissionList, Outcome,
@@ -206,7 +206,7 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
                 mass_kg: p.mass_kg,
             };
         }
-        let max_n = 4.0 * self.core.gains().airframe.f_max_n;
+        let max_n = MOTOR_COUNT as f32 * self.core.gains().airframe.f_max_n;
         t.throttle = if max_n > 0.0 { self.thrust_0_n / max_n } else { 0.0 };
         t
     }
@@ -295,8 +295,11 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
         let id = ParamId::from_index(usize::from(index)).ok_or(mav::ParamSetError::DoesNotExist)?;
         // The controller configuration and the GP's settings change the law in force: only while
         // disarmed or hovering in Hold (see the module doc).
-        let changes_law = id == ParamId::PLB_CTRL || id.info().name.starts_with("PLB_GP_");
-        if changes_law && self.core.params().get(id) != value && self.nav.is_armed() && !self.hovering() {
+        if id.info().rebuilds_law
+            && self.core.params().get(id) != value
+            && self.nav.is_armed()
+            && !self.hovering()
+        {
             self.text(Severity::Warning, "Param: change the controller disarmed or hovering in Hold");
             return Err(mav::ParamSetError::PermissionDenied);
         }

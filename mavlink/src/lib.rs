@@ -90,7 +90,6 @@ pub use params::{int_to_wire, wire_to_int};
 pub use px4::Px4Mode;
 pub use streams::{
     NAME_PAYLOAD_MASS, NAME_SWING_ALPHA, NAME_SWING_BETA, STREAM_COUNT, STREAMS, StreamDefault, capabilities,
-    euler_zyx,
 };
 pub use vehicle::*;
 

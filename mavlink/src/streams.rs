@@ -8,6 +8,8 @@ use crate::vehicle::{
 use crate::{Config, px4::Px4Mode};
 use mavlink::MessageData;
 use mavlink::dialects::common::*;
+use nalgebra::{Quaternion, UnitQuaternion};
+use plumb_firmware::math::euler_zyx;
 use plumb_hal::{BatteryStatus, GpsFix};
 
 /// A stream of the default set: message id and default interval.
@@ -120,7 +122,7 @@ pub(crate) fn build(msg_id: u32, s: &Snapshot, emit: &mut impl FnMut(Emit<'_>)) 
         SYS_STATUS_DATA::ID => sys_status(t, s.rx_errors),
         EXTENDED_SYS_STATE_DATA::ID => extended_sys_state(s.status.landed),
         ATTITUDE_DATA::ID => {
-            let [roll, pitch, yaw] = euler_zyx(t.q_frd_to_ned);
+            let [roll, pitch, yaw] = euler(t.q_frd_to_ned);
             let [p, q, r] = t.rates_frd_rad_s;
             MavMessage::ATTITUDE(ATTITUDE_DATA {
                 time_boot_ms: s.time_boot_ms(),
@@ -218,16 +220,11 @@ pub fn capabilities() -> MavProtocolCapability {
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
 }
 
-/// Euler angles `[roll, pitch, yaw]` \[rad\] of `q = [w, x, y, z]` (body FRD → NED).
-/// Order ZYX intrinsic (yaw, then pitch, then roll), as in MAVLink ATTITUDE.
-pub fn euler_zyx(q: [f32; 4]) -> [f32; 3] {
+/// Euler angles `[roll, pitch, yaw]` \[rad\] of `q = [w, x, y, z]` (body FRD → NED), with the
+/// flight core's conversion (ZYX, as in MAVLink ATTITUDE).
+fn euler(q: [f32; 4]) -> [f32; 3] {
     let [w, x, y, z] = q;
-    let roll = libm::atan2f(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y));
-    // Constant, non-NaN bounds: clamp cannot panic here (a NaN input stays NaN).
-    let sin_pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0);
-    let pitch = libm::asinf(sin_pitch);
-    let yaw = libm::atan2f(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z));
-    [roll, pitch, yaw]
+    euler_zyx(&UnitQuaternion::new_unchecked(Quaternion::new(w, x, y, z))).into()
 }
 
 /// Heading in `[0, 360)` degrees from a yaw \[rad\].
@@ -346,7 +343,7 @@ pub(crate) fn extended_sys_state(landed: LandedState) -> MavMessage {
 fn global_position_int(home: &Home, t: &Telemetry, time_boot_ms: u32) -> MavMessage {
     let g = home.local_to_global(t.pos_ned_m);
     let [vn, ve, vd] = t.vel_ned_m_s;
-    let yaw = euler_zyx(t.q_frd_to_ned)[2];
+    let yaw = euler(t.q_frd_to_ned)[2];
     MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
         time_boot_ms,
         lat: g.lat_e7,
@@ -429,7 +426,7 @@ fn vfr_hud(t: &Telemetry) -> MavMessage {
         groundspeed: speed,
         alt,
         climb: -t.vel_ned_m_s[2],
-        heading: heading_deg(euler_zyx(t.q_frd_to_ned)[2]) as i16,
+        heading: heading_deg(euler(t.q_frd_to_ned)[2]) as i16,
         throttle: (t.throttle * 100.0).clamp(0.0, 100.0) as u16,
     })
 }
@@ -501,7 +498,7 @@ mod tests {
     #[test]
     fn euler_of_a_zyx_quaternion_gives_back_the_angles() {
         for (r, p, y) in [(0.1, -0.2, 0.3), (-0.5, 0.4, -2.5), (0.0, 0.0, 3.0)] {
-            let e = euler_zyx(q_from_euler(r, p, y));
+            let e = euler(q_from_euler(r, p, y));
             assert!((e[0] - r).abs() < 1e-5 && (e[1] - p).abs() < 1e-5 && (e[2] - y).abs() < 1e-5, "{e:?}");
         }
     }

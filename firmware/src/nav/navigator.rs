@@ -1,7 +1,11 @@
-//! The [`Navigator`]: the mode machine, the mission runner and the auto-disarm timers around the
-//! land detector and the shaper. See the [module docs](super) for the transition table.
+//! The [`Navigator`]: the mode machine and the auto-disarm timers around the land detector and
+//! the shaper; the mission runner ([`mission_run`]) and the land/RTL phases ([`land`]) are its
+//! own files. See the [module docs](super) for the transition table.
 
-use nalgebra::{Vector2, Vector3};
+mod land;
+mod mission_run;
+
+use nalgebra::Vector3;
 use plumb_hal::Instant;
 
 use crate::flight::{Setpoint, valid_at};
@@ -12,13 +16,15 @@ use crate::timing::DT_S;
 use super::config::NavConfig;
 use super::land_detector::{LandDetector, LandDetectorInput, LandTransition};
 use super::mission::{
-    ItemError, MAX_ITEM_ALT_M, MAX_ITEM_DISTANCE_M, Mission, MissionItem, MissionProgress, MissionState,
+    ItemError, MAX_ITEM_ALT_M, MAX_ITEM_DISTANCE_M, Mission, MissionProgress, MissionState,
 };
 use super::mode::{FlightMode, LandedState};
 use super::shaper::{Shaper, ShaperLimits, ShaperTarget};
 use super::types::{
     DisarmReason, Failsafe, NavEvent, NavEvents, NavOutput, NavRefusal, OffboardSetpoint, VehicleState,
 };
+use land::{LandPhase, RtlPhase};
+use mission_run::{ItemPhase, MissionExec};
 
 /// On the ground and armed, the setpoint sits this far below the vehicle \[m\], so that the
 /// position law asks for well under hover thrust and the motors run near idle (`PLB_FMIN`):
@@ -63,26 +69,6 @@ enum Guidance {
     Follow(PosRef),
 }
 
-/// Steps of a landing.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum LandPhase {
-    /// Not begun: fly to `ne` first if given and far.
-    Start { ne: Option<Vector2<f32>> },
-    /// Flying to the landing point at the current altitude.
-    Transit { target: Vector3<f32> },
-    /// Descending over `ne`.
-    Descend { ne: Vector2<f32> },
-}
-
-/// Steps of an RTL.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum RtlPhase {
-    Start,
-    Climb { target: Vector3<f32> },
-    Return { target: Vector3<f32> },
-    Land(LandPhase),
-}
-
 /// The mode and what it is doing.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum ModeState {
@@ -106,53 +92,6 @@ impl ModeState {
         }
     }
 }
-
-/// Steps of one mission item.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum ItemPhase {
-    Start,
-    /// Climbing from the ground before an item that needs the air.
-    ImplicitTakeoff {
-        target: Vector3<f32>,
-    },
-    /// A Takeoff item.
-    Takeoff {
-        target: Vector3<f32>,
-    },
-    /// Flying to a point; then wait `hold_s`.
-    Transit {
-        target: Vector3<f32>,
-        radius_m: f32,
-        hold_s: f32,
-    },
-    /// Waiting at a point.
-    Wait {
-        target: Vector3<f32>,
-        until: Instant,
-    },
-    /// A Land item.
-    Land(LandPhase),
-}
-
-/// Where the mission is.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct MissionExec {
-    current: u16,
-    phase: ItemPhase,
-    started: bool,
-    complete: bool,
-    /// Where to loiter once complete.
-    hold: Option<Vector3<f32>>,
-}
-
-impl MissionExec {
-    const fn new() -> Self {
-        Self { current: 0, phase: ItemPhase::Start, started: false, complete: false, hold: None }
-    }
-}
-
-/// Upper bound of item transitions in one period (every DO item passes without a period).
-const MISSION_STEPS_PER_PERIOD: usize = 4 * super::mission::MISSION_CAPACITY + 8;
 
 /// The navigator: modes, missions, land detection and setpoint shaping. Pure logic: each
 /// [`step`](Self::step) takes the vehicle state and `now`, and returns the setpoint, the arm
@@ -699,17 +638,6 @@ impl Navigator {
         self.emit(NavEvent::ModeChanged(mode));
     }
 
-    /// Entering Mission (or arming in it): a complete mission restarts when on the ground, as
-    /// PX4 resets a finished mission after landing; otherwise the current item (re)begins.
-    fn mission_enter(&mut self) {
-        if self.exec.complete && (self.detector.landed() || !self.armed) {
-            self.exec = MissionExec::new();
-            self.speed_override_m_s = None;
-            self.emit(NavEvent::MissionCurrent(0));
-        }
-        self.exec.phase = ItemPhase::Start;
-    }
-
     fn detect_landing(&mut self, vs: &VehicleState, now: Instant) {
         let sp = &self.setpoint.pos;
         let commanded_down = sp.vel_ned_m_s.z > self.cfg.land.z_vel_max_m_s
@@ -852,80 +780,6 @@ impl Navigator {
         }
     }
 
-    fn land_step(&mut self, phase: LandPhase, vs: &VehicleState) -> (Guidance, LandPhase) {
-        let auto = self.cfg.auto_limits(self.cruise_speed_m_s());
-        let mut phase = phase;
-        if let LandPhase::Start { ne } = phase {
-            let stop = self.shaper.stop_point(&auto);
-            phase = match ne {
-                Some(ne) if (ne - vs.pos_ned_m.xy()).norm() > self.cfg.accept_radius_m => {
-                    LandPhase::Transit { target: Vector3::new(ne.x, ne.y, stop.z) }
-                }
-                Some(ne) => LandPhase::Descend { ne },
-                None => LandPhase::Descend { ne: stop.xy() },
-            };
-        }
-        if let LandPhase::Transit { target } = phase {
-            if Self::xy_reached(&target, vs, self.cfg.accept_radius_m) {
-                phase = LandPhase::Descend { ne: target.xy() };
-            } else {
-                return (Guidance::Shaped(ShaperTarget::Position(target), auto), phase);
-            }
-        }
-        let ne = match phase {
-            LandPhase::Descend { ne } => ne,
-            _ => vs.pos_ned_m.xy(),
-        };
-        let lim = ShaperLimits { dn_m_s: auto.dn_m_s.max(self.cfg.land_speed_m_s), ..auto };
-        let vz = self.cfg.land_descent_speed(self.home_z() - vs.pos_ned_m.z);
-        let target =
-            ShaperTarget::Descend { ne_m: ne, vz_m_s: vz, floor_z_ned_m: vs.pos_ned_m.z + GROUND_PUSH_M };
-        (Guidance::Shaped(target, lim), phase)
-    }
-
-    fn rtl_step(&mut self, phase: RtlPhase, vs: &VehicleState) -> Guidance {
-        let auto = self.cfg.auto_limits(self.cruise_speed_m_s());
-        let home = self.home_ned_m.unwrap_or(Vector3::new(vs.pos_ned_m.x, vs.pos_ned_m.y, 0.0));
-        let mut phase = phase;
-        if phase == RtlPhase::Start {
-            if self.detector.landed() {
-                // RTL on the ground stays there.
-                return Guidance::GroundIdle;
-            }
-            let stop = self.shaper.stop_point(&auto);
-            // Return at the higher of the current and the return altitude (as PX4).
-            let z_ret = stop.z.min(home.z - self.cfg.rtl_return_alt_m);
-            phase = if stop.z - z_ret > self.cfg.alt_accept_m {
-                RtlPhase::Climb { target: Vector3::new(stop.x, stop.y, z_ret) }
-            } else {
-                RtlPhase::Return { target: Vector3::new(home.x, home.y, z_ret) }
-            };
-        }
-        if let RtlPhase::Climb { target } = phase {
-            if self.alt_reached(target.z, vs) {
-                phase = RtlPhase::Return { target: Vector3::new(home.x, home.y, target.z) };
-            } else {
-                self.mode = ModeState::Rtl(phase);
-                return Guidance::Shaped(ShaperTarget::Position(target), auto);
-            }
-        }
-        if let RtlPhase::Return { target } = phase {
-            if Self::xy_reached(&target, vs, self.cfg.accept_radius_m) {
-                phase = RtlPhase::Land(LandPhase::Start { ne: Some(home.xy()) });
-            } else {
-                self.mode = ModeState::Rtl(phase);
-                return Guidance::Shaped(ShaperTarget::Position(target), auto);
-            }
-        }
-        let land = match phase {
-            RtlPhase::Land(p) => p,
-            _ => LandPhase::Start { ne: Some(home.xy()) },
-        };
-        let (g, p) = self.land_step(land, vs);
-        self.mode = ModeState::Rtl(RtlPhase::Land(p));
-        g
-    }
-
     fn offboard_guidance(&mut self, vs: &VehicleState) -> Guidance {
         let lim = self.cfg.offboard_limits();
         let Some((sp, _)) = self.offboard else {
@@ -945,167 +799,4 @@ impl Navigator {
             (None, None, _) => Guidance::Shaped(ShaperTarget::Position(self.shaper.stop_point(&lim)), lim),
         }
     }
-
-    /// Item `idx` is done: report it (navigation items only, as PX4) and move on.
-    fn item_done(&mut self, idx: u16) {
-        if self.mission.get(usize::from(idx)).is_some_and(MissionItem::is_nav) {
-            self.emit(NavEvent::MissionItemReached(idx));
-        }
-        self.advance();
-    }
-
-    fn advance(&mut self) {
-        self.exec.phase = ItemPhase::Start;
-        let next = self.exec.current.saturating_add(1);
-        if usize::from(next) >= self.mission.len() {
-            self.exec.complete = true;
-            self.exec.hold = None;
-            self.emit(NavEvent::MissionComplete);
-        } else {
-            self.exec.current = next;
-            self.emit(NavEvent::MissionCurrent(next));
-        }
-    }
-
-    /// The first phase of `item`.
-    fn begin_item(&mut self, item: MissionItem, vs: &VehicleState, now: Instant) -> Option<ItemPhase> {
-        let auto = self.cfg.auto_limits(self.cruise_speed_m_s());
-        let landed = self.detector.landed();
-        let here = if landed { vs.pos_ned_m } else { self.shaper.stop_point(&auto) };
-        let takeoff_z = self.home_z() - self.cfg.takeoff_alt_m;
-        // Items that need the air start with a takeoff when landed (PX4 does the same).
-        let climb_first = |target: &Vector3<f32>| ItemPhase::ImplicitTakeoff {
-            target: Vector3::new(vs.pos_ned_m.x, vs.pos_ned_m.y, takeoff_z.min(target.z)),
-        };
-        match item {
-            MissionItem::Waypoint { pos_ned_m, hold_s, accept_radius_m, yaw_rad } => {
-                if landed {
-                    return Some(climb_first(&pos_ned_m));
-                }
-                if let Some(y) = yaw_rad {
-                    self.yaw_rad = y;
-                }
-                let radius_m = accept_radius_m.unwrap_or(self.cfg.accept_radius_m);
-                Some(ItemPhase::Transit { target: pos_ned_m, radius_m, hold_s })
-            }
-            MissionItem::Takeoff { alt_m } => {
-                Some(ItemPhase::Takeoff { target: Vector3::new(here.x, here.y, self.home_z() - alt_m) })
-            }
-            MissionItem::Land { ne_m } => (!landed).then_some(ItemPhase::Land(LandPhase::Start { ne: ne_m })),
-            MissionItem::ReturnToLaunch => {
-                self.exec.complete = true;
-                self.exec.hold = None;
-                self.emit(NavEvent::MissionComplete);
-                self.enter_mode(FlightMode::Rtl);
-                None
-            }
-            MissionItem::ChangeSpeed { speed_m_s } => {
-                self.speed_override_m_s = Some(speed_m_s.min(self.cfg.xy_vel_max_m_s));
-                None
-            }
-            MissionItem::LoiterTime { time_s, pos_ned_m } => match pos_ned_m {
-                Some(p) if landed => Some(climb_first(&p)),
-                Some(p) => {
-                    Some(ItemPhase::Transit { target: p, radius_m: self.cfg.accept_radius_m, hold_s: time_s })
-                }
-                None if landed => {
-                    Some(ItemPhase::Wait { target: here, until: now.add_micros(secs_us(time_s)) })
-                }
-                None => Some(ItemPhase::Transit {
-                    target: here,
-                    radius_m: self.cfg.accept_radius_m,
-                    hold_s: time_s,
-                }),
-            },
-        }
-    }
-
-    /// The mission's guidance; DO items and finished items pass within the period.
-    fn mission_step(&mut self, vs: &VehicleState, now: Instant) -> Guidance {
-        let auto = self.cfg.auto_limits(self.cruise_speed_m_s());
-        let takeoff = self.cfg.takeoff_limits();
-        let landed = self.detector.landed();
-        self.exec.started = true;
-        for _ in 0..MISSION_STEPS_PER_PERIOD {
-            if self.mode() != FlightMode::Mission {
-                // A ReturnToLaunch item handed over to RTL; it starts next period.
-                return Guidance::Shaped(ShaperTarget::Position(self.shaper.stop_point(&auto)), auto);
-            }
-            if self.exec.complete {
-                let t = self
-                    .exec
-                    .hold
-                    .unwrap_or_else(|| if landed { vs.pos_ned_m } else { self.shaper.stop_point(&auto) });
-                self.exec.hold = Some(t);
-                return Guidance::Shaped(ShaperTarget::Position(t), auto);
-            }
-            let idx = self.exec.current;
-            let Some(item) = self.mission.get(usize::from(idx)).copied() else {
-                self.exec.complete = true;
-                continue;
-            };
-            match self.exec.phase {
-                ItemPhase::Start => match self.begin_item(item, vs, now) {
-                    Some(p) => self.exec.phase = p,
-                    None if self.mode() == FlightMode::Mission && !self.exec.complete => {
-                        // A DO item, or a Land while landed.
-                        self.item_done(idx);
-                    }
-                    None => {}
-                },
-                ItemPhase::ImplicitTakeoff { target } => {
-                    if !landed && self.alt_reached(target.z, vs) {
-                        self.exec.phase = ItemPhase::Start;
-                    } else {
-                        return Guidance::Shaped(ShaperTarget::Position(target), takeoff);
-                    }
-                }
-                ItemPhase::Takeoff { target } => {
-                    if !landed && self.alt_reached(target.z, vs) {
-                        self.item_done(idx);
-                    } else {
-                        return Guidance::Shaped(ShaperTarget::Position(target), takeoff);
-                    }
-                }
-                ItemPhase::Transit { target, radius_m, hold_s } => {
-                    if !landed && self.point_reached(&target, vs, radius_m) {
-                        if hold_s > 0.0 {
-                            if self.mission.get(usize::from(idx)).is_some_and(MissionItem::is_nav) {
-                                self.emit(NavEvent::MissionItemReached(idx));
-                            }
-                            self.exec.phase =
-                                ItemPhase::Wait { target, until: now.add_micros(secs_us(hold_s)) };
-                        } else {
-                            self.item_done(idx);
-                        }
-                    } else {
-                        return Guidance::Shaped(ShaperTarget::Position(target), auto);
-                    }
-                }
-                ItemPhase::Wait { target, until } => {
-                    if now >= until {
-                        self.advance();
-                    } else {
-                        return Guidance::Shaped(ShaperTarget::Position(target), auto);
-                    }
-                }
-                ItemPhase::Land(phase) => {
-                    if landed {
-                        self.item_done(idx);
-                    } else {
-                        let (g, p) = self.land_step(phase, vs);
-                        self.exec.phase = ItemPhase::Land(p);
-                        return g;
-                    }
-                }
-            }
-        }
-        Guidance::Shaped(ShaperTarget::Position(self.shaper.stop_point(&auto)), auto)
-    }
-}
-
-/// Seconds (finite, ≥ 0, validated) to microseconds.
-fn secs_us(s: f32) -> u64 {
-    let us = libm::roundf(s.max(0.0) * 1.0e6);
-    if us.is_finite() { us as u64 } else { 0 }
 }

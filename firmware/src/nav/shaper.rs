@@ -32,7 +32,7 @@
 
 use nalgebra::{Vector2, Vector3};
 
-use crate::cmd_filter::{CommandFilter3, FilterConfig, MAX_WN_SUBSTEP};
+use crate::cmd_filter::{CommandFilter3, FilterConfig};
 use crate::math::finite3;
 use crate::pos_ibks::PosRef;
 
@@ -290,7 +290,7 @@ impl Shaper {
 
         // 2. Command filter (2.1), ζ = 1; the rate limit never cuts a rate already reached.
         let wn = if wn_rad_s.is_finite() && wn_rad_s > 0.0 { wn_rad_s } else { 1.0 };
-        let substeps = libm::ceilf(wn * dt_s / MAX_WN_SUBSTEP).clamp(1.0, f32::from(u8::MAX)) as u8;
+        let substeps = FilterConfig::substeps_for(wn, dt_s);
         let prev_vel = self.filter.rate();
         let axis_limit = [lim.xy_m_s, lim.xy_m_s, lim.up_m_s.max(lim.dn_m_s)];
         let cfg = core::array::from_fn(|i| FilterConfig {
