@@ -253,14 +253,14 @@ impl CommandFilter3 {
 
     /// [`CommandFilter::step`] on each axis `i` with `cfg[i]`, over one period `dt_s` \[s\].
     pub fn step(&mut self, x_raw: &Vector3<f32>, cfg: &[FilterConfig; 3], dt_s: f32) -> Filtered3 {
-        let mut out = Filtered3 { value: Vector3::zeros(), rate: Vector3::zeros(), raw: Vector3::zeros() };
-        for i in 0..3 {
-            let o = self.axes[i].step(x_raw[i], &cfg[i], dt_s);
-            out.value[i] = o.value;
-            out.rate[i] = o.rate;
-            out.raw[i] = o.raw;
+        let [a0, a1, a2] = &mut self.axes;
+        let [c0, c1, c2] = cfg;
+        let o = [a0.step(x_raw.x, c0, dt_s), a1.step(x_raw.y, c1, dt_s), a2.step(x_raw.z, c2, dt_s)];
+        Filtered3 {
+            value: Vector3::new(o[0].value, o[1].value, o[2].value),
+            rate: Vector3::new(o[0].rate, o[1].rate, o[2].rate),
+            raw: Vector3::new(o[0].raw, o[1].raw, o[2].raw),
         }
-        out
     }
 }
 
@@ -301,9 +301,8 @@ impl Compensator3 {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return self.xi;
         }
-        for i in 0..3 {
-            let k = k_per_s[i].max(0.0);
-            let u = drive[i];
+        for ((xi, &k), &u) in self.xi.iter_mut().zip(k_per_s.iter()).zip(drive.iter()) {
+            let k = k.max(0.0);
             if !(k.is_finite() && u.is_finite()) {
                 continue;
             }
@@ -311,9 +310,9 @@ impl Compensator3 {
             let decay = libm::expf(-x);
             // (1 − e^{−x})/K: expm1 keeps it accurate for small x; the series covers K → 0.
             let gain_s = if x > 1.0e-6 { -libm::expm1f(-x) / k } else { dt_s * (1.0 - 0.5 * x) };
-            let next = decay * self.xi[i] + gain_s * u;
+            let next = decay * *xi + gain_s * u;
             if next.is_finite() {
-                self.xi[i] = next;
+                *xi = next;
             }
         }
         self.xi

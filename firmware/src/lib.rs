@@ -12,6 +12,11 @@
 //!
 //! Frames: world NED, body FRD; SI units and radians inside.
 #![no_std]
+// Nothing on the loop path may panic: no unwrap/expect/panic!, no unchecked indexing (tests may).
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)
+)]
 #![forbid(unsafe_code)]
 
 #[cfg(test)]
@@ -20,8 +25,10 @@ extern crate std;
 pub mod actuator;
 pub mod att_ibks;
 pub mod cmd_filter;
+#[allow(clippy::indexing_slicing)] // Indexes by axis and basis slot; left to the owners' rewrites.
 pub mod flight;
 pub mod gains;
+#[allow(clippy::indexing_slicing)] // Indexes by axis and basis slot; left to the owners' rewrites.
 pub mod gp_obs;
 pub mod ibs;
 pub mod math;
@@ -30,6 +37,7 @@ pub mod nav;
 pub mod params;
 pub mod pid;
 pub mod pos_ibks;
+#[allow(clippy::indexing_slicing)] // Indexes by axis and basis slot; left to the owners' rewrites.
 pub mod sogp;
 pub mod thrust_att;
 pub mod tick;

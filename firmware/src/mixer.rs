@@ -140,11 +140,11 @@ pub struct MixOutput {
 /// `B f` (1.21): the wrench produced by rotor thrusts `f` \[N\].
 pub fn effect(f: &[f32; 4], a: &Airframe) -> Wrench {
     let mut w = Wrench { thrust_n: 0.0, torque_frd_nm: Vector3::zeros() };
-    for i in 0..4 {
-        w.thrust_n += f[i];
-        w.torque_frd_nm.x += a.arm_d_m * ROLL_ROW[i] * f[i];
-        w.torque_frd_nm.y += a.arm_d_m * PITCH_ROW[i] * f[i];
-        w.torque_frd_nm.z += a.c_m_m * SPIN[i] * f[i];
+    for (((&fi, roll), pitch), spin) in f.iter().zip(ROLL_ROW).zip(PITCH_ROW).zip(SPIN) {
+        w.thrust_n += fi;
+        w.torque_frd_nm.x += a.arm_d_m * roll * fi;
+        w.torque_frd_nm.y += a.arm_d_m * pitch * fi;
+        w.torque_frd_nm.z += a.c_m_m * spin * fi;
     }
     w
 }
@@ -155,13 +155,17 @@ fn split(w: &Wrench, a: &Airframe) -> ([f32; 4], [f32; 4], [f32; 4]) {
     let tx = 0.25 * w.torque_frd_nm.x / a.arm_d_m;
     let ty = 0.25 * w.torque_frd_nm.y / a.arm_d_m;
     let tz = 0.25 * w.torque_frd_nm.z / a.c_m_m;
-    let mut rp = [0.0; 4];
-    let mut yaw = [0.0; 4];
-    for i in 0..4 {
-        rp[i] = ROLL_ROW[i] * tx + PITCH_ROW[i] * ty;
-        yaw[i] = SPIN[i] * tz;
+    let rp = per_rotor(&ROLL_ROW, &PITCH_ROW, |roll, pitch| roll * tx + pitch * ty);
+    ([t; 4], rp, SPIN.map(|spin| spin * tz))
+}
+
+/// `[op(a_i, b_i)]` for the four rotors.
+fn per_rotor(a: &[f32; 4], b: &[f32; 4], op: impl Fn(f32, f32) -> f32) -> [f32; 4] {
+    let mut out = [0.0; 4];
+    for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
+        *o = op(x, y);
     }
-    ([t; 4], rp, yaw)
+    out
 }
 
 /// `B⁻¹ u` (1.22), unsaturated: rotor thrusts \[N\] that produce `w` exactly (they may lie outside
@@ -169,7 +173,7 @@ fn split(w: &Wrench, a: &Airframe) -> ([f32; 4], [f32; 4], [f32; 4]) {
 /// commands.
 pub fn allocate(w: &Wrench, a: &Airframe) -> [f32; 4] {
     let (t, rp, yaw) = split(w, a);
-    core::array::from_fn(|i| t[i] + rp[i] + yaw[i])
+    per_rotor(&per_rotor(&t, &rp, |a, b| a + b), &yaw, |a, b| a + b)
 }
 
 fn max4(x: &[f32; 4]) -> f32 {
@@ -235,7 +239,7 @@ fn allocate_prioritised(w: &Wrench, a: &Airframe) -> ([f32; 4], Saturation) {
     }
 
     // Step 3: common offset (spread ≤ range, so at most one side can be violated).
-    let mut f: [f32; 4] = core::array::from_fn(|i| t[i] + rp[i]);
+    let mut f = per_rotor(&t, &rp, |a, b| a + b);
     let (hi, lo) = (max4(&f), min4(&f));
     let offset = if hi > f_max {
         f_max - hi
@@ -251,9 +255,9 @@ fn allocate_prioritised(w: &Wrench, a: &Airframe) -> ([f32; 4], Saturation) {
 
     // Step 4: largest λ ∈ [0, 1] with f_min ≤ f_i + λ yaw_i ≤ f_max for every rotor.
     let mut lambda: f32 = 1.0;
-    for i in 0..4 {
-        let room = if yaw[i] > 0.0 { f_max - f[i] } else { f[i] - f_min };
-        let need = yaw[i].abs();
+    for (&y, &fi) in yaw.iter().zip(&f) {
+        let room = if y > 0.0 { f_max - fi } else { fi - f_min };
+        let need = y.abs();
         if need > room {
             lambda = lambda.min(room.max(0.0) / need);
         }
@@ -261,8 +265,8 @@ fn allocate_prioritised(w: &Wrench, a: &Airframe) -> ([f32; 4], Saturation) {
     if lambda < 1.0 {
         sat.yaw = true;
     }
-    for i in 0..4 {
-        f[i] += lambda * yaw[i];
+    for (fi, &y) in f.iter_mut().zip(&yaw) {
+        *fi += lambda * y;
     }
     (f, sat)
 }

@@ -298,6 +298,7 @@ impl ParamId {
     /// The table row.
     pub fn info(self) -> &'static ParamInfo {
         // ALL and PARAM_TABLE are generated from the same list, so every id has a row.
+        #[allow(clippy::indexing_slicing)]
         &PARAM_TABLE[self as usize]
     }
 }

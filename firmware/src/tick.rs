@@ -9,10 +9,7 @@
 //! for the next deadline after [`BoardLoop::tick`] returns. What runs on the board is a
 //! [`Stack`]: the flight core alone, or the autopilot of `plumb-mavlink` with its links.
 
-use plumb_hal::{
-    ByteLink, GpsReceiver, HealthMonitor, Instant, Motors, NavSample, NavSource, PayloadSensor, PowerMonitor,
-    Readings,
-};
+use plumb_hal::{ByteLink, Instant, Motors, NavSample, NavSource, PayloadSensor, Readings, StatusSource};
 
 use crate::flight::Outputs;
 use crate::math::GRAVITY_M_S2;
@@ -36,9 +33,9 @@ pub trait Stack {
 
 /// What a board offers the tick: the navigation source and the motors, and the optional sensors
 /// (a board without one returns an error from its read, and the stack sees `None`).
-pub trait Board: NavSource + Motors + PayloadSensor + PowerMonitor + GpsReceiver + HealthMonitor {}
+pub trait Board: NavSource + Motors + PayloadSensor + StatusSource {}
 
-impl<B: NavSource + Motors + PayloadSensor + PowerMonitor + GpsReceiver + HealthMonitor> Board for B {}
+impl<B: NavSource + Motors + PayloadSensor + StatusSource> Board for B {}
 
 /// Failed HAL calls, counted (the tick never stops for one).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -110,9 +107,7 @@ impl<const RX: usize> BoardLoop<RX> {
         let readings = Readings {
             nav,
             payload: PayloadSensor::read(board).ok(),
-            battery: board.battery().ok(),
-            gps: board.gps_status().ok(),
-            health: board.health().ok(),
+            status: board.status().unwrap_or_default(),
         };
         let out = stack.step(&readings);
         if board.write(&out.motors).is_err() {

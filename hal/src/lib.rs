@@ -2,13 +2,18 @@
 //!
 //! The core (`plumb-firmware`) needs these things from a board: navigation and IMU samples, motor
 //! outputs, a byte link for MAVLink, parameter storage and a clock, and for the ground station the
-//! payload, battery, GPS receiver and sensor health. Each is a small, fallible trait here, named
-//! for its role; [`Readings`] is what one tick read from them. The SITL implements them on the host; a Cortex-M board
+//! payload and the board's status (battery, GPS receiver, sensor health). Each is a small,
+//! fallible trait here, named for its role; [`Readings`] is what one tick read from them. The SITL implements them on the host; a Cortex-M board
 //! implements them over its drivers. Nothing here allocates.
 //!
 //! Frames and units follow the flight core: world frame NED, body frame FRD, SI units, radians.
 //! Every sample carries its time of validity (when it was sampled, not when it was read).
 #![no_std]
+// Nothing on the loop path may panic: no unwrap/expect/panic!, no unchecked indexing (tests may).
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)
+)]
 #![forbid(unsafe_code)]
 
 use nalgebra::{UnitQuaternion, Vector3};
@@ -153,14 +158,6 @@ pub struct BatteryStatus {
     pub consumed_ah: Option<f32>,
 }
 
-/// A battery monitor (a power module on a board, the simulated pack in SITL).
-pub trait PowerMonitor {
-    /// The board's error type.
-    type Error: Error;
-    /// The newest battery state.
-    fn battery(&mut self) -> Result<BatteryStatus, Self::Error>;
-}
-
 /// GPS fix type.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum GpsFix {
@@ -188,14 +185,6 @@ pub struct GpsStatus {
     pub vdop: Option<f32>,
 }
 
-/// A GPS receiver's status (the position itself reaches the core through [`NavSource`]).
-pub trait GpsReceiver {
-    /// The board's error type.
-    type Error: Error;
-    /// The newest receiver status.
-    fn gps_status(&mut self) -> Result<GpsStatus, Self::Error>;
-}
-
 /// Which sensors and outputs the board's drivers find healthy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct SensorHealth {
@@ -215,34 +204,41 @@ pub struct SensorHealth {
     pub battery: bool,
 }
 
-/// The board's view of its own sensors' health.
-pub trait HealthMonitor {
-    /// The board's error type.
-    type Error: Error;
-    /// The health now.
-    fn health(&mut self) -> Result<SensorHealth, Self::Error>;
+/// What the board knows of itself, for the ground station (`None`: no such device, or its
+/// read failed). The GPS position itself reaches the core through [`NavSource`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BoardStatus {
+    /// Battery monitor (a power module; the simulated pack in SITL).
+    pub battery: Option<BatteryStatus>,
+    /// GPS receiver status.
+    pub gps: Option<GpsStatus>,
+    /// Sensor health as the drivers see it.
+    pub health: Option<SensorHealth>,
 }
 
-/// What one tick read from the board: the navigation sample, and whatever the optional sensors
-/// gave (`None`: no such sensor, or its read failed).
+/// The board's battery, GPS receiver and sensor health.
+pub trait StatusSource {
+    /// The board's error type.
+    type Error: Error;
+    /// The newest status.
+    fn status(&mut self) -> Result<BoardStatus, Self::Error>;
+}
+
+/// What one tick read from the board.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Readings {
     /// Navigation/IMU sample.
     pub nav: NavSample,
-    /// Payload sensor.
+    /// Payload sensor (`None`: none, or its read failed).
     pub payload: Option<PayloadSample>,
-    /// Battery monitor.
-    pub battery: Option<BatteryStatus>,
-    /// GPS receiver status.
-    pub gps: Option<GpsStatus>,
-    /// Sensor health.
-    pub health: Option<SensorHealth>,
+    /// Battery, GPS status and health.
+    pub status: BoardStatus,
 }
 
 impl Readings {
     /// A navigation sample and nothing else.
     pub fn nav(nav: NavSample) -> Self {
-        Self { nav, payload: None, battery: None, gps: None, health: None }
+        Self { nav, payload: None, status: BoardStatus::default() }
     }
 }
 

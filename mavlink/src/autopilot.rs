@@ -81,6 +81,30 @@ fn item_error(e: ItemError) -> MissionError {
     }
 }
 
+/// The STATUSTEXT of a navigator event, if it has one.
+fn event_text(e: NavEvent) -> Option<(Severity, &'static str)> {
+    use nav::{DisarmReason as Why, Failsafe as Fs};
+    Some(match e {
+        NavEvent::Armed => (Severity::Info, "Armed"),
+        NavEvent::Disarmed(Why::Command) => (Severity::Info, "Disarmed"),
+        NavEvent::Disarmed(Why::Forced) => (Severity::Info, "Disarmed (forced)"),
+        NavEvent::Disarmed(Why::Landed) => (Severity::Info, "Disarmed after landing"),
+        NavEvent::Disarmed(Why::Preflight) => (Severity::Info, "Disarmed: no takeoff"),
+        NavEvent::Liftoff => (Severity::Info, "Takeoff detected"),
+        NavEvent::Touchdown => (Severity::Info, "Landing detected"),
+        NavEvent::TakeoffComplete => (Severity::Info, "Takeoff complete"),
+        NavEvent::MissionComplete => (Severity::Info, "Mission finished"),
+        NavEvent::Failsafe(Fs::OffboardLoss) => (Severity::Critical, "Failsafe: offboard lost, holding"),
+        NavEvent::Failsafe(Fs::NavigationLoss) => (Severity::Critical, "Failsafe: navigation lost, landing"),
+        NavEvent::Failsafe(Fs::External) => (Severity::Critical, "Failsafe"),
+        NavEvent::ModeChanged(_)
+        | NavEvent::LandedStateChanged(_)
+        | NavEvent::MissionItemReached(_)
+        | NavEvent::RepositionReached
+        | NavEvent::MissionCurrent(_) => return None,
+    })
+}
+
 fn finite_or_none(v: f32) -> Option<f32> {
     v.is_finite().then_some(v)
 }
@@ -180,7 +204,7 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
         }
         // The board says what its sensors are worth; a stale estimate makes them all unusable.
         let ok = self.nav_fresh();
-        let h = self.board.health.unwrap_or_default();
+        let h = self.board.status.health.unwrap_or_default();
         t.health = mav::Health {
             gyro: ok && h.gyro,
             accel: ok && h.accel,
@@ -193,9 +217,9 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
             rc: None,
             prearm: ok && !self.nav.is_armed(),
         };
-        let gps = self.board.gps.unwrap_or_default();
+        let gps = self.board.status.gps.unwrap_or_default();
         t.gps = if ok { gps } else { GpsStatus { fix: GpsFix::NoFix, satellites: 0, ..gps } };
-        t.battery = self.board.battery.unwrap_or_default();
+        t.battery = self.board.status.battery.unwrap_or_default();
         let progress = self.nav.mission_progress();
         t.mission_current = progress.current;
         t.mission_state = progress.state;
@@ -455,31 +479,13 @@ impl<const N: usize> Autopilot<N> {
         v.thrust_0_n = o.telemetry.thrust_0_n;
         for e in &out.events {
             match *e {
-                NavEvent::Armed => v.text(Severity::Info, "Armed"),
-                NavEvent::Disarmed(r) => {
-                    let why = match r {
-                        nav::DisarmReason::Command => "Disarmed",
-                        nav::DisarmReason::Forced => "Disarmed (forced)",
-                        nav::DisarmReason::Landed => "Disarmed after landing",
-                        nav::DisarmReason::Preflight => "Disarmed: no takeoff",
-                    };
-                    v.text(Severity::Info, why);
-                }
                 NavEvent::ModeChanged(_) | NavEvent::LandedStateChanged(_) => v.push(Event::StateChanged),
-                NavEvent::Liftoff => v.text(Severity::Info, "Takeoff detected"),
-                NavEvent::Touchdown => v.text(Severity::Info, "Landing detected"),
-                NavEvent::TakeoffComplete => v.text(Severity::Info, "Takeoff complete"),
                 NavEvent::MissionItemReached(seq) => v.push(Event::MissionItemReached(seq)),
-                NavEvent::MissionComplete => v.text(Severity::Info, "Mission finished"),
-                NavEvent::Failsafe(f) => {
-                    let text = match f {
-                        nav::Failsafe::OffboardLoss => "Failsafe: offboard lost, holding",
-                        nav::Failsafe::NavigationLoss => "Failsafe: navigation lost, landing",
-                        nav::Failsafe::External => "Failsafe",
-                    };
-                    v.text(Severity::Critical, text);
+                e => {
+                    if let Some((severity, text)) = event_text(e) {
+                        v.text(severity, text);
+                    }
                 }
-                NavEvent::RepositionReached | NavEvent::MissionCurrent(_) => {}
             }
         }
         v.refresh_status();

@@ -140,7 +140,7 @@ impl Endpoint {
         if let Some(msg_id) = follow_up {
             // After the ACK, from compid 1, on the asking link (MAVSDK matches msgid + compid).
             let snap = self.snapshot(now, vehicle);
-            let l = &mut self.links[link.index()];
+            let l = self.link_mut(link);
             streams::build(msg_id, &snap, &mut |e| l.emit(e));
         }
     }
@@ -149,7 +149,7 @@ impl Endpoint {
     /// know can be answered too.
     fn send_ack(&mut self, link: Link, to: Peer, command: u16, result: CmdResult) {
         let ack = wire::command_ack(command, result.mav_result(), to.system_id, to.component_id);
-        self.links[link.index()].push_raw(wire::COMMAND_ACK_ID, wire::COMMAND_ACK_EXTRA_CRC, &ack);
+        self.link_mut(link).push_raw(wire::COMMAND_ACK_ID, wire::COMMAND_ACK_EXTRA_CRC, &ack);
     }
 
     /// MAV_CMD_SET_MESSAGE_INTERVAL on `link`: p1 message id, p2 interval \[µs\] (-1 disable,
@@ -168,12 +168,14 @@ impl Endpoint {
             }
             None
         } else if interval == 0.0 {
-            Some(STREAMS[i].interval_us)
+            STREAMS.get(i).map(|s| s.interval_us)
         } else {
             // `as` saturates at u32::MAX (~71 min).
             Some((interval as u32).max(MIN_STREAM_INTERVAL_US))
         };
-        let slot = &mut self.links[link.index()].streams[i];
+        let Some(slot) = self.link_mut(link).streams.get_mut(i) else {
+            return Outcome::new(CmdResult::Unsupported);
+        };
         slot.interval_us = new;
         slot.due = now;
         Outcome::ACCEPTED

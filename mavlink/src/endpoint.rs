@@ -180,6 +180,8 @@ pub(crate) struct LinkState {
 }
 
 impl LinkState {
+    // A const loop over two arrays of STREAM_COUNT slots: the index is always in range.
+    #[allow(clippy::indexing_slicing)]
     const fn new(system_id: u8) -> Self {
         let mut streams = [Slot { interval_us: None, due: Instant::from_micros(0) }; STREAM_COUNT];
         let mut i = 0;
@@ -211,8 +213,10 @@ impl LinkState {
     pub(crate) fn push(&mut self, msg: &MavMessage) {
         let mut payload = [0u8; MAX_PAYLOAD_LEN];
         match serialize_sent(msg, &mut payload) {
-            Some((msg_id, extra_crc, len)) => self.push_raw(msg_id, extra_crc, &payload[..len]),
-            None => bump(&mut self.stats.tx_dropped),
+            Some((msg_id, extra_crc, len)) if let Some(p) = payload.get(..len) => {
+                self.push_raw(msg_id, extra_crc, p)
+            }
+            _ => bump(&mut self.stats.tx_dropped),
         }
     }
 
@@ -220,8 +224,8 @@ impl LinkState {
     pub(crate) fn push_raw(&mut self, msg_id: u32, extra_crc: u8, payload: &[u8]) {
         let mut buf = [0u8; MAX_TX_FRAME_LEN];
         match self.writer.encode_raw(msg_id, extra_crc, payload, &mut buf) {
-            Some(n) => self.push_frame(&buf[..n]),
-            None => bump(&mut self.stats.tx_dropped),
+            Some(n) if let Some(frame) = buf.get(..n) => self.push_frame(frame),
+            _ => bump(&mut self.stats.tx_dropped),
         }
     }
 
@@ -245,14 +249,16 @@ impl LinkState {
     /// Queue a stream's message now (an on-change send) and restart its period.
     fn push_stream_now(&mut self, slot: usize, now: Instant, msg: Emit<'_>) {
         self.emit(msg);
-        if let Some(interval) = self.streams[slot].interval_us {
-            self.streams[slot].due = now.add_micros(u64::from(interval));
+        if let Some(s) = self.streams.get_mut(slot)
+            && let Some(interval) = s.interval_us
+        {
+            s.due = now.add_micros(u64::from(interval));
         }
     }
 
     fn run_streams(&mut self, now: Instant, snap: &Snapshot) {
         for (i, def) in STREAMS.iter().enumerate() {
-            let slot = self.streams[i];
+            let Some(slot) = self.streams.get_mut(i) else { continue };
             let Some(interval) = slot.interval_us else { continue };
             if now < slot.due {
                 continue;
@@ -263,7 +269,7 @@ impl LinkState {
             if due <= now {
                 due = now.add_micros(u64::from(interval));
             }
-            self.streams[i].due = due;
+            slot.due = due;
             streams::build(def.msg_id, snap, &mut |e| self.emit(e));
         }
     }
@@ -301,21 +307,39 @@ impl Endpoint {
         &self.cfg
     }
 
+    /// The state of `link`.
+    pub(crate) fn link(&self, link: Link) -> &LinkState {
+        let [gcs, api] = &self.links;
+        match link {
+            Link::Gcs => gcs,
+            Link::Api => api,
+        }
+    }
+
+    /// The state of `link`, to change.
+    pub(crate) fn link_mut(&mut self, link: Link) -> &mut LinkState {
+        let [gcs, api] = &mut self.links;
+        match link {
+            Link::Gcs => gcs,
+            Link::Api => api,
+        }
+    }
+
     /// Counters of `link`.
     pub fn stats(&self, link: Link) -> LinkStats {
-        let l = &self.links[link.index()];
+        let l = self.link(link);
         LinkStats { rx: l.reader.stats(), ..l.stats }
     }
 
     /// The last peer heard sending a HEARTBEAT on `link`, and when (for a datalink-loss
     /// failsafe).
     pub fn peer(&self, link: Link) -> Option<(Peer, Instant)> {
-        self.links[link.index()].peer
+        self.link(link).peer
     }
 
     /// The interval \[µs\] of stream `msg_id` on `link`; `None` if disabled or not a stream.
     pub fn stream_interval_us(&self, link: Link, msg_id: u32) -> Option<u32> {
-        streams::stream_index(msg_id).and_then(|i| self.links[link.index()].streams[i].interval_us)
+        streams::stream_index(msg_id).and_then(|i| self.link(link).streams.get(i)?.interval_us)
     }
 
     /// True while a mission upload is in progress.
@@ -327,7 +351,7 @@ impl Endpoint {
     /// are queued and go out on the next [`poll`](Self::poll).
     pub fn handle(&mut self, link: Link, bytes: &[u8], now: Instant, vehicle: &mut impl Vehicle) {
         let mut input = bytes;
-        while let Some(frame) = self.links[link.index()].reader.next_frame(&mut input) {
+        while let Some(frame) = self.link_mut(link).reader.next_frame(&mut input) {
             self.on_frame(link, &frame, now, vehicle);
             // A command may have changed mode or arm state: heartbeat right after its ACK.
             self.check_status(now, vehicle.status(), false);
@@ -379,9 +403,11 @@ impl Endpoint {
     fn flush(&mut self, sink: &mut impl FnMut(Link, &[u8])) {
         for (l, link) in self.links.iter_mut().zip(Link::ALL) {
             let mut rest: &[u8] = &l.outbox;
-            while let Some(n) = v2_frame_len(rest) {
-                sink(link, &rest[..n]);
-                rest = &rest[n..];
+            while let Some(n) = v2_frame_len(rest)
+                && let Some((frame, tail)) = rest.split_at_checked(n)
+            {
+                sink(link, frame);
+                rest = tail;
             }
             l.outbox.clear();
         }
@@ -402,7 +428,7 @@ impl Endpoint {
 
     /// Queue on `link`.
     pub(crate) fn queue(&mut self, link: Link, msg: &MavMessage) {
-        self.links[link.index()].push(msg);
+        self.link_mut(link).push(msg);
     }
 
     /// Queue on every link.
@@ -424,7 +450,7 @@ impl Endpoint {
     }
 
     pub(crate) fn count_ignored(&mut self, link: Link) {
-        bump(&mut self.links[link.index()].stats.ignored);
+        bump(&mut self.link_mut(link).stats.ignored);
     }
 
     fn check_status(&mut self, now: Instant, status: VehicleStatus, force: bool) {
@@ -490,8 +516,8 @@ impl Endpoint {
             }
             _ => match wire::decode_handled(frame) {
                 Some(Ok(msg)) => self.on_message(link, src, &msg, wire::mission_type(frame), now, vehicle),
-                Some(Err(_)) => bump(&mut self.links[link.index()].stats.parse_errors),
-                None => bump(&mut self.links[link.index()].stats.unhandled),
+                Some(Err(_)) => bump(&mut self.link_mut(link).stats.parse_errors),
+                None => bump(&mut self.link_mut(link).stats.unhandled),
             },
         }
     }
@@ -506,7 +532,7 @@ impl Endpoint {
         vehicle: &mut impl Vehicle,
     ) {
         match msg {
-            MavMessage::HEARTBEAT(_) => self.links[link.index()].peer = Some((src, now)),
+            MavMessage::HEARTBEAT(_) => self.link_mut(link).peer = Some((src, now)),
             MavMessage::PING(p) => {
                 // A request targets 0/0; a PING with a target is a reply to someone's request.
                 if p.target_system == 0 && p.target_component == 0 {
@@ -571,14 +597,14 @@ impl Endpoint {
                     self.count_ignored(link);
                 }
             }
-            _ => bump(&mut self.links[link.index()].stats.unhandled),
+            _ => bump(&mut self.link_mut(link).stats.unhandled),
         }
     }
 
     fn on_setpoint(&mut self, link: Link, sp: Option<OffboardSetpoint>, vehicle: &mut impl Vehicle) {
         match sp {
             Some(sp) => vehicle.offboard_setpoint(&sp),
-            None => bump(&mut self.links[link.index()].stats.rejected),
+            None => bump(&mut self.link_mut(link).stats.rejected),
         }
     }
 }

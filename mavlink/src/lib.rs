@@ -64,11 +64,18 @@
 //! No message signing, FTP, PARAM_EXT, SET_ATTITUDE_TARGET, geofence or rally points; one
 //! mission upload at a time; STATUSTEXT is cut at 50 bytes (not chunked).
 #![no_std]
+// Nothing on the loop path may panic: no unwrap/expect/panic!, no unchecked indexing (tests may).
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)
+)]
 #![forbid(unsafe_code)]
 
 pub mod autopilot;
 mod commands;
 mod endpoint;
+// Byte parsing at offsets the frame's length was checked against first.
+#[allow(clippy::indexing_slicing)]
 pub mod frame;
 pub mod geo;
 mod mission;
@@ -77,6 +84,7 @@ mod params;
 pub mod px4;
 mod streams;
 mod vehicle;
+#[allow(clippy::indexing_slicing)]
 mod wire;
 
 #[cfg(test)]

@@ -138,7 +138,7 @@ fn item_msg(item: &MissionItem, seq: u16, current: bool, to: Peer) -> MavMessage
 impl Endpoint {
     fn mission_ack(&mut self, link: Link, to: Peer, r: MavMissionResult, mission_type: u8) {
         let ack = wire::mission_ack(to.system_id, to.component_id, r as u8, mission_type);
-        self.links[link.index()].push_raw(mav::MISSION_ACK_DATA::ID, mav::MISSION_ACK_DATA::EXTRA_CRC, &ack);
+        self.link_mut(link).push_raw(mav::MISSION_ACK_DATA::ID, mav::MISSION_ACK_DATA::EXTRA_CRC, &ack);
     }
 
     fn request_next_item(&mut self, now: Instant) {
@@ -211,7 +211,7 @@ impl Endpoint {
         vehicle: &mut impl Vehicle,
     ) {
         let Some(mut u) = self.upload.filter(|_| self.is_uploader(link, src)) else {
-            return bump(&mut self.links[link.index()].stats.unhandled);
+            return bump(&mut self.link_mut(link).stats.unhandled);
         };
         if raw.mission_type != MISSION_TYPE_MISSION {
             return self.count_ignored(link);
@@ -274,11 +274,7 @@ impl Endpoint {
         }
         let count = if mission_type == MISSION_TYPE_MISSION { vehicle.mission_count() } else { 0 };
         let reply = wire::mission_count(count, src.system_id, src.component_id, mission_type);
-        self.links[link.index()].push_raw(
-            mav::MISSION_COUNT_DATA::ID,
-            mav::MISSION_COUNT_DATA::EXTRA_CRC,
-            &reply,
-        );
+        self.link_mut(link).push_raw(mav::MISSION_COUNT_DATA::ID, mav::MISSION_COUNT_DATA::EXTRA_CRC, &reply);
     }
 
     pub(crate) fn on_mission_request_int(

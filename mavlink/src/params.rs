@@ -123,7 +123,7 @@ fn lookup(vehicle: &impl Vehicle, index: i16, name: &CharArray<16>) -> Option<u1
 impl Endpoint {
     /// PARAM_REQUEST_LIST: (re)start the paced list on the asking link.
     pub(crate) fn on_param_request_list(&mut self, link: Link, now: Instant) {
-        self.links[link.index()].param_cursor = Some(ParamCursor { next: 0, due: now });
+        self.link_mut(link).param_cursor = Some(ParamCursor { next: 0, due: now });
     }
 
     /// PARAM_REQUEST_READ: PARAM_VALUE, or PARAM_ERROR(DOES_NOT_EXIST).

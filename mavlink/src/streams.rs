@@ -61,6 +61,7 @@ pub(crate) fn stream_index(msg_id: u32) -> Option<usize> {
 }
 
 /// Index of `msg_id` in [`STREAMS`], for constants (fails to compile if it is not there).
+#[allow(clippy::indexing_slicing, clippy::panic)] // Evaluated at compile time only.
 pub(crate) const fn slot(msg_id: u32) -> usize {
     let mut i = 0;
     while i < STREAM_COUNT {

@@ -2,8 +2,8 @@
 //! implements them over its drivers. The runner talks to the core only through these.
 
 use plumb_hal::{
-    BatteryStatus, ErrorKind, GpsFix, GpsReceiver, GpsStatus, HealthMonitor, Instant, MotorCommands, Motors,
-    NavSample, NavSource, PayloadSample, PayloadSensor, PowerMonitor, SensorHealth,
+    BatteryStatus, BoardStatus, ErrorKind, GpsFix, GpsStatus, Instant, MotorCommands, Motors, NavSample,
+    NavSource, PayloadSample, PayloadSensor, SensorHealth, StatusSource,
 };
 
 use crate::ground::Ground;
@@ -134,26 +134,11 @@ impl PayloadSensor for SimBoard {
     }
 }
 
-impl PowerMonitor for SimBoard {
+impl StatusSource for SimBoard {
     type Error = ErrorKind;
 
-    fn battery(&mut self) -> Result<BatteryStatus, ErrorKind> {
-        Ok(self.avionics.battery)
-    }
-}
-
-impl GpsReceiver for SimBoard {
-    type Error = ErrorKind;
-
-    fn gps_status(&mut self) -> Result<GpsStatus, ErrorKind> {
-        Ok(self.avionics.gps)
-    }
-}
-
-impl HealthMonitor for SimBoard {
-    type Error = ErrorKind;
-
-    fn health(&mut self) -> Result<SensorHealth, ErrorKind> {
-        Ok(self.avionics.health)
+    fn status(&mut self) -> Result<BoardStatus, ErrorKind> {
+        let a = &self.avionics;
+        Ok(BoardStatus { battery: Some(a.battery), gps: Some(a.gps), health: Some(a.health) })
     }
 }

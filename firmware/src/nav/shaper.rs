@@ -293,11 +293,16 @@ impl Shaper {
         let substeps = FilterConfig::substeps_for(wn, dt_s);
         let prev_vel = self.filter.rate();
         let axis_limit = [lim.xy_m_s, lim.xy_m_s, lim.up_m_s.max(lim.dn_m_s)];
-        let cfg = core::array::from_fn(|i| FilterConfig {
+        let rate_limits = [
+            axis_limit[0].max(prev_vel.x.abs()),
+            axis_limit[1].max(prev_vel.y.abs()),
+            axis_limit[2].max(prev_vel.z.abs()),
+        ];
+        let cfg = rate_limits.map(|rate_limit| FilterConfig {
             wn_rad_s: wn,
             zeta: SHAPER_ZETA,
             mag_limit: f32::INFINITY,
-            rate_limit: axis_limit[i].max(prev_vel[i].abs()),
+            rate_limit,
             substeps,
         });
         let out = self.filter.step(&p, &cfg, dt_s);
