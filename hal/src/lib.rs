@@ -198,10 +198,26 @@ pub struct SensorHealth {
     pub baro: bool,
     /// GPS receiver.
     pub gps: bool,
+    /// Attitude and heading estimator.
+    pub ahrs: bool,
     /// Motor outputs (ESCs).
     pub motors: bool,
     /// Battery monitor.
     pub battery: bool,
+}
+
+impl SensorHealth {
+    /// Everything healthy.
+    pub const ALL_OK: Self = Self {
+        gyro: true,
+        accel: true,
+        mag: true,
+        baro: true,
+        gps: true,
+        ahrs: true,
+        motors: true,
+        battery: true,
+    };
 }
 
 /// What the board knows of itself, for the ground station (`None`: no such device, or its

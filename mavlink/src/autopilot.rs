@@ -23,7 +23,7 @@ use plumb_firmware::nav::{
 };
 use plumb_firmware::params::{PARAM_COUNT, ParamError, ParamId, Params};
 use plumb_firmware::tick::Stack;
-use plumb_hal::{GpsFix, GpsStatus, Instant, MOTOR_COUNT, NavSample, Readings};
+use plumb_hal::{GpsFix, GpsStatus, Instant, MOTOR_COUNT, NavSample, Readings, SensorHealth};
 
 use crate::{
     self as mav, Endpoint, Event, EventQueue, Home, Link, MissionCommand, MissionError, MissionList, Outcome,
@@ -205,18 +205,16 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
         // The board says what its sensors are worth; a stale estimate makes them all unusable.
         let ok = self.nav_fresh();
         let h = self.board.status.health.unwrap_or_default();
-        t.health = mav::Health {
+        let sensors = SensorHealth {
             gyro: ok && h.gyro,
             accel: ok && h.accel,
             mag: ok && h.mag,
             baro: ok && h.baro,
             gps: ok && h.gps,
-            ahrs: ok,
-            motors: h.motors,
-            battery: h.battery,
-            rc: None,
-            prearm: ok && !self.nav.is_armed(),
+            ahrs: ok && h.ahrs,
+            ..h
         };
+        t.health = mav::Health { sensors, rc: None, prearm: ok && !self.nav.is_armed() };
         let gps = self.board.status.gps.unwrap_or_default();
         t.gps = if ok { gps } else { GpsStatus { fix: GpsFix::NoFix, satellites: 0, ..gps } };
         t.battery = self.board.status.battery.unwrap_or_default();
@@ -438,24 +436,48 @@ impl<const N: usize> Autopilot<N> {
         Self { endpoint: Endpoint::new(mav::Config::new(system_id)), vehicle }
     }
 
-    /// A tick starts at `now`: what the links received, the step and the transmit that follow
-    /// all happen at this time.
-    pub fn begin(&mut self, now: Instant) {
+    /// The flight core.
+    pub fn core(&self) -> &FlightCore<N> {
+        &self.vehicle.core
+    }
+
+    /// The navigator.
+    pub fn navigator(&self) -> &Navigator {
+        &self.vehicle.nav
+    }
+
+    /// Home.
+    pub fn home(&self) -> &Home {
+        &self.vehicle.home
+    }
+
+    /// The MAVLink endpoint (link statistics).
+    pub fn endpoint(&self) -> &Endpoint {
+        &self.endpoint
+    }
+
+    /// Altitude above home of the last sample \[m\].
+    pub fn altitude_m(&self) -> f32 {
+        self.vehicle.last_nav.map_or(0.0, |n| -(n.pos_ned_m.dot(&e3())))
+    }
+}
+
+/// The autopilot as the board tick runs it; links by their index in [`Link::ALL`].
+impl<const N: usize> Stack for Autopilot<N> {
+    /// The only place the autopilot learns the time: every call until the next `begin` is at
+    /// this `now`.
+    fn begin(&mut self, now: Instant) {
         self.vehicle.now = now;
     }
 
-    /// Bytes received on `link`.
-    pub fn receive(&mut self, link: Link, bytes: &[u8]) {
-        self.endpoint.handle(link, bytes, self.vehicle.now, &mut self.vehicle);
-    }
-
-    /// What is due on the links now (streams, replies, events).
-    pub fn transmit(&mut self, sink: &mut impl FnMut(Link, &[u8])) {
-        self.endpoint.poll(self.vehicle.now, &mut self.vehicle, sink);
+    fn receive(&mut self, link: usize, bytes: &[u8]) {
+        if let Some(&l) = Link::ALL.get(link) {
+            self.endpoint.handle(l, bytes, self.vehicle.now, &mut self.vehicle);
+        }
     }
 
     /// One control period: the navigator, then the core.
-    pub fn step(&mut self, readings: &Readings) -> Outputs {
+    fn step(&mut self, readings: &Readings) -> Outputs {
         let v = &mut self.vehicle;
         let now = v.now;
         let nav_sample = &readings.nav;
@@ -492,50 +514,8 @@ impl<const N: usize> Autopilot<N> {
         o
     }
 
-    /// The flight core.
-    pub fn core(&self) -> &FlightCore<N> {
-        &self.vehicle.core
-    }
-
-    /// The navigator.
-    pub fn navigator(&self) -> &Navigator {
-        &self.vehicle.nav
-    }
-
-    /// Home.
-    pub fn home(&self) -> &Home {
-        &self.vehicle.home
-    }
-
-    /// The MAVLink endpoint (link statistics).
-    pub fn endpoint(&self) -> &Endpoint {
-        &self.endpoint
-    }
-
-    /// Altitude above home of the last sample \[m\].
-    pub fn altitude_m(&self) -> f32 {
-        self.vehicle.last_nav.map_or(0.0, |n| -(n.pos_ned_m.dot(&e3())))
-    }
-}
-
-/// The board tick's view: links by their index in [`Link::ALL`].
-impl<const N: usize> Stack for Autopilot<N> {
-    fn begin(&mut self, now: Instant) {
-        Autopilot::begin(self, now);
-    }
-
-    fn receive(&mut self, link: usize, bytes: &[u8]) {
-        if let Some(&l) = Link::ALL.get(link) {
-            Autopilot::receive(self, l, bytes);
-        }
-    }
-
-    fn step(&mut self, readings: &Readings) -> Outputs {
-        Autopilot::step(self, readings)
-    }
-
     fn transmit(&mut self, sink: &mut dyn FnMut(usize, &[u8])) {
-        Autopilot::transmit(self, &mut |l, bytes| sink(l.index(), bytes));
+        self.endpoint.poll(self.vehicle.now, &mut self.vehicle, &mut |l, bytes| sink(l.index(), bytes));
     }
 }
 

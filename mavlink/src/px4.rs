@@ -109,16 +109,8 @@ impl Px4Mode {
     }
 
     /// The navigator's mode, if Plumb flies this one.
-    pub const fn flight_mode(self) -> Option<FlightMode> {
-        Some(match self {
-            Px4Mode::AutoLoiter => FlightMode::Hold,
-            Px4Mode::AutoTakeoff => FlightMode::Takeoff,
-            Px4Mode::AutoMission => FlightMode::Mission,
-            Px4Mode::AutoRtl => FlightMode::Rtl,
-            Px4Mode::AutoLand => FlightMode::Land,
-            Px4Mode::Offboard => FlightMode::Offboard,
-            _ => return None,
-        })
+    pub fn flight_mode(self) -> Option<FlightMode> {
+        FlightMode::ALL.into_iter().find(|&m| Px4Mode::from(m) == self)
     }
 }
 

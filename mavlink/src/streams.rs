@@ -268,7 +268,7 @@ pub(crate) fn heartbeat(status: &VehicleStatus) -> MavMessage {
 
 fn sys_status(t: &Telemetry, rx_errors: u32) -> MavMessage {
     use MavSysStatusSensor as S;
-    let h = &t.health;
+    let h = &t.health.sensors;
     let mut present = S::MAV_SYS_STATUS_SENSOR_3D_GYRO
         | S::MAV_SYS_STATUS_SENSOR_3D_ACCEL
         | S::MAV_SYS_STATUS_SENSOR_3D_MAG
@@ -288,13 +288,13 @@ fn sys_status(t: &Telemetry, rx_errors: u32) -> MavMessage {
         (h.ahrs, S::MAV_SYS_STATUS_AHRS),
         (h.motors, S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS),
         (h.battery, S::MAV_SYS_STATUS_SENSOR_BATTERY),
-        (h.prearm, S::MAV_SYS_STATUS_PREARM_CHECK),
+        (t.health.prearm, S::MAV_SYS_STATUS_PREARM_CHECK),
     ] {
         if ok {
             health |= bit;
         }
     }
-    if let Some(rc_ok) = h.rc {
+    if let Some(rc_ok) = t.health.rc {
         present |= S::MAV_SYS_STATUS_SENSOR_RC_RECEIVER;
         if rc_ok {
             health |= S::MAV_SYS_STATUS_SENSOR_RC_RECEIVER;

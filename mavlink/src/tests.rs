@@ -814,7 +814,7 @@ fn sys_status_health_bits_follow_the_vehicle_and_prearm() {
     assert_eq!(s.battery_remaining, 90);
 
     rig.v.telem.health.prearm = false;
-    rig.v.telem.health.gps = false;
+    rig.v.telem.health.sensors.gps = false;
     rig.v.telem.health.rc = Some(false);
     let s = status(&rig.run_for(1_000_000));
     assert!(s.onboard_control_sensors_present.contains(S::MAV_SYS_STATUS_PREARM_CHECK));

@@ -6,7 +6,7 @@
 
 use crate::geo::Home;
 use crate::px4::Px4Mode;
-use plumb_hal::{BatteryStatus, GpsStatus, Instant};
+use plumb_hal::{BatteryStatus, GpsStatus, Instant, SensorHealth};
 
 // The flight core's own types, sent as they are (the wire numbers are mapped where messages are
 // built, in `streams` and `params`).
@@ -199,22 +199,8 @@ pub struct VehicleStatus {
 /// enabled (RC only when `rc` is `Some`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Health {
-    /// 3D gyro.
-    pub gyro: bool,
-    /// 3D accelerometer.
-    pub accel: bool,
-    /// 3D magnetometer.
-    pub mag: bool,
-    /// Absolute pressure (baro).
-    pub baro: bool,
-    /// GPS (MAVSDK `is_global_position_ok` needs it).
-    pub gps: bool,
-    /// Attitude and heading estimate (AHRS).
-    pub ahrs: bool,
-    /// Motor outputs.
-    pub motors: bool,
-    /// Battery.
-    pub battery: bool,
+    /// The board's sensors and outputs (GPS: MAVSDK `is_global_position_ok` needs it).
+    pub sensors: SensorHealth,
     /// RC receiver: `None` if there is none, else its health.
     pub rc: Option<bool>,
     /// Arming would be accepted now (MAV_SYS_STATUS_PREARM_CHECK; MAVSDK `is_armable`).
@@ -223,18 +209,7 @@ pub struct Health {
 
 impl Health {
     /// Everything present and healthy, no RC receiver.
-    pub const ALL_OK: Health = Health {
-        gyro: true,
-        accel: true,
-        mag: true,
-        baro: true,
-        gps: true,
-        ahrs: true,
-        motors: true,
-        battery: true,
-        rc: None,
-        prearm: true,
-    };
+    pub const ALL_OK: Health = Health { sensors: SensorHealth::ALL_OK, rc: None, prearm: true };
 }
 
 /// The slung payload as estimated by the flight core (sent as NAMED_VALUE_FLOAT).

@@ -11,39 +11,18 @@ use crate::plant::{Inputs, Plant};
 use crate::sensors::Sensors;
 
 /// What the simulated vehicle's avionics report besides navigation: no battery or GPS model yet,
-/// so fixed figures a scenario may change.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Avionics {
-    /// Battery state: a 12S pack at storage voltage, full.
-    pub battery: BatteryStatus,
-    /// GPS receiver: a good 3D fix.
-    pub gps: GpsStatus,
-    /// Sensor health: all healthy.
-    pub health: SensorHealth,
-}
-
-impl Default for Avionics {
-    fn default() -> Self {
-        Self {
-            battery: BatteryStatus {
-                voltage_v: 46.8,
-                current_a: None,
-                remaining: Some(1.0),
-                consumed_ah: None,
-            },
-            gps: GpsStatus { fix: GpsFix::Fix3d, satellites: 14, hdop: Some(0.7), vdop: Some(1.0) },
-            health: SensorHealth {
-                gyro: true,
-                accel: true,
-                mag: true,
-                baro: true,
-                gps: true,
-                motors: true,
-                battery: true,
-            },
-        }
-    }
-}
+/// so fixed figures a scenario may change (a 12S pack at storage voltage, full; a good 3D fix;
+/// every sensor healthy).
+pub const SIM_STATUS: BoardStatus = BoardStatus {
+    battery: Some(BatteryStatus {
+        voltage_v: 46.8,
+        current_a: None,
+        remaining: Some(1.0),
+        consumed_ah: None,
+    }),
+    gps: Some(GpsStatus { fix: GpsFix::Fix3d, satellites: 14, hdop: Some(0.7), vdop: Some(1.0) }),
+    health: Some(SensorHealth::ALL_OK),
+};
 
 /// The plant with its sensors and the motor inputs currently applied.
 #[derive(Debug, Clone)]
@@ -58,8 +37,8 @@ pub struct SimBoard {
     pub ground: Option<Ground>,
     /// The vehicle rested on the ground after the last plant step.
     pub on_ground: bool,
-    /// Battery, GPS receiver and health.
-    pub avionics: Avionics,
+    /// Battery, GPS receiver and health ([`SIM_STATUS`] at first).
+    pub status: BoardStatus,
     now: Instant,
 }
 
@@ -75,7 +54,7 @@ impl SimBoard {
             inputs,
             ground: None,
             on_ground: false,
-            avionics: Avionics::default(),
+            status: SIM_STATUS,
             now: Instant::default(),
         }
     }
@@ -138,7 +117,6 @@ impl StatusSource for SimBoard {
     type Error = ErrorKind;
 
     fn status(&mut self) -> Result<BoardStatus, ErrorKind> {
-        let a = &self.avionics;
-        Ok(BoardStatus { battery: Some(a.battery), gps: Some(a.gps), health: Some(a.health) })
+        Ok(self.status)
     }
 }

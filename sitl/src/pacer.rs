@@ -15,16 +15,10 @@ pub struct HostClock {
     start: std::time::Instant,
 }
 
-impl HostClock {
-    /// A clock that reads 0 now.
-    pub fn new() -> Self {
-        Self { start: std::time::Instant::now() }
-    }
-}
-
 impl Default for HostClock {
+    /// A clock that reads 0 now.
     fn default() -> Self {
-        Self::new()
+        Self { start: std::time::Instant::now() }
     }
 }
 

@@ -173,7 +173,7 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
 
     let period = Duration::try_from_secs_f64(PERIOD_S / cfg.speed)
         .map_err(|_| format!("--speed {}: too slow or too fast to pace", cfg.speed))?;
-    let mut pacer = Pacer::new(HostClock::new(), period);
+    let mut pacer = Pacer::new(HostClock::default(), period);
     let mut board_loop = Box::new(BoardLoop::<MAX_DATAGRAM>::new());
     let mut last_status = pacer.clock().now();
     let max_ticks = cfg.duration_s.map(|d| (d / PERIOD_S).round() as u64);
@@ -195,7 +195,7 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
             print!(
                 "\r t {:7.1} s  {:<9} {:<8} alt {:6.2} m  swing {:5.1}°  payload {:5.2} kg ",
                 now.as_secs_f64(),
-                nav_state.mode().name(),
+                format!("{:?}", nav_state.mode()),
                 if nav_state.is_armed() { "ARMED" } else { "disarmed" },
                 ap.altitude_m(),
                 board.plant.swing_angles().0.to_degrees(),

@@ -13,12 +13,13 @@ use plumb_firmware::gains::Gains;
 use plumb_firmware::gp_obs::{GP_INPUTS, GpStats};
 use plumb_firmware::math::GRAVITY_M_S2;
 use plumb_firmware::pos_ibks::{PosEstimate, PosRef};
+use plumb_firmware::tick::Stack;
 use plumb_firmware::timing::{LOOP_RATE_HZ, PERIOD_US};
 use plumb_firmware::{Controller, FlightCore, Inputs, Params};
 use plumb_hal::{Instant, NavSample, PayloadSample, Readings};
 use plumb_mavlink::Autopilot;
 use plumb_mavlink::frame::{FrameReader, ReaderStats, STX_V1, STX_V2};
-use plumb_mavlink::{Home, LINK_COUNT, Link, STREAMS};
+use plumb_mavlink::{Home, LINK_COUNT, STREAMS};
 
 use canned::{CannedFlight, FullSogp};
 
@@ -170,7 +171,7 @@ impl TelemetrySet {
     }
 
     /// The encode work: [`Autopilot::transmit`] at the current instant, every frame to `sink`.
-    pub fn transmit(&mut self, sink: &mut impl FnMut(Link, &[u8])) {
+    pub fn transmit(&mut self, sink: &mut impl FnMut(usize, &[u8])) {
         self.ap.transmit(sink);
     }
 }
@@ -182,7 +183,7 @@ pub struct TelemetryBytes {
     pub bytes: Vec<u8>,
     /// Frames.
     pub frames: usize,
-    /// Bytes per link ([`Link::index`] order).
+    /// Bytes per link ([`plumb_mavlink::Link::index`] order).
     pub link_bytes: [usize; LINK_COUNT],
     /// Message ids in the order sent, per link.
     pub link_ids: [Vec<u32>; LINK_COUNT],
@@ -202,9 +203,9 @@ pub fn telemetry_bytes() -> TelemetryBytes {
     set.transmit(&mut |link, frame| {
         out.bytes.extend_from_slice(frame);
         out.frames += 1;
-        out.link_bytes[link.index()] += frame.len();
+        out.link_bytes[link] += frame.len();
         // A v2 frame: the message id is bytes 7..10.
-        out.link_ids[link.index()].push(u32::from_le_bytes([frame[7], frame[8], frame[9], 0]));
+        out.link_ids[link].push(u32::from_le_bytes([frame[7], frame[8], frame[9], 0]));
     });
     for (l, ids) in out.link_ids.iter().enumerate() {
         for s in STREAMS {

@@ -28,18 +28,6 @@ impl FlightMode {
         FlightMode::Land,
         FlightMode::Offboard,
     ];
-
-    /// A short name, for logs and status lines.
-    pub const fn name(self) -> &'static str {
-        match self {
-            FlightMode::Hold => "Hold",
-            FlightMode::Takeoff => "Takeoff",
-            FlightMode::Mission => "Mission",
-            FlightMode::Rtl => "RTL",
-            FlightMode::Land => "Land",
-            FlightMode::Offboard => "Offboard",
-        }
-    }
 }
 
 /// Landed state (what `EXTENDED_SYS_STATE.landed_state` reports).
