@@ -19,15 +19,14 @@ use std::sync::OnceLock;
 
 use plotters::backend::{BitMapBackend, DrawingBackend, SVGBackend};
 use plotters::chart::ChartBuilder;
+use plotters::coord::CoordTranslate;
 use plotters::coord::Shift;
 use plotters::drawing::{DrawingArea, DrawingAreaErrorKind, IntoDrawingArea};
-use plotters::element::{Circle, PathElement, Text};
+use plotters::element::{Circle, DashedPathElement, DottedPathElement, PathElement, Text};
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::{Color, FontStyle, IntoFont, RGBColor, ShapeStyle, TextStyle, WHITE};
 
 /// A pixel position on a drawing area.
-type BackendCoord = (i32, i32);
-
 use crate::log::Row;
 
 /// One run to draw: a label (controller name like "pid", "pid-sogp", "ibs", "ibs-sogp", "ibks",
@@ -142,21 +141,32 @@ pub fn single_run(dir: &Path, title: &str, label: &str, rows: &[Row]) -> Result<
 // ---------------------------------------------------------------------------------------------
 // Styles
 
-/// Dash patterns in pixels, alternating on/off; empty is solid.
-const SOLID: &[f64] = &[];
-const DASHED: &[f64] = &[10.0, 6.0];
-const DOTTED: &[f64] = &[2.0, 4.0];
-const DASH_DOT: &[f64] = &[10.0, 4.0, 2.0, 4.0];
+/// How a line is broken up, drawn with plotters' own elements (`PathElement`,
+/// `DashedPathElement`, `DottedPathElement`); lengths in pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Pattern {
+    Solid,
+    /// Dash and gap.
+    Dashed(u32, u32),
+    /// A dot every so many pixels.
+    Dotted(u32),
+}
+
+const SOLID: Pattern = Pattern::Solid;
+const DASHED: Pattern = Pattern::Dashed(10, 6);
+const DOTTED: Pattern = Pattern::Dotted(6);
+/// The command line: long dashes, short gaps (plotters has no dash-dot).
+const LONG_DASH: Pattern = Pattern::Dashed(16, 4);
 
 /// How one line is drawn.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct LineStyle {
     color: RGBColor,
-    pattern: &'static [f64],
+    pattern: Pattern,
     width: u32,
 }
 
-const COMMAND: LineStyle = LineStyle { color: RGBColor(0, 0, 0), pattern: DASH_DOT, width: 2 };
+const COMMAND: LineStyle = LineStyle { color: RGBColor(0, 0, 0), pattern: LONG_DASH, width: 2 };
 
 /// Colours for labels the paper does not name, and for the four motors.
 const FALLBACK: [RGBColor; 8] = [
@@ -647,7 +657,7 @@ fn draw_all<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> 
     let areas = plots.split_by_breakpoints::<i32, i32, _, _>([], breaks);
     for (i, (panel, area)) in fig.panels.iter().zip(&areas).enumerate() {
         let bottom = i + 1 == fig.panels.len();
-        draw_panel(root, area, fig, panel, bottom)?;
+        draw_panel(area, fig, panel, bottom)?;
     }
     Ok(())
 }
@@ -683,14 +693,13 @@ fn draw_legend<DB: DrawingBackend>(
     let top = MARGIN as i32 + 14;
     for (i, (label, line)) in entries.iter().enumerate() {
         let y = top + i as i32 * row_h;
-        draw_pattern(area, &[(8, y), (52, y)], *line)?;
+        draw_line(area, &[(8, y), (52, y)], *line)?;
         area.draw(&Text::new(label.as_str(), (LEGEND_TEXT_X as i32, y), style.clone()))?;
     }
     Ok(())
 }
 
 fn draw_panel<DB: DrawingBackend>(
-    root: &DrawingArea<DB, Shift>,
     area: &DrawingArea<DB, Shift>,
     fig: &Figure,
     panel: &Panel,
@@ -734,100 +743,41 @@ fn draw_panel<DB: DrawingBackend>(
         mesh.x_desc(fig.x_label.as_str());
     }
     mesh.draw()?;
-    // Lines in pixels on the root area, so that dashes are measured in pixels. The mapping is
-    // ours, not `chart.backend_coord` (whose i32 arithmetic overflows far out of range), and it
-    // clamps to the plot's edge: all points are in range but those beyond ±RANGE_LIMIT.
-    let (px_x, px_y) = chart.plotting_area().get_pixel_range();
-    let to_px = |(vx, vy): &(f64, f64)| -> BackendCoord {
-        (map_axis(*vx, &x_range, px_x.start, px_x.end), map_axis(*vy, &y_range, px_y.end, px_y.start))
-    };
+    // Points are clamped to the axes: all are in range but those beyond ±RANGE_LIMIT, and far
+    // out of range plotters' i32 pixel arithmetic would overflow.
+    let plot = chart.plotting_area();
+    let clamp = |v: f64, r: &Range<f64>| v.max(r.start).min(r.end);
     for line in &panel.lines {
         for seg in &line.segments {
-            let px: Vec<BackendCoord> = seg.iter().map(to_px).collect();
-            draw_pattern(root, &px, line.style)?;
+            let pts: Vec<(f64, f64)> =
+                seg.iter().map(|&(px, py)| (clamp(px, &x_range), clamp(py, &y_range))).collect();
+            draw_line(plot, &pts, line.style)?;
         }
     }
     Ok(())
 }
 
-/// The pixel of `v` on an axis that maps `range` linearly onto `from..to` (as plotters does),
-/// clamped to one pixel beyond its ends.
-fn map_axis(v: f64, range: &Range<f64>, from: i32, to: i32) -> i32 {
-    let t = (v - range.start) / (range.end - range.start);
-    let p = f64::from(from) + t * f64::from(to - from);
-    let (lo, hi) = (from.min(to) - 1, from.max(to) + 1);
-    if p.is_nan() { lo } else { p.clamp(f64::from(lo), f64::from(hi)).round() as i32 }
-}
-
-/// Draws the polyline `points` (pixels of `area`) in `style`, dashed by its pattern.
-fn draw_pattern<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    points: &[BackendCoord],
+/// Draws the polyline `points` (coordinates of `area`) in `style`; a lone point as a dot.
+fn draw_line<DB: DrawingBackend, CT: CoordTranslate>(
+    area: &DrawingArea<DB, CT>,
+    points: &[CT::From],
     style: LineStyle,
-) -> DrawResult<(), DB> {
+) -> DrawResult<(), DB>
+where
+    CT::From: Clone + 'static,
+{
     let shape = ShapeStyle { color: style.color.to_rgba(), filled: false, stroke_width: style.width };
-    if let [p] = points {
-        // A lone sample (a one-row run, or one between gaps) as a dot.
-        return area.draw(&Circle::new(*p, style.width + 1, shape.filled()));
-    }
-    for dash in dashes(points, style.pattern) {
-        area.draw(&PathElement::new(dash, shape))?;
-    }
-    Ok(())
-}
-
-/// The pieces of the polyline `points` that `pattern` (on, off, on, … lengths in pixels) keeps;
-/// the whole polyline for an empty pattern. Single points are dropped.
-fn dashes(points: &[BackendCoord], pattern: &[f64]) -> Vec<Vec<BackendCoord>> {
-    if points.len() < 2 {
-        return Vec::new();
-    }
-    if pattern.is_empty() || pattern.iter().any(|&l| l.is_nan() || l < 0.5) {
-        return vec![points.to_vec()];
-    }
-    let to_f = |p: BackendCoord| (f64::from(p.0), f64::from(p.1));
-    let to_i = |p: (f64, f64)| (p.0.round() as i32, p.1.round() as i32);
-    let mut out = Vec::new();
-    let mut idx = 0;
-    let mut left = pattern[0];
-    let mut a = to_f(points[0]);
-    let mut current = vec![points[0]];
-    for &p in &points[1..] {
-        let b = to_f(p);
-        let mut d = (b.0 - a.0).hypot(b.1 - a.1);
-        while d > 0.0 {
-            let on = idx % 2 == 0;
-            if d < left {
-                left -= d;
-                a = b;
-                d = 0.0;
-                if on {
-                    current.push(p);
-                }
-            } else {
-                let t = left / d;
-                let m = (a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t);
-                d -= left;
-                a = m;
-                if on {
-                    current.push(to_i(m));
-                    if current.len() >= 2 {
-                        out.push(std::mem::take(&mut current));
-                    }
-                    current.clear();
-                } else {
-                    current = vec![to_i(m)];
-                }
-                idx = (idx + 1) % pattern.len();
-                left = pattern[idx];
-            }
+    let pts = points.iter().cloned();
+    match (points, style.pattern) {
+        // A one-row run, or one sample between gaps.
+        ([p], _) => area.draw(&Circle::new(p.clone(), style.width + 1, shape.filled())),
+        (_, Pattern::Solid) => area.draw(&PathElement::new(pts.collect::<Vec<_>>(), shape)),
+        (_, Pattern::Dashed(on, off)) => area.draw(&DashedPathElement::new(pts, on, off, shape)),
+        (_, Pattern::Dotted(every)) => {
+            let r = style.width.div_ceil(2);
+            area.draw(&DottedPathElement::new(pts, 0, every, move |c| Circle::new(c, r, shape.filled())))
         }
-        a = b;
     }
-    if idx % 2 == 0 && current.len() >= 2 {
-        out.push(current);
-    }
-    out
 }
 
 #[cfg(test)]
@@ -1105,32 +1055,6 @@ mod tests {
         let segs = split_segments(pts.into_iter(), Some(360.0));
         assert_eq!(segs.len(), 2);
         assert_eq!(split_segments(pts.into_iter(), None).len(), 1);
-    }
-
-    #[test]
-    fn axis_mapping_is_linear_and_clamped() {
-        assert_eq!(map_axis(0.0, &(0.0..10.0), 100, 200), 100);
-        assert_eq!(map_axis(5.0, &(0.0..10.0), 100, 200), 150);
-        assert_eq!(map_axis(10.0, &(0.0..10.0), 200, 100), 100, "y axes run upwards");
-        assert_eq!(map_axis(1e300, &(0.0..10.0), 100, 200), 201);
-        assert_eq!(map_axis(-1e300, &(0.0..10.0), 200, 100), 201);
-        assert_eq!(map_axis(f64::NAN, &(0.0..10.0), 100, 200), 99);
-    }
-
-    #[test]
-    fn dash_patterns_keep_the_on_pieces() {
-        let line = [(0, 0), (100, 0)];
-        assert_eq!(dashes(&line, SOLID), vec![line.to_vec()]);
-        let d = dashes(&line, &[10.0, 10.0]);
-        assert_eq!(d.len(), 5);
-        assert_eq!(d[0], vec![(0, 0), (10, 0)]);
-        assert_eq!(d[4], vec![(80, 0), (90, 0)]);
-        // Pieces continue across polyline vertices.
-        let d = dashes(&[(0, 0), (5, 0), (5, 20)], &[10.0, 5.0]);
-        assert_eq!(d[0], vec![(0, 0), (5, 0), (5, 5)]);
-        assert_eq!(d[1], vec![(5, 10), (5, 20)]);
-        assert!(dashes(&[(3, 3)], DASHED).is_empty());
-        assert!(dashes(&[(3, 3), (3, 3)], DASH_DOT).len() <= 1);
     }
 
     #[test]
