@@ -125,7 +125,7 @@ impl NavSample {
 
 /// One sample of a payload sensor (a cable-angle encoder and a load cell, as slung-load rigs
 /// carry): the swing and the payload mass, for telemetry.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PayloadSample {
     /// When the sample is valid.
     pub t_valid: Instant,

@@ -221,13 +221,7 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
         let progress = self.nav.mission_progress();
         t.mission_current = progress.current;
         t.mission_state = progress.state;
-        if let Some(p) = &self.board.payload {
-            t.payload = mav::Payload {
-                swing_alpha_rad: p.swing_alpha_rad,
-                swing_beta_rad: p.swing_beta_rad,
-                mass_kg: p.mass_kg,
-            };
-        }
+        t.payload = self.board.payload.unwrap_or_default();
         let max_n = MOTOR_COUNT as f32 * self.core.gains().airframe.f_max_n;
         t.throttle = if max_n > 0.0 { self.thrust_0_n / max_n } else { 0.0 };
         t

@@ -5,44 +5,30 @@
 //! The wire behaviour follows the project's MAVSDK checklist (`shared/notes/mavsdk.md`).
 //!
 //! - [`frame`]: a resynchronising frame reader and a MAVLink 2 encoder.
-//! - [`Vehicle`]: what the flight core implements (status, telemetry, commands, parameters,
-//!   missions, offboard setpoints, events), with plain SI data types.
+//! - [`Vehicle`]: what the endpoint asks of the vehicle (status, telemetry, commands,
+//!   parameters, missions, offboard setpoints, events), with plain SI data types;
+//!   [`autopilot`] implements it over the flight core and the navigator.
 //! - [`Endpoint`]: the services, for [`LINK_COUNT`] links: HEARTBEAT (PX4 custom modes),
 //!   telemetry streams with per-link rates, commands with exactly one COMMAND_ACK each
 //!   (MAV_RESULT 0–6 only), parameters (v1, PX4 bytewise), missions (MISSION_ITEM_INT),
 //!   offboard setpoints and vehicle events.
 //!
 //! ```
-//! use plumb_mavlink::{Config, Endpoint, Link};
-//! # use plumb_mavlink::*;
-//! # use plumb_hal::Instant;
-//! # struct V;
-//! # impl Vehicle for V {
-//! #     fn status(&self) -> VehicleStatus { VehicleStatus { armed: false, mode: Px4Mode::AutoLoiter, landed: LandedState::OnGround, state: SystemState::Standby } }
-//! #     fn telemetry(&self) -> Telemetry { Telemetry::default() }
-//! #     fn arm(&mut self, _: bool, _: bool) -> Outcome { Outcome::ACCEPTED }
-//! #     fn takeoff(&mut self, _: Option<f32>) -> Outcome { Outcome::ACCEPTED }
-//! #     fn land(&mut self) -> Outcome { Outcome::ACCEPTED }
-//! #     fn return_to_launch(&mut self) -> Outcome { Outcome::ACCEPTED }
-//! #     fn set_mode(&mut self, _: Px4Mode) -> Outcome { Outcome::ACCEPTED }
-//! #     fn param_count(&self) -> u16 { 0 }
-//! #     fn param(&self, _: u16) -> Option<Param<'_>> { None }
-//! #     fn param_set(&mut self, _: u16, _: f32) -> Result<(), ParamSetError> { Err(ParamSetError::DoesNotExist) }
-//! #     fn mission_accept(&mut self, _: &[MissionItem]) -> Result<(), MissionError> { Ok(()) }
-//! #     fn mission_count(&self) -> u16 { 0 }
-//! #     fn mission_item(&self, _: u16) -> Option<MissionItem> { None }
-//! #     fn mission_set_current(&mut self, _: u16) -> Result<(), MissionError> { Ok(()) }
-//! #     fn mission_clear(&mut self) -> Result<(), MissionError> { Ok(()) }
-//! # }
-//! # let mut vehicle = V;
-//! # let datagram: &[u8] = &[];
-//! # let now = Instant::from_micros(0);
-//! let mut ep = Endpoint::new(Config::new(1));
-//! // Every tick: feed what each link received, then send what is due.
-//! ep.handle(Link::Api, datagram, now, &mut vehicle);
-//! ep.poll(now, &mut vehicle, &mut |link, frame| {
-//!     let _ = (link, frame); // write `frame` to the link's socket or UART
+//! use plumb_firmware::{Params, tick::Stack};
+//! use plumb_hal::{Instant, NavSample, Readings};
+//! use plumb_mavlink::{Autopilot, Home, Link};
+//! # let (datagram, now): (&[u8], _) = (&[], Instant::from_micros(0));
+//! # let nav = NavSample::at_rest(now, 9.80665);
+//! let home = Home { lat_e7: 473_977_420, lon_e7: 85_455_940, alt_amsl_m: 488.0 };
+//! let mut ap = Box::new(Autopilot::<8>::new(Params::new(), 1, home));
+//! // Every tick (`plumb_firmware::tick::BoardLoop` does this over the hal traits):
+//! ap.begin(now);
+//! ap.receive(Link::Api.index(), datagram); // what each link received
+//! let out = ap.step(&Readings::nav(nav)); // out.motors to the ESCs
+//! ap.transmit(&mut |link, frame| {
+//!     let _ = (link, frame); // write `frame` to link `Link::ALL[link]`'s socket or UART
 //! });
+//! # let _ = out;
 //! ```
 //!
 //! # Budgets

@@ -7,7 +7,7 @@ use crate::frame::{Frame, FrameReader, FrameWriter, MAX_TX_FRAME_LEN};
 use crate::*;
 use mavlink::MessageData;
 use mavlink::dialects::common::{self as mav, MavMessage, MavMissionResult, MavMissionType, MavParamType};
-use plumb_hal::{BatteryStatus, GpsFix, GpsStatus, Instant};
+use plumb_hal::{BatteryStatus, GpsFix, GpsStatus, Instant, PayloadSample};
 use proptest::prelude::*;
 use std::collections::VecDeque;
 use std::vec::Vec;
@@ -64,7 +64,12 @@ impl Mock {
                     remaining: Some(0.9),
                     consumed_ah: None,
                 },
-                payload: Payload { swing_alpha_rad: 0.1, swing_beta_rad: -0.05, mass_kg: 10.0 },
+                payload: PayloadSample {
+                    t_valid: Instant::from_micros(0),
+                    swing_alpha_rad: 0.1,
+                    swing_beta_rad: -0.05,
+                    mass_kg: 10.0,
+                },
                 ..Telemetry::default()
             },
             params: std::vec![

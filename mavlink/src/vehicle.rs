@@ -6,7 +6,7 @@
 
 use crate::geo::Home;
 use crate::px4::Px4Mode;
-use plumb_hal::{BatteryStatus, GpsStatus, Instant, SensorHealth};
+use plumb_hal::{BatteryStatus, GpsStatus, Instant, PayloadSample, SensorHealth};
 
 // The flight core's own types, sent as they are (the wire numbers are mapped where messages are
 // built, in `streams` and `params`).
@@ -212,17 +212,6 @@ impl Health {
     pub const ALL_OK: Health = Health { sensors: SensorHealth::ALL_OK, rc: None, prearm: true };
 }
 
-/// The slung payload as estimated by the flight core (sent as NAMED_VALUE_FLOAT).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Payload {
-    /// Swing angle α \[rad\].
-    pub swing_alpha_rad: f32,
-    /// Swing angle β \[rad\].
-    pub swing_beta_rad: f32,
-    /// Payload mass \[kg\].
-    pub mass_kg: f32,
-}
-
 /// One telemetry snapshot, read by the endpoint once per poll.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Telemetry {
@@ -247,7 +236,7 @@ pub struct Telemetry {
     /// Mission progress.
     pub mission_state: MissionState,
     /// Slung payload estimate.
-    pub payload: Payload,
+    pub payload: PayloadSample,
     /// Subsystem health.
     pub health: Health,
     /// Collective thrust command as a fraction in `[0, 1]` (VFR_HUD throttle).
@@ -266,7 +255,7 @@ impl Default for Telemetry {
             gps: GpsStatus::default(),
             mission_current: 0,
             mission_state: MissionState::NoMission,
-            payload: Payload::default(),
+            payload: PayloadSample::default(),
             health: Health::default(),
             throttle: 0.0,
         }
