@@ -25,11 +25,6 @@ pub fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
     x.max(lo).min(hi)
 }
 
-/// Per-component [`sat`].
-pub fn sat3(v: &Vector3<f32>, a: &Vector3<f32>) -> Vector3<f32> {
-    Vector3::new(sat(v.x, a.x), sat(v.y, a.y), sat(v.z, a.z))
-}
-
 /// True if every component is finite.
 pub fn finite3(v: &Vector3<f32>) -> bool {
     v.x.is_finite() && v.y.is_finite() && v.z.is_finite()

@@ -188,11 +188,6 @@ impl PlantParams {
         Ok(())
     }
 
-    /// Maximum thrust of one rotor `k_f ω_max²` \[N\].
-    pub fn rotor_thrust_max_n(&self) -> f64 {
-        self.k_f * self.omega_max_rad_s * self.omega_max_rad_s
-    }
-
     /// Rotor speed at which four equal rotors carry `mass_kg` against gravity \[rad/s\].
     pub fn hover_rotor_speed_rad_s(&self, mass_kg: f64) -> f64 {
         (mass_kg * self.gravity_m_s2 / (4.0 * self.k_f)).sqrt()

@@ -257,24 +257,6 @@ impl Navigator {
         Ok(())
     }
 
-    /// Arm already flying (a simulation that starts in hover): no pre-arm checks but a valid
-    /// navigation sample; home is the point below the vehicle at home level; Hold here.
-    pub fn arm_in_flight(&mut self, now: Instant) -> Result<(), NavRefusal> {
-        let vs = self.fresh_state(now)?;
-        self.armed = true;
-        self.took_off = true;
-        self.detector.set_airborne();
-        self.home_ned_m = Some(Vector3::new(vs.pos_ned_m.x, vs.pos_ned_m.y, 0.0));
-        self.track_yaw(&vs);
-        self.shaper.reset(vs.pos_ned_m);
-        if self.mode() != FlightMode::Hold {
-            self.emit(NavEvent::ModeChanged(FlightMode::Hold));
-        }
-        self.mode = ModeState::Hold { target: Some(vs.pos_ned_m), reposition: false };
-        self.emit(NavEvent::Armed);
-        Ok(())
-    }
-
     /// Disarm. Refused in the air unless `force` (kill). Disarming twice is accepted.
     pub fn disarm(&mut self, force: bool) -> Result<(), NavRefusal> {
         if !self.armed {

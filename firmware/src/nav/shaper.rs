@@ -172,16 +172,6 @@ impl Shaper {
         &self.last
     }
 
-    /// The path point's position \[m, NED\].
-    pub fn path_pos_ned_m(&self) -> Vector3<f32> {
-        self.carrot_pos_ned_m
-    }
-
-    /// The path point's velocity \[m/s, NED\].
-    pub fn path_vel_ned_m_s(&self) -> Vector3<f32> {
-        self.carrot_vel_ned_m_s
-    }
-
     /// Where the path point stops if it brakes now within `lim` \[m, NED\]: the target that makes
     /// a hold start without a jump in acceleration (the braking profile asks for `v_c` itself).
     pub fn stop_point(&self, lim: &ShaperLimits) -> Vector3<f32> {
