@@ -25,6 +25,7 @@ use plumb_firmware::params::{PARAM_COUNT, ParamError, ParamId, Params};
 use plumb_firmware::tick::Stack;
 use plumb_hal::{GpsFix, GpsStatus, Instant, MOTOR_COUNT, NavSample, Readings, SensorHealth};
 
+use crate::geo::check_lat_lon;
 use crate::{
     self as mav, Endpoint, Event, EventQueue, Home, Link, MissionCommand, MissionError, MissionList, Outcome,
     Px4Mode, Reposition, Severity, SpeedKind, StatusText, Vehicle, VehicleStatus,
@@ -109,24 +110,11 @@ fn finite_or_none(v: f32) -> Option<f32> {
     v.is_finite().then_some(v)
 }
 
-/// A latitude/longitude that is not on Earth cannot be projected.
-fn check_lat_lon(item: &mav::MissionItem) -> Result<(), MissionError> {
-    const LAT_MAX_E7: i32 = 900_000_000;
-    const LON_MAX_E7: i32 = 1_800_000_000;
-    if !(-LAT_MAX_E7..=LAT_MAX_E7).contains(&item.lat_e7) {
-        return Err(MissionError::InvalidX);
-    }
-    if !(-LON_MAX_E7..=LON_MAX_E7).contains(&item.lon_e7) {
-        return Err(MissionError::InvalidY);
-    }
-    Ok(())
-}
-
 /// The navigator's item for a MAVLink item (one to one, so sequence numbers agree).
 fn nav_item(item: &mav::MissionItem, home: &Home) -> Result<nav::MissionItem, MissionError> {
     let p = item.params;
     let pos = || -> Result<Vector3<f32>, MissionError> {
-        check_lat_lon(item)?;
+        check_lat_lon(item.lat_e7, item.lon_e7)?;
         item.pos_ned_m(home).map(Vector3::from).ok_or(MissionError::UnsupportedFrame)
     };
     let out = match item.command {

@@ -3,7 +3,7 @@
 //! MAV_RESULT 0–6 only. NaN in an unused parameter means "not set" (MAVSDK sends NaN).
 
 use crate::endpoint::{Endpoint, Link, Peer};
-use crate::geo::Home;
+use crate::geo::{Home, lat_ok, lon_ok};
 use crate::px4::Px4Mode;
 use crate::streams::{self, STREAMS};
 use crate::vehicle::{CmdResult, Command, Outcome, Reposition, SpeedKind, Vehicle};
@@ -57,14 +57,6 @@ fn index_param(v: f32) -> Option<u16> {
 /// A parameter holding a message id (24 bits).
 fn msg_id_param(v: f32) -> Option<u32> {
     (v.is_finite() && (0.0..=16_777_215.0).contains(&v)).then_some(v as u32)
-}
-
-fn lat_ok(lat_e7: i32) -> bool {
-    (-900_000_000..=900_000_000).contains(&lat_e7)
-}
-
-fn lon_ok(lon_e7: i32) -> bool {
-    (-1_800_000_000..=1_800_000_000).contains(&lon_e7)
 }
 
 impl Endpoint {

@@ -16,6 +16,28 @@ const DEG_E7_PER_M: f32 = 1.0e7 * (180.0 / core::f32::consts::PI) / EARTH_RADIUS
 /// Longitude span \[degE7\], for wrapping across the antimeridian.
 const LON_SPAN_E7: i64 = 3_600_000_000;
 
+/// Largest |latitude| \[degE7\]: 90°.
+const LAT_MAX_E7: i32 = 900_000_000;
+
+/// A latitude on Earth (±90°).
+pub(crate) fn lat_ok(lat_e7: i32) -> bool {
+    (-LAT_MAX_E7..=LAT_MAX_E7).contains(&lat_e7)
+}
+
+/// A mission position not on Earth cannot be projected: INVALID_PARAM5_X (latitude) or
+/// INVALID_PARAM6_Y (longitude).
+pub(crate) fn check_lat_lon(lat_e7: i32, lon_e7: i32) -> Result<(), crate::MissionError> {
+    if !lat_ok(lat_e7) {
+        return Err(crate::MissionError::InvalidX);
+    }
+    if lon_ok(lon_e7) { Ok(()) } else { Err(crate::MissionError::InvalidY) }
+}
+
+/// A longitude on Earth (±180°).
+pub(crate) fn lon_ok(lon_e7: i32) -> bool {
+    (-1_800_000_000..=1_800_000_000).contains(&lon_e7)
+}
+
 /// Smallest cos(latitude) used, so a home at a pole gives large but finite longitudes.
 const MIN_COS_LAT: f32 = 1.0e-6;
 
@@ -70,7 +92,7 @@ impl Home {
         let dlat = (libm::roundf(north * DEG_E7_PER_M) as i64).clamp(-LON_SPAN_E7, LON_SPAN_E7);
         let dlon =
             (libm::roundf(east * DEG_E7_PER_M / self.cos_lat()) as i64).clamp(-LON_SPAN_E7, LON_SPAN_E7);
-        let lat = (i64::from(self.lat_e7) + dlat).clamp(-900_000_000, 900_000_000);
+        let lat = (i64::from(self.lat_e7) + dlat).clamp(-i64::from(LAT_MAX_E7), i64::from(LAT_MAX_E7));
         GlobalPosition {
             lat_e7: lat as i32, // clamped to ±90e7 above
             lon_e7: wrap_lon_e7(i64::from(self.lon_e7) + dlon),

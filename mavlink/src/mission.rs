@@ -12,6 +12,7 @@
 #![allow(deprecated)]
 
 use crate::endpoint::{Endpoint, Link, Peer, bump};
+use crate::geo::check_lat_lon;
 use crate::streams;
 use crate::vehicle::{
     AltRef, MissionCommand, MissionError, MissionFrame, MissionItem, Severity, StatusText, Vehicle,
@@ -69,12 +70,7 @@ fn convert(raw: &RawMissionItem) -> Result<MissionItem, MissionError> {
         if frame.alt_ref() == AltRef::None {
             return Err(MissionError::UnsupportedFrame);
         }
-        if !(-900_000_000..=900_000_000).contains(&raw.x) {
-            return Err(MissionError::InvalidX);
-        }
-        if !(-1_800_000_000..=1_800_000_000).contains(&raw.y) {
-            return Err(MissionError::InvalidY);
-        }
+        check_lat_lon(raw.x, raw.y)?;
         if !raw.z.is_finite() {
             return Err(MissionError::InvalidZ);
         }

@@ -12,6 +12,19 @@ use proptest::prelude::*;
 use std::collections::VecDeque;
 use std::vec::Vec;
 
+/// The messages of variant `$v` that `$out` holds for `$link`, in order.
+macro_rules! received {
+    ($out:expr, $link:expr, $v:ident) => {
+        $out.msgs($link)
+            .into_iter()
+            .filter_map(|m| match m {
+                MavMessage::$v(x) => Some(x),
+                _ => None,
+            })
+            .collect::<Vec<_>>()
+    };
+}
+
 const SYSID: u8 = 1;
 const GCS: Peer = Peer { system_id: 245, component_id: 190 };
 const ZURICH: Home = Home { lat_e7: 473_977_420, lon_e7: 85_455_940, alt_amsl_m: 488.0 };
@@ -531,14 +544,7 @@ fn refused_arming_fails_with_a_prearm_statustext_on_every_link() {
     let out = rig.bytes(Link::Api, &cmd);
     assert_eq!(out.acks(Link::Api), [(CMD_COMPONENT_ARM_DISARM, 4, 245, 190)]);
     for link in Link::ALL {
-        let texts: Vec<_> = out
-            .msgs(link)
-            .into_iter()
-            .filter_map(|m| match m {
-                MavMessage::STATUSTEXT(t) => Some(t),
-                _ => None,
-            })
-            .collect();
+        let texts: Vec<_> = received!(out, link, STATUSTEXT);
         assert_eq!(texts.len(), 1, "{link:?}");
         assert_eq!(texts[0].text.to_str().unwrap(), "PreArm: payload not detected");
         assert_eq!(texts[0].severity, mav::MavSeverity::MAV_SEVERITY_CRITICAL);
@@ -614,13 +620,7 @@ proptest! {
 // Message requests and intervals
 
 fn autopilot_versions(out: &Out, link: Link) -> Vec<mav::AUTOPILOT_VERSION_DATA> {
-    out.msgs(link)
-        .into_iter()
-        .filter_map(|m| match m {
-            MavMessage::AUTOPILOT_VERSION(v) => Some(v),
-            _ => None,
-        })
-        .collect()
+    received!(out, link, AUTOPILOT_VERSION)
 }
 
 #[test]
@@ -672,14 +672,7 @@ fn request_message_home_position_and_unknown_ids() {
     let cmd = command_long(&mut rig, CMD_REQUEST_MESSAGE, p1(242.0));
     let out = rig.bytes(Link::Api, &cmd);
     assert_eq!(out.acks(Link::Api), [(CMD_REQUEST_MESSAGE, 0, 245, 190)]);
-    let home: Vec<_> = out
-        .msgs(Link::Api)
-        .into_iter()
-        .filter_map(|m| match m {
-            MavMessage::HOME_POSITION(h) => Some(h),
-            _ => None,
-        })
-        .collect();
+    let home: Vec<_> = received!(out, Link::Api, HOME_POSITION);
     assert_eq!(home.len(), 1);
     assert_eq!(
         (home[0].latitude, home[0].longitude, home[0].altitude),
@@ -939,23 +932,11 @@ fn offboard_setpoints_follow_the_type_mask() {
 // Parameters
 
 fn param_values(out: &Out, link: Link) -> Vec<mav::PARAM_VALUE_DATA> {
-    out.msgs(link)
-        .into_iter()
-        .filter_map(|m| match m {
-            MavMessage::PARAM_VALUE(v) => Some(v),
-            _ => None,
-        })
-        .collect()
+    received!(out, link, PARAM_VALUE)
 }
 
 fn param_errors(out: &Out, link: Link) -> Vec<mav::PARAM_ERROR_DATA> {
-    out.msgs(link)
-        .into_iter()
-        .filter_map(|m| match m {
-            MavMessage::PARAM_ERROR(v) => Some(v),
-            _ => None,
-        })
-        .collect()
+    received!(out, link, PARAM_ERROR)
 }
 
 fn request_read(name: &str, index: i16) -> MavMessage {
@@ -1382,14 +1363,7 @@ fn mission_download_returns_what_was_uploaded() {
             target_component: COMP_ID,
         });
         let out = rig.send(Link::Gcs, &req);
-        let got: Vec<_> = out
-            .msgs(Link::Gcs)
-            .into_iter()
-            .filter_map(|m| match m {
-                MavMessage::MISSION_ITEM_INT(i) => Some(i),
-                _ => None,
-            })
-            .collect();
+        let got: Vec<_> = received!(out, Link::Gcs, MISSION_ITEM_INT);
         assert_eq!(got.len(), 1);
         let mut expect = sent.clone();
         expect.target_system = 245;
