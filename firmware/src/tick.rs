@@ -52,26 +52,22 @@ pub struct TickStats {
 #[derive(Debug, Clone)]
 pub struct BoardLoop<const RX: usize> {
     rx: [u8; RX],
-    last_nav: NavSample,
+    last_sample: NavSample,
     stats: TickStats,
 }
 
 impl<const RX: usize> Default for BoardLoop<RX> {
+    /// A loop whose first failed navigation read would give a vehicle at rest at time 0.
     fn default() -> Self {
-        Self::new()
+        Self {
+            rx: [0; RX],
+            last_sample: NavSample::at_rest(Instant::default(), GRAVITY_M_S2),
+            stats: TickStats::default(),
+        }
     }
 }
 
 impl<const RX: usize> BoardLoop<RX> {
-    /// A loop whose first failed navigation read would give a vehicle at rest at time 0.
-    pub fn new() -> Self {
-        Self {
-            rx: [0; RX],
-            last_nav: NavSample::at_rest(Instant::default(), GRAVITY_M_S2),
-            stats: TickStats::default(),
-        }
-    }
-
     /// Counters so far.
     pub fn stats(&self) -> TickStats {
         self.stats
@@ -101,9 +97,9 @@ impl<const RX: usize> BoardLoop<RX> {
         // A failed read hands the previous sample over again; the core refuses it once stale.
         let nav = NavSource::read(board).unwrap_or_else(|_| {
             self.stats.nav_errors += 1;
-            self.last_nav
+            self.last_sample
         });
-        self.last_nav = nav;
+        self.last_sample = nav;
         let readings = Readings {
             nav,
             payload: PayloadSensor::read(board).ok(),

@@ -41,11 +41,11 @@ const DEFAULT_SPEED: f32 = -2.0;
 #[derive(Debug, Clone)]
 pub struct AutopilotVehicle<const N: usize> {
     core: FlightCore<N>,
-    nav: Navigator,
+    navigator: Navigator,
     home: Home,
     /// The accepted mission as uploaded, for download (one navigator item per MAVLink item).
     mission: MissionList,
-    last_nav: Option<NavSample>,
+    last_sample: Option<NavSample>,
     /// The board's last readings besides navigation (payload, battery, GPS, health).
     board: Readings,
     thrust_0_n: f32,
@@ -154,25 +154,25 @@ impl<const N: usize> AutopilotVehicle<N> {
     }
 
     fn refresh_status(&mut self) {
-        let armed = self.nav.is_armed();
+        let armed = self.navigator.is_armed();
         self.status = VehicleStatus {
             armed,
-            mode: self.nav.mode().into(),
-            landed: self.nav.landed_state(),
+            mode: self.navigator.mode().into(),
+            landed: self.navigator.landed_state(),
             state: if armed { mav::SystemState::Active } else { mav::SystemState::Standby },
         };
     }
 
     /// In the air in Hold, slower than [`SWITCH_MAX_SPEED_M_S`], with a fresh sample.
     fn hovering(&self) -> bool {
-        self.nav.mode() == FlightMode::Hold
-            && !self.nav.is_landed()
+        self.navigator.mode() == FlightMode::Hold
+            && !self.navigator.is_landed()
             && self.nav_fresh()
-            && self.last_nav.is_some_and(|n| n.vel_ned_m_s.norm() < SWITCH_MAX_SPEED_M_S)
+            && self.last_sample.is_some_and(|n| n.vel_ned_m_s.norm() < SWITCH_MAX_SPEED_M_S)
     }
 
     fn nav_fresh(&self) -> bool {
-        self.last_nav.is_some_and(|n| nav_is_fresh(&n, self.now))
+        self.last_sample.is_some_and(|n| nav_is_fresh(&n, self.now))
     }
 }
 
@@ -183,7 +183,7 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
 
     fn telemetry(&self) -> mav::Telemetry {
         let mut t = mav::Telemetry { home: Some(self.home), ..mav::Telemetry::default() };
-        if let Some(n) = &self.last_nav {
+        if let Some(n) = &self.last_sample {
             let q = n.q_frd_to_ned.quaternion();
             t.pos_ned_m = n.pos_ned_m.into();
             t.vel_ned_m_s = n.vel_ned_m_s.into();
@@ -202,11 +202,11 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
             ahrs: ok && h.ahrs,
             ..h
         };
-        t.health = mav::Health { sensors, rc: None, prearm: ok && !self.nav.is_armed() };
+        t.health = mav::Health { sensors, rc: None, prearm: ok && !self.navigator.is_armed() };
         let gps = self.board.status.gps.unwrap_or_default();
         t.gps = if ok { gps } else { GpsStatus { fix: GpsFix::NoFix, satellites: 0, ..gps } };
         t.battery = self.board.status.battery.unwrap_or_default();
-        let progress = self.nav.mission_progress();
+        let progress = self.navigator.mission_progress();
         t.mission_current = progress.current;
         t.mission_state = progress.state;
         t.payload = self.board.payload.unwrap_or_default();
@@ -216,7 +216,7 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
     }
 
     fn arm(&mut self, arm: bool, force: bool) -> Outcome {
-        let r = if arm { self.nav.arm(self.now) } else { self.nav.disarm(force) };
+        let r = if arm { self.navigator.arm(self.now) } else { self.navigator.disarm(force) };
         outcome(r)
     }
 
@@ -232,44 +232,44 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
                 above_home
             }
         });
-        outcome(self.nav.takeoff(alt))
+        outcome(self.navigator.takeoff(alt))
     }
 
     fn land(&mut self) -> Outcome {
-        if !self.nav.is_armed() {
+        if !self.navigator.is_armed() {
             return refusal(NavRefusal::NotArmed);
         }
-        self.nav.land();
+        self.navigator.land();
         Outcome::ACCEPTED
     }
 
     fn return_to_launch(&mut self) -> Outcome {
-        outcome(self.nav.set_mode(FlightMode::Rtl, self.now))
+        outcome(self.navigator.set_mode(FlightMode::Rtl, self.now))
     }
 
     fn set_mode(&mut self, mode: Px4Mode) -> Outcome {
         let Some(m) = mode.flight_mode() else {
             return Outcome::denied("Mode not available on Plumb");
         };
-        let r = self.nav.set_mode(m, self.now);
+        let r = self.navigator.set_mode(m, self.now);
         self.refresh_status();
         outcome(r)
     }
 
     fn mission_start(&mut self, first: u16, _last: Option<u16>) -> Outcome {
-        outcome(self.nav.start_mission(first, self.now))
+        outcome(self.navigator.start_mission(first, self.now))
     }
 
     fn reposition(&mut self, target: &Reposition) -> Outcome {
-        let sp = self.nav.setpoint().pos.pos_ned_m;
+        let sp = self.navigator.setpoint().pos.pos_ned_m;
         let ne = target.north_east_m.map_or(sp.xy(), Vector2::from);
         let down = target.down_m.unwrap_or(sp.z);
-        if let Err(r) = self.nav.reposition(Vector3::new(ne.x, ne.y, down), target.yaw_rad) {
+        if let Err(r) = self.navigator.reposition(Vector3::new(ne.x, ne.y, down), target.yaw_rad) {
             return refusal(r);
         }
         // The speed changes only once the reposition is accepted.
         match target.ground_speed_m_s {
-            Some(v) => outcome(self.nav.change_speed(Some(v))),
+            Some(v) => outcome(self.navigator.change_speed(Some(v))),
             None => Outcome::ACCEPTED,
         }
     }
@@ -279,7 +279,7 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
             (_, None) => Outcome::ACCEPTED,
             // DEFAULT_SPEED on the wire: back to the default cruise speed.
             (SpeedKind::Air | SpeedKind::Ground, Some(v)) => {
-                outcome(self.nav.change_speed(if v == DEFAULT_SPEED { None } else { Some(v) }))
+                outcome(self.navigator.change_speed(if v == DEFAULT_SPEED { None } else { Some(v) }))
             }
             _ => Outcome::UNSUPPORTED,
         }
@@ -301,7 +301,7 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
         // disarmed or hovering in Hold (see the module doc).
         if id.info().rebuilds_law
             && self.core.params().get(id) != value
-            && self.nav.is_armed()
+            && self.navigator.is_armed()
             && !self.hovering()
         {
             self.text(Severity::Warning, "Param: change the controller disarmed or hovering in Hold");
@@ -313,7 +313,7 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
             ParamError::OutOfRange => mav::ParamSetError::OutOfRange,
             ParamError::NotInteger => mav::ParamSetError::NotInteger,
         })?;
-        self.nav.set_config(NavConfig::from_params(self.core.params()));
+        self.navigator.set_config(NavConfig::from_params(self.core.params()));
         Ok(())
     }
 
@@ -322,7 +322,10 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
     }
 
     fn mission_accept(&mut self, items: &[mav::MissionItem]) -> Result<(), MissionError> {
-        if self.nav.is_armed() && self.nav.mode() == FlightMode::Mission && !self.nav.is_landed() {
+        if self.navigator.is_armed()
+            && self.navigator.mode() == FlightMode::Mission
+            && !self.navigator.is_landed()
+        {
             return Err(MissionError::Denied);
         }
         let mut mission = nav::Mission::default();
@@ -333,7 +336,7 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
         for item in items {
             copy.push(*item).map_err(|_| MissionError::NoSpace)?;
         }
-        self.nav.load_mission(&mission);
+        self.navigator.load_mission(&mission);
         self.mission = copy;
         Ok(())
     }
@@ -347,14 +350,17 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
     }
 
     fn mission_set_current(&mut self, seq: u16) -> Result<(), MissionError> {
-        self.nav.set_current_mission_item(seq).map_err(item_error)
+        self.navigator.set_current_mission_item(seq).map_err(item_error)
     }
 
     fn mission_clear(&mut self) -> Result<(), MissionError> {
-        if self.nav.is_armed() && self.nav.mode() == FlightMode::Mission && !self.nav.is_landed() {
+        if self.navigator.is_armed()
+            && self.navigator.mode() == FlightMode::Mission
+            && !self.navigator.is_landed()
+        {
             return Err(MissionError::Denied);
         }
-        self.nav.clear_mission();
+        self.navigator.clear_mission();
         self.mission.clear();
         Ok(())
     }
@@ -365,7 +371,7 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
             _ => None,
         };
         let (pos, mut vel, acc) = (all(&sp.pos_m), all(&sp.vel_m_s), all(&sp.acc_m_s2));
-        let here = self.last_nav.map(|n| (n.pos_ned_m, euler_zyx(&n.q_frd_to_ned).z));
+        let here = self.last_sample.map(|n| (n.pos_ned_m, euler_zyx(&n.q_frd_to_ned).z));
         let (mut acc, mut pos) = (acc, pos);
         match (sp.frame, here) {
             (mav::SetpointFrame::LocalNed, _) => {}
@@ -385,7 +391,7 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
         let acc = if sp.accel_is_force { None } else { acc };
         let o = OffboardSetpoint { pos_ned_m: pos, vel_ned_m_s: vel, acc_ned_m_s2: acc, yaw_rad: sp.yaw_rad };
         // A refused setpoint (non-finite, or neither position nor velocity) is dropped.
-        let _ = self.nav.set_offboard_setpoint(o, sp.t_received);
+        let _ = self.navigator.set_offboard_setpoint(o, sp.t_received);
     }
 
     fn next_event(&mut self) -> Option<Event> {
@@ -396,13 +402,13 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
 impl<const N: usize> Autopilot<N> {
     /// A disarmed autopilot with system id `system_id`, home at `home`.
     pub fn new(params: Params, system_id: u8, home: Home) -> Self {
-        let nav = Navigator::new(NavConfig::from_params(&params));
+        let navigator = Navigator::new(NavConfig::from_params(&params));
         let mut vehicle = AutopilotVehicle {
             core: FlightCore::new(params),
-            nav,
+            navigator,
             home,
             mission: MissionList::new(),
-            last_nav: None,
+            last_sample: None,
             board: Readings::nav(NavSample::at_rest(Instant::default(), 0.0)),
             thrust_0_n: 0.0,
             status: VehicleStatus {
@@ -425,7 +431,7 @@ impl<const N: usize> Autopilot<N> {
 
     /// The navigator.
     pub fn navigator(&self) -> &Navigator {
-        &self.vehicle.nav
+        &self.vehicle.navigator
     }
 
     /// Home.
@@ -440,7 +446,7 @@ impl<const N: usize> Autopilot<N> {
 
     /// Altitude above home of the last sample \[m\].
     pub fn altitude_m(&self) -> f32 {
-        self.vehicle.last_nav.map_or(0.0, |n| -(n.pos_ned_m.dot(&e3())))
+        self.vehicle.last_sample.map_or(0.0, |n| -(n.pos_ned_m.dot(&e3())))
     }
 }
 
@@ -465,11 +471,11 @@ impl<const N: usize> Stack for Autopilot<N> {
         let nav_sample = &readings.nav;
         v.board = *readings;
         if nav_sample.is_finite() {
-            v.last_nav = Some(*nav_sample);
+            v.last_sample = Some(*nav_sample);
         }
         let mass = v.core.gains().mass_kg;
         let state = VehicleState::from_nav(nav_sample, v.thrust_0_n, mass);
-        let out = v.nav.step(&state, now);
+        let out = v.navigator.step(&state, now);
         if out.armed && !v.core.is_armed() {
             v.core.arm();
         } else if !out.armed && v.core.is_armed() {

@@ -7,7 +7,7 @@ use plumb_hal::{
 };
 
 use crate::ground::Ground;
-use crate::plant::{Inputs, Plant};
+use crate::plant::{Plant, PlantInputs};
 use crate::sensors::Sensors;
 
 /// What the simulated vehicle's avionics report besides navigation: no battery or GPS model yet,
@@ -32,7 +32,7 @@ pub struct SimBoard {
     /// The sensor model.
     pub sensors: Sensors,
     /// Inputs held on the plant until the next motor write (zero-order hold).
-    pub inputs: Inputs,
+    pub inputs: PlantInputs,
     /// The ground, if the vehicle can touch it (serve mode); the paper's experiments have none.
     pub ground: Option<Ground>,
     /// The vehicle rested on the ground after the last plant step.
@@ -46,8 +46,10 @@ impl SimBoard {
     /// A board whose motors hold the plant's current rotor speeds.
     pub fn new(plant: Plant, sensors: Sensors) -> Self {
         let w_max = plant.params.omega_max_rad_s;
-        let inputs =
-            Inputs { speed_cmd: plant.state.rotor_omega_rad_s.map(|w| w / w_max), ..Inputs::default() };
+        let inputs = PlantInputs {
+            speed_cmd: plant.state.rotor_omega_rad_s.map(|w| w / w_max),
+            ..PlantInputs::default()
+        };
         Self {
             plant,
             sensors,

@@ -44,7 +44,7 @@ impl Ground {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plant::{Inputs, PlantParams};
+    use crate::plant::{PlantInputs, PlantParams};
 
     fn plant_on_ground(payload_kg: f64) -> Plant {
         let params = PlantParams { payload_kg, ..PlantParams::default() };
@@ -58,7 +58,7 @@ mod tests {
         let g = Ground { z_ned_m: 0.0 };
         let mut p = plant_on_ground(10.0);
         for _ in 0..1000 {
-            p.step(&Inputs::default(), 1e-3);
+            p.step(&PlantInputs::default(), 1e-3);
             assert!(g.constrain(&mut p));
         }
         assert_eq!(p.state.pos_ned_m, Vector3::zeros());
@@ -70,13 +70,13 @@ mod tests {
         let mut p = plant_on_ground(0.0);
         let w_max = p.params.omega_max_rad_s;
         let hover = p.params.hover_rotor_speed_rad_s(17.0);
-        let up = Inputs { speed_cmd: [1.1 * hover / w_max; 4], ..Inputs::default() };
+        let up = PlantInputs { speed_cmd: [1.1 * hover / w_max; 4], ..PlantInputs::default() };
         for _ in 0..2000 {
             p.step(&up, 1e-3);
             g.constrain(&mut p);
         }
         assert!(p.state.pos_ned_m.z < -0.5, "climbed to {}", p.state.pos_ned_m.z);
-        let down = Inputs { speed_cmd: [0.9 * hover / w_max; 4], ..Inputs::default() };
+        let down = PlantInputs { speed_cmd: [0.9 * hover / w_max; 4], ..PlantInputs::default() };
         let mut landed = false;
         for _ in 0..10_000 {
             p.step(&down, 1e-3);

@@ -256,7 +256,7 @@ pub struct PlantState {
 
 /// Plant inputs, held constant (ZOH) over a step.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Inputs {
+pub struct PlantInputs {
     /// Normalised rotor speed commands `ω_cmd,i / ω_max`, clamped to \[0, 1\], PX4 quad-X order.
     pub speed_cmd: [f64; 4],
     /// Spray flow `ρ` \[kg/s\], ≥ 0.
@@ -265,14 +265,14 @@ pub struct Inputs {
     pub wind_ned_m_s: Vector3<f64>,
 }
 
-impl Default for Inputs {
+impl Default for PlantInputs {
     fn default() -> Self {
         Self { speed_cmd: [0.0; 4], flow_kg_s: 0.0, wind_ned_m_s: Vector3::zeros() }
     }
 }
 
-impl Inputs {
-    /// Inputs that command the given rotor speeds, with no flow and no wind.
+impl PlantInputs {
+    /// PlantInputs that command the given rotor speeds, with no flow and no wind.
     pub fn from_rotor_speeds(params: &PlantParams, rotor_omega_rad_s: &[f64; 4]) -> Self {
         Self { speed_cmd: rotor_omega_rad_s.map(|w| w / params.omega_max_rad_s), ..Self::default() }
     }
@@ -563,7 +563,7 @@ impl Plant {
     }
 
     /// Replace non-finite or out-of-range inputs by their fallbacks (module docs).
-    fn sanitise(&self, u: &Inputs) -> (Exo, [f64; 4], u64) {
+    fn sanitise(&self, u: &PlantInputs) -> (Exo, [f64; 4], u64) {
         let mut bad = 0;
         let mut cmd = self.last_speed_cmd;
         for (c, &x) in cmd.iter_mut().zip(u.speed_cmd.iter()) {
@@ -596,7 +596,7 @@ impl Plant {
 
     /// Advance by one RK4 step of `h_s` seconds with the inputs held (ZOH). Motors use the exact
     /// solution of (1.19), also at the stage times; see the module docs. Never panics.
-    pub fn step(&mut self, u: &Inputs, h_s: f64) {
+    pub fn step(&mut self, u: &PlantInputs, h_s: f64) {
         let (exo0, cmd, bad) = self.sanitise(u);
         self.nonfinite_inputs += bad;
         if !(h_s.is_finite() && h_s > 0.0) {
@@ -715,7 +715,7 @@ impl Plant {
         }
     }
 
-    fn eval_now(&self, u: &Inputs) -> (Eval, Exo) {
+    fn eval_now(&self, u: &PlantInputs) -> (Eval, Exo) {
         let (exo, _, _) = self.sanitise(u);
         let e = eval(&self.params, self.state.payload_attached, &pack(&self.state), &exo);
         (e, exo)
@@ -723,12 +723,12 @@ impl Plant {
 
     /// Cable tension `T_c` (1.6) at the current state and rotor speeds \[N\] (`u` supplies the
     /// wind for drag); 0 when detached, negative when the rigid model would push (slack cable).
-    pub fn cable_tension_n(&self, u: &Inputs) -> f64 {
+    pub fn cable_tension_n(&self, u: &PlantInputs) -> f64 {
         self.eval_now(u).0.cable_tension_n
     }
 
     /// Full state derivative at the current state, rotor speeds and inputs.
-    pub fn derivatives(&self, u: &Inputs) -> StateDerivative {
+    pub fn derivatives(&self, u: &PlantInputs) -> StateDerivative {
         let (e, exo) = self.eval_now(u);
         let (_, cmd, _) = self.sanitise(u);
         let p = &self.params;
@@ -754,7 +754,7 @@ impl Plant {
 
     /// Vehicle and payload accelerations, accelerometer specific force and angular acceleration
     /// at the current state and rotor speeds.
-    pub fn accelerations(&self, u: &Inputs) -> Accelerations {
+    pub fn accelerations(&self, u: &PlantInputs) -> Accelerations {
         let (e, _) = self.eval_now(u);
         let g_ned = self.params.gravity_m_s2 * Vector3::z();
         let payload_accel = self.state.payload_attached.then(|| {
@@ -854,8 +854,8 @@ mod tests {
     }
 
     /// Commands that hold the current rotor speeds exactly (speed = cmd · ω_max).
-    fn exact_hold(plant: &mut Plant) -> Inputs {
-        let u = Inputs::from_rotor_speeds(&plant.params, &plant.state.rotor_omega_rad_s);
+    fn exact_hold(plant: &mut Plant) -> PlantInputs {
+        let u = PlantInputs::from_rotor_speeds(&plant.params, &plant.state.rotor_omega_rad_s);
         plant.state.rotor_omega_rad_s = u.speed_cmd.map(|c| c * plant.params.omega_max_rad_s);
         u
     }
@@ -864,7 +864,7 @@ mod tests {
     /// yaw commands on top of a crude attitude and altitude PD (so the vehicle stays near level
     /// and near its start instead of flying off on a mean tilt). The invariants hold for any
     /// input; this only keeps the flight plausible.
-    fn forcing(plant: &Plant) -> Inputs {
+    fn forcing(plant: &Plant) -> PlantInputs {
         let p = &plant.params;
         let s = &plant.state;
         let t = plant.time_s;
@@ -877,7 +877,7 @@ mod tests {
         let d_yaw = 0.03 * (1.3 * t).cos() - 0.49 * yaw - 0.45 * w.z;
         // Differential patterns from the rows of B: roll -++-, pitch +-+-, yaw ++--.
         let pat = [(-1.0, 1.0, 1.0), (1.0, -1.0, 1.0), (1.0, 1.0, -1.0), (-1.0, -1.0, -1.0)];
-        let mut u = Inputs::default();
+        let mut u = PlantInputs::default();
         for (c, (r, pp, y)) in u.speed_cmd.iter_mut().zip(pat) {
             *c = trim * (1.0 + coll + r * d_roll + pp * d_pitch + y * d_yaw);
         }
@@ -990,7 +990,7 @@ mod tests {
     #[test]
     fn free_flight_conserves_energy_momentum_and_com_falls_at_g() {
         let mut plant = free_flight_plant();
-        let u = Inputs::default();
+        let u = PlantInputs::default();
         let e0 = plant.energy_j();
         let c0 = plant.com_pos_ned_m();
         let vc0 = plant.com_vel_ned_m_s();
@@ -1040,7 +1040,7 @@ mod tests {
             s.cable_dir_ned = Vector3::new(alpha.sin() * beta.cos(), alpha.sin() * beta.sin(), alpha.cos());
             s.cable_omega_ned_rad_s = Vector3::from(wq);
             let plant = Plant::new(p, s).unwrap();
-            let a = plant.accelerations(&Inputs::default());
+            let a = plant.accelerations(&PlantInputs::default());
             let a_com = (17.0 * a.accel_ned_m_s2 + 10.0 * a.payload_accel_ned_m_s2.unwrap()) / 27.0;
             prop_assert!((a_com - 9.80665 * Vector3::<f64>::z()).norm() < 1e-12, "{}", a_com);
             prop_assert!(a.cable_tension_n >= 0.0);
@@ -1070,8 +1070,8 @@ mod tests {
             s.cable_omega_ned_rad_s = q.cross(&q_dot);
             let plant = Plant::new(p, s).unwrap();
             let thrust = plant.wrench().0;
-            let a = plant.accelerations(&Inputs::default());
-            let d = plant.derivatives(&Inputs::default());
+            let a = plant.accelerations(&PlantInputs::default());
+            let d = plant.derivatives(&PlantInputs::default());
             let wq = plant.state.cable_omega_ned_rad_s;
             let q_ddot = d.cable_omega_dot_ned_rad_s2.cross(&q) + wq.cross(&wq.cross(&q));
 
@@ -1220,9 +1220,9 @@ mod tests {
     #[test]
     fn collective_above_hover_climbs() {
         let mut plant = hover_plant(true);
-        let u = Inputs {
+        let u = PlantInputs {
             speed_cmd: [plant.state.rotor_omega_rad_s[0] * 1.05 / plant.params.omega_max_rad_s; 4],
-            ..Inputs::default()
+            ..PlantInputs::default()
         };
         for _ in 0..500 {
             plant.step(&u, H_S);
@@ -1262,7 +1262,7 @@ mod tests {
             s.q_frd_to_ned = UnitQuaternion::from_euler_angles(roll, pitch, 0.0);
             s.payload_attached = false;
             let plant = Plant::new(p, s).unwrap();
-            let a = plant.accelerations(&Inputs::default()).accel_ned_m_s2;
+            let a = plant.accelerations(&PlantInputs::default()).accel_ned_m_s2;
             assert!(a.dot(&expect) > 1.0, "{a}");
         }
     }
@@ -1329,14 +1329,14 @@ mod tests {
         for axis in [0, 1] {
             let mut a = Plant::new(p, s).unwrap();
             let mut b = Plant::new(p, mirror_state(&s, axis)).unwrap();
-            let ua = Inputs { speed_cmd: cmd, ..Inputs::default() };
-            let ub = Inputs {
+            let ua = PlantInputs { speed_cmd: cmd, ..PlantInputs::default() };
+            let ub = PlantInputs {
                 speed_cmd: if axis == 1 {
                     [cmd[2], cmd[3], cmd[0], cmd[1]]
                 } else {
                     [cmd[3], cmd[2], cmd[1], cmd[0]]
                 },
-                ..Inputs::default()
+                ..PlantInputs::default()
             };
             for _ in 0..2000 {
                 a.step(&ua, H_S);
@@ -1401,7 +1401,7 @@ mod tests {
         let mut s = Plant::hover_state(&p, true);
         s.rotor_omega_rad_s = [0.0; 4];
         let mut plant = Plant::new(p, s).unwrap();
-        let u = Inputs { speed_cmd: [1.0; 4], ..Inputs::default() };
+        let u = PlantInputs { speed_cmd: [1.0; 4], ..PlantInputs::default() };
         let n = (p.tau_motor_s / H_S).round() as usize;
         for _ in 0..n {
             plant.step(&u, H_S);

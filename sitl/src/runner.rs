@@ -203,7 +203,7 @@ pub fn run(spec: &RunSpec) -> Result<RunOutput, RunError> {
     let plant = Plant::new(spec.plant, initial).map_err(|e| RunError::Plant(e.to_string()))?;
     let mut stack = Headless { core: Box::new(FlightCore::new(params)), now: Instant::default() };
     stack.core.arm_in_hover();
-    let mut board_loop = BoardLoop::<0>::new();
+    let mut board_loop = BoardLoop::<0>::default();
     let mut no_links: [UdpLink; 0] = [];
     let mut board = SimBoard::new(plant, Sensors::new(spec.sensors, spec.seed));
 

@@ -9,7 +9,7 @@ use std::collections::VecDeque;
 use nalgebra::{UnitQuaternion, Vector3};
 use plumb_hal::{Instant, NavSample};
 
-use crate::plant::{Inputs, Plant};
+use crate::plant::{Plant, PlantInputs};
 
 /// Sensor imperfections. All zero (the default) is the ideal sensor.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
@@ -135,7 +135,7 @@ impl Sensors {
     /// The sample the core receives at `now`, from the plant's state with inputs `u` applied.
     /// `on_ground`: the vehicle rests on the ground, so the accelerometer reads the contact
     /// force (`-g` on body z when level) instead of the free acceleration.
-    pub fn sample(&mut self, plant: &Plant, u: &Inputs, now: Instant, on_ground: bool) -> NavSample {
+    pub fn sample(&mut self, plant: &Plant, u: &PlantInputs, now: Instant, on_ground: bool) -> NavSample {
         let s = &plant.state;
         let mut acc = plant.accelerations(u);
         if on_ground {

@@ -174,7 +174,7 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     let period = Duration::try_from_secs_f64(PERIOD_S / cfg.speed)
         .map_err(|_| format!("--speed {}: too slow or too fast to pace", cfg.speed))?;
     let mut pacer = Pacer::new(HostClock::default(), period);
-    let mut board_loop = Box::new(BoardLoop::<MAX_DATAGRAM>::new());
+    let mut board_loop = Box::new(BoardLoop::<MAX_DATAGRAM>::default());
     let mut last_status = pacer.clock().now();
     let max_ticks = cfg.duration_s.map(|d| (d / PERIOD_S).round() as u64);
     let mut k: u64 = 0;
