@@ -35,6 +35,8 @@
 
 use nalgebra::Vector3;
 
+use crate::math::sat;
+
 /// Largest `ω_n h` (h = sub-step length) accepted by [`FilterConfig::validate_for_dt`]: the sheet's
 /// accuracy bound for semi-implicit Euler (§2.1).
 pub const MAX_WN_SUBSTEP: f32 = 0.1;
@@ -73,6 +75,12 @@ pub enum FilterConfigError {
 }
 
 impl FilterConfig {
+    /// The fewest sub-steps that keep `ω_n h ≤ MAX_WN_SUBSTEP` over a control period `dt_s` \[s\]
+    /// (1 to 255).
+    pub fn substeps_for(wn_rad_s: f32, dt_s: f32) -> u8 {
+        libm::ceilf(wn_rad_s * dt_s / MAX_WN_SUBSTEP).max(1.0).min(f32::from(u8::MAX)) as u8
+    }
+
     /// Checks the ranges documented on the fields.
     pub fn validate(&self) -> Result<(), FilterConfigError> {
         if !(self.wn_rad_s.is_finite() && self.wn_rad_s > 0.0) {
@@ -116,12 +124,6 @@ pub struct Filtered {
     /// The raw input after the magnitude limit, `S_M(x_c^0)` \[u\]. Equal to `value` when the
     /// input was not finite (so a compensation drive `x_c − raw` is then zero).
     pub raw: f32,
-}
-
-/// Symmetric clamp `sat(x, a)` that cannot panic (`f32::clamp` panics on NaN bounds).
-#[inline]
-fn sat(x: f32, a: f32) -> f32 {
-    x.max(-a).min(a)
 }
 
 /// One command filter (2.1): state `q1` \[u\] and `q2` \[u/s\].
@@ -251,14 +253,14 @@ impl CommandFilter3 {
 
     /// [`CommandFilter::step`] on each axis `i` with `cfg[i]`, over one period `dt_s` \[s\].
     pub fn step(&mut self, x_raw: &Vector3<f32>, cfg: &[FilterConfig; 3], dt_s: f32) -> Filtered3 {
-        let mut out = Filtered3 { value: Vector3::zeros(), rate: Vector3::zeros(), raw: Vector3::zeros() };
-        for i in 0..3 {
-            let o = self.axes[i].step(x_raw[i], &cfg[i], dt_s);
-            out.value[i] = o.value;
-            out.rate[i] = o.rate;
-            out.raw[i] = o.raw;
+        let [a0, a1, a2] = &mut self.axes;
+        let [c0, c1, c2] = cfg;
+        let o = [a0.step(x_raw.x, c0, dt_s), a1.step(x_raw.y, c1, dt_s), a2.step(x_raw.z, c2, dt_s)];
+        Filtered3 {
+            value: Vector3::new(o[0].value, o[1].value, o[2].value),
+            rate: Vector3::new(o[0].rate, o[1].rate, o[2].rate),
+            raw: Vector3::new(o[0].raw, o[1].raw, o[2].raw),
         }
-        out
     }
 }
 
@@ -299,9 +301,8 @@ impl Compensator3 {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return self.xi;
         }
-        for i in 0..3 {
-            let k = k_per_s[i].max(0.0);
-            let u = drive[i];
+        for ((xi, &k), &u) in self.xi.iter_mut().zip(k_per_s.iter()).zip(drive.iter()) {
+            let k = k.max(0.0);
             if !(k.is_finite() && u.is_finite()) {
                 continue;
             }
@@ -309,9 +310,9 @@ impl Compensator3 {
             let decay = libm::expf(-x);
             // (1 − e^{−x})/K: expm1 keeps it accurate for small x; the series covers K → 0.
             let gain_s = if x > 1.0e-6 { -libm::expm1f(-x) / k } else { dt_s * (1.0 - 0.5 * x) };
-            let next = decay * self.xi[i] + gain_s * u;
+            let next = decay * *xi + gain_s * u;
             if next.is_finite() {
-                self.xi[i] = next;
+                *xi = next;
             }
         }
         self.xi

@@ -6,12 +6,17 @@
 //! Slung Payload"; equation numbers in the docs are the paper's ("eq. 41") and those of the
 //! project's corrected equation sheet ("(2.9)", `shared/notes/math.md`).
 //!
-//! `#![no_std]`, no allocation, no panics on the loop path. The one entry point of a board is
-//! [`flight::FlightCore::step`]: a deterministic 100 Hz step, sensors in, motor commands out,
-//! time passed in. Each law is a pure module: state, command and gains in, output out.
+//! `#![no_std]`, no allocation, no panics on the loop path. A board runs [`tick::BoardLoop::tick`]
+//! every 10 ms; at its heart is [`flight::FlightCore::step`]: a deterministic 100 Hz step, sensors
+//! in, motor commands out, time passed in. Each law is a pure module: state, command and gains in, output out.
 //!
 //! Frames: world NED, body FRD; SI units and radians inside.
 #![no_std]
+// Nothing on the loop path may panic: no unwrap/expect/panic!, no unchecked indexing (tests may).
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)
+)]
 #![forbid(unsafe_code)]
 
 #[cfg(test)]
@@ -19,10 +24,11 @@ extern crate std;
 
 pub mod actuator;
 pub mod att_ibks;
-pub mod autopilot;
 pub mod cmd_filter;
+#[allow(clippy::indexing_slicing)] // Indexes by axis and basis slot; left to the owners' rewrites.
 pub mod flight;
 pub mod gains;
+#[allow(clippy::indexing_slicing)] // Indexes by axis and basis slot; left to the owners' rewrites.
 pub mod gp_obs;
 pub mod ibs;
 pub mod math;
@@ -31,9 +37,11 @@ pub mod nav;
 pub mod params;
 pub mod pid;
 pub mod pos_ibks;
+#[allow(clippy::indexing_slicing)] // Indexes by axis and basis slot; left to the owners' rewrites.
 pub mod sogp;
 pub mod swing;
 pub mod thrust_att;
+pub mod tick;
 pub mod timing;
 
 #[cfg(test)]

@@ -1,13 +1,19 @@
 //! The traits between the Plumb flight core and a board.
 //!
-//! The core (`plumb-firmware`) needs five things from a board: navigation and IMU samples, motor
-//! outputs, a byte link for MAVLink, parameter storage and a clock. Each is a small, fallible
-//! trait here, named for its role. The SITL implements them on the host; a Cortex-M board
+//! The core (`plumb-firmware`) needs these things from a board: navigation and IMU samples, motor
+//! outputs, a byte link for MAVLink, parameter storage and a clock, and for the ground station the
+//! payload and the board's status (battery, GPS receiver, sensor health). Each is a small,
+//! fallible trait here, named for its role; [`Readings`] is what one tick read from them. The SITL implements them on the host; a Cortex-M board
 //! implements them over its drivers. Nothing here allocates.
 //!
 //! Frames and units follow the flight core: world frame NED, body frame FRD, SI units, radians.
 //! Every sample carries its time of validity (when it was sampled, not when it was read).
 #![no_std]
+// Nothing on the loop path may panic: no unwrap/expect/panic!, no unchecked indexing (tests may).
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)
+)]
 #![forbid(unsafe_code)]
 
 use nalgebra::{UnitQuaternion, Vector3};
@@ -119,7 +125,7 @@ impl NavSample {
 
 /// One sample of a payload sensor (a cable-angle encoder and a load cell, as slung-load rigs
 /// carry): the swing and the payload mass, for telemetry.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PayloadSample {
     /// When the sample is valid.
     pub t_valid: Instant,
@@ -137,6 +143,119 @@ pub trait PayloadSensor {
     type Error: Error;
     /// The newest sample.
     fn read(&mut self) -> Result<PayloadSample, Self::Error>;
+}
+
+/// Battery state, as the board's power monitor measures it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BatteryStatus {
+    /// Pack voltage \[V\].
+    pub voltage_v: f32,
+    /// Current drawn \[A\], if measured.
+    pub current_a: Option<f32>,
+    /// Remaining charge as a fraction in `[0, 1]`, if estimated.
+    pub remaining: Option<f32>,
+    /// Charge consumed since boot \[A h\], if measured.
+    pub consumed_ah: Option<f32>,
+}
+
+/// GPS fix type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum GpsFix {
+    /// No receiver.
+    NoGps,
+    /// Receiver without a fix.
+    #[default]
+    NoFix,
+    /// 2D fix.
+    Fix2d,
+    /// 3D fix.
+    Fix3d,
+}
+
+/// The GPS receiver's quality of fix.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct GpsStatus {
+    /// Fix type.
+    pub fix: GpsFix,
+    /// Satellites used.
+    pub satellites: u8,
+    /// Horizontal dilution of precision, if known.
+    pub hdop: Option<f32>,
+    /// Vertical dilution of precision, if known.
+    pub vdop: Option<f32>,
+}
+
+/// Which sensors and outputs the board's drivers find healthy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SensorHealth {
+    /// 3D gyro.
+    pub gyro: bool,
+    /// 3D accelerometer.
+    pub accel: bool,
+    /// Magnetometer.
+    pub mag: bool,
+    /// Barometer.
+    pub baro: bool,
+    /// GPS receiver.
+    pub gps: bool,
+    /// Attitude and heading estimator.
+    pub ahrs: bool,
+    /// Motor outputs (ESCs).
+    pub motors: bool,
+    /// Battery monitor.
+    pub battery: bool,
+}
+
+impl SensorHealth {
+    /// Everything healthy.
+    pub const ALL_OK: Self = Self {
+        gyro: true,
+        accel: true,
+        mag: true,
+        baro: true,
+        gps: true,
+        ahrs: true,
+        motors: true,
+        battery: true,
+    };
+}
+
+/// What the board knows of itself, for the ground station (`None`: no such device, or its
+/// read failed). The GPS position itself reaches the core through [`NavSource`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BoardStatus {
+    /// Battery monitor (a power module; the simulated pack in SITL).
+    pub battery: Option<BatteryStatus>,
+    /// GPS receiver status.
+    pub gps: Option<GpsStatus>,
+    /// Sensor health as the drivers see it.
+    pub health: Option<SensorHealth>,
+}
+
+/// The board's battery, GPS receiver and sensor health.
+pub trait StatusSource {
+    /// The board's error type.
+    type Error: Error;
+    /// The newest status.
+    fn status(&mut self) -> Result<BoardStatus, Self::Error>;
+}
+
+/// What one tick read from the board.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Readings {
+    /// Navigation/IMU sample.
+    pub nav: NavSample,
+    /// Payload sensor (`None`: none, or its read failed).
+    pub payload: Option<PayloadSample>,
+    /// Battery, GPS status and health.
+    pub status: BoardStatus,
+}
+
+impl Readings {
+    /// A navigation sample and nothing else.
+    pub fn nav(nav: NavSample) -> Self {
+        Self { nav, payload: None, status: BoardStatus::default() }
+    }
 }
 
 /// Number of motors of the quad-X airframe.
@@ -197,6 +316,8 @@ pub trait ParamStorage {
 pub trait Clock {
     /// The current time.
     fn now(&self) -> Instant;
+    /// Return at `deadline` (at once if it has passed): the loop's `deadline += period` wait.
+    fn wait_until(&mut self, deadline: Instant);
 }
 
 #[cfg(test)]

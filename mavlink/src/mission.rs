@@ -12,6 +12,7 @@
 #![allow(deprecated)]
 
 use crate::endpoint::{Endpoint, Link, Peer, bump};
+use crate::geo::check_lat_lon;
 use crate::streams;
 use crate::vehicle::{
     AltRef, MissionCommand, MissionError, MissionFrame, MissionItem, Severity, StatusText, Vehicle,
@@ -69,12 +70,7 @@ fn convert(raw: &RawMissionItem) -> Result<MissionItem, MissionError> {
         if frame.alt_ref() == AltRef::None {
             return Err(MissionError::UnsupportedFrame);
         }
-        if !(-900_000_000..=900_000_000).contains(&raw.x) {
-            return Err(MissionError::InvalidX);
-        }
-        if !(-1_800_000_000..=1_800_000_000).contains(&raw.y) {
-            return Err(MissionError::InvalidY);
-        }
+        check_lat_lon(raw.x, raw.y)?;
         if !raw.z.is_finite() {
             return Err(MissionError::InvalidZ);
         }
@@ -138,7 +134,7 @@ fn item_msg(item: &MissionItem, seq: u16, current: bool, to: Peer) -> MavMessage
 impl Endpoint {
     fn mission_ack(&mut self, link: Link, to: Peer, r: MavMissionResult, mission_type: u8) {
         let ack = wire::mission_ack(to.system_id, to.component_id, r as u8, mission_type);
-        self.links[link.index()].push_raw(mav::MISSION_ACK_DATA::ID, mav::MISSION_ACK_DATA::EXTRA_CRC, &ack);
+        self.link_mut(link).push_raw(mav::MISSION_ACK_DATA::ID, mav::MISSION_ACK_DATA::EXTRA_CRC, &ack);
     }
 
     fn request_next_item(&mut self, now: Instant) {
@@ -211,7 +207,7 @@ impl Endpoint {
         vehicle: &mut impl Vehicle,
     ) {
         let Some(mut u) = self.upload.filter(|_| self.is_uploader(link, src)) else {
-            return bump(&mut self.links[link.index()].stats.unhandled);
+            return bump(&mut self.link_mut(link).stats.unhandled);
         };
         if raw.mission_type != MISSION_TYPE_MISSION {
             return self.count_ignored(link);
@@ -274,11 +270,7 @@ impl Endpoint {
         }
         let count = if mission_type == MISSION_TYPE_MISSION { vehicle.mission_count() } else { 0 };
         let reply = wire::mission_count(count, src.system_id, src.component_id, mission_type);
-        self.links[link.index()].push_raw(
-            mav::MISSION_COUNT_DATA::ID,
-            mav::MISSION_COUNT_DATA::EXTRA_CRC,
-            &reply,
-        );
+        self.link_mut(link).push_raw(mav::MISSION_COUNT_DATA::ID, mav::MISSION_COUNT_DATA::EXTRA_CRC, &reply);
     }
 
     pub(crate) fn on_mission_request_int(

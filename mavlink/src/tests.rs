@@ -7,10 +7,23 @@ use crate::frame::{Frame, FrameReader, FrameWriter, MAX_TX_FRAME_LEN};
 use crate::*;
 use mavlink::MessageData;
 use mavlink::dialects::common::{self as mav, MavMessage, MavMissionResult, MavMissionType, MavParamType};
-use plumb_hal::Instant;
+use plumb_hal::{BatteryStatus, GpsFix, GpsStatus, Instant, PayloadSample};
 use proptest::prelude::*;
 use std::collections::VecDeque;
 use std::vec::Vec;
+
+/// The messages of variant `$v` that `$out` holds for `$link`, in order.
+macro_rules! received {
+    ($out:expr, $link:expr, $v:ident) => {
+        $out.msgs($link)
+            .into_iter()
+            .filter_map(|m| match m {
+                MavMessage::$v(x) => Some(x),
+                _ => None,
+            })
+            .collect::<Vec<_>>()
+    };
+}
 
 const SYSID: u8 = 1;
 const GCS: Peer = Peer { system_id: 245, component_id: 190 };
@@ -57,14 +70,19 @@ impl Mock {
             telem: Telemetry {
                 home: Some(ZURICH),
                 health: Health::ALL_OK,
-                gps: Gps { fix: GpsFix::Fix3d, satellites: 12, hdop: Some(0.8), vdop: Some(1.2) },
-                battery: Battery {
+                gps: GpsStatus { fix: GpsFix::Fix3d, satellites: 12, hdop: Some(0.8), vdop: Some(1.2) },
+                battery: BatteryStatus {
                     voltage_v: 50.4,
                     current_a: Some(12.5),
                     remaining: Some(0.9),
                     consumed_ah: None,
                 },
-                payload: Payload { swing_alpha_rad: 0.1, swing_beta_rad: -0.05, mass_kg: 10.0 },
+                payload: PayloadSample {
+                    t_valid: Instant::from_micros(0),
+                    swing_alpha_rad: 0.1,
+                    swing_beta_rad: -0.05,
+                    mass_kg: 10.0,
+                },
                 ..Telemetry::default()
             },
             params: std::vec![
@@ -526,14 +544,7 @@ fn refused_arming_fails_with_a_prearm_statustext_on_every_link() {
     let out = rig.bytes(Link::Api, &cmd);
     assert_eq!(out.acks(Link::Api), [(CMD_COMPONENT_ARM_DISARM, 4, 245, 190)]);
     for link in Link::ALL {
-        let texts: Vec<_> = out
-            .msgs(link)
-            .into_iter()
-            .filter_map(|m| match m {
-                MavMessage::STATUSTEXT(t) => Some(t),
-                _ => None,
-            })
-            .collect();
+        let texts: Vec<_> = received!(out, link, STATUSTEXT);
         assert_eq!(texts.len(), 1, "{link:?}");
         assert_eq!(texts[0].text.to_str().unwrap(), "PreArm: payload not detected");
         assert_eq!(texts[0].severity, mav::MavSeverity::MAV_SEVERITY_CRITICAL);
@@ -609,13 +620,7 @@ proptest! {
 // Message requests and intervals
 
 fn autopilot_versions(out: &Out, link: Link) -> Vec<mav::AUTOPILOT_VERSION_DATA> {
-    out.msgs(link)
-        .into_iter()
-        .filter_map(|m| match m {
-            MavMessage::AUTOPILOT_VERSION(v) => Some(v),
-            _ => None,
-        })
-        .collect()
+    received!(out, link, AUTOPILOT_VERSION)
 }
 
 #[test]
@@ -667,14 +672,7 @@ fn request_message_home_position_and_unknown_ids() {
     let cmd = command_long(&mut rig, CMD_REQUEST_MESSAGE, p1(242.0));
     let out = rig.bytes(Link::Api, &cmd);
     assert_eq!(out.acks(Link::Api), [(CMD_REQUEST_MESSAGE, 0, 245, 190)]);
-    let home: Vec<_> = out
-        .msgs(Link::Api)
-        .into_iter()
-        .filter_map(|m| match m {
-            MavMessage::HOME_POSITION(h) => Some(h),
-            _ => None,
-        })
-        .collect();
+    let home: Vec<_> = received!(out, Link::Api, HOME_POSITION);
     assert_eq!(home.len(), 1);
     assert_eq!(
         (home[0].latitude, home[0].longitude, home[0].altitude),
@@ -814,7 +812,7 @@ fn sys_status_health_bits_follow_the_vehicle_and_prearm() {
     assert_eq!(s.battery_remaining, 90);
 
     rig.v.telem.health.prearm = false;
-    rig.v.telem.health.gps = false;
+    rig.v.telem.health.sensors.gps = false;
     rig.v.telem.health.rc = Some(false);
     let s = status(&rig.run_for(1_000_000));
     assert!(s.onboard_control_sensors_present.contains(S::MAV_SYS_STATUS_PREARM_CHECK));
@@ -934,23 +932,11 @@ fn offboard_setpoints_follow_the_type_mask() {
 // Parameters
 
 fn param_values(out: &Out, link: Link) -> Vec<mav::PARAM_VALUE_DATA> {
-    out.msgs(link)
-        .into_iter()
-        .filter_map(|m| match m {
-            MavMessage::PARAM_VALUE(v) => Some(v),
-            _ => None,
-        })
-        .collect()
+    received!(out, link, PARAM_VALUE)
 }
 
 fn param_errors(out: &Out, link: Link) -> Vec<mav::PARAM_ERROR_DATA> {
-    out.msgs(link)
-        .into_iter()
-        .filter_map(|m| match m {
-            MavMessage::PARAM_ERROR(v) => Some(v),
-            _ => None,
-        })
-        .collect()
+    received!(out, link, PARAM_ERROR)
 }
 
 fn request_read(name: &str, index: i16) -> MavMessage {
@@ -1377,14 +1363,7 @@ fn mission_download_returns_what_was_uploaded() {
             target_component: COMP_ID,
         });
         let out = rig.send(Link::Gcs, &req);
-        let got: Vec<_> = out
-            .msgs(Link::Gcs)
-            .into_iter()
-            .filter_map(|m| match m {
-                MavMessage::MISSION_ITEM_INT(i) => Some(i),
-                _ => None,
-            })
-            .collect();
+        let got: Vec<_> = received!(out, Link::Gcs, MISSION_ITEM_INT);
         assert_eq!(got.len(), 1);
         let mut expect = sent.clone();
         expect.target_system = 245;

@@ -6,7 +6,12 @@
 
 use crate::geo::Home;
 use crate::px4::Px4Mode;
-use plumb_hal::Instant;
+use plumb_hal::{BatteryStatus, GpsStatus, Instant, PayloadSample, SensorHealth};
+
+// The flight core's own types, sent as they are (the wire numbers are mapped where messages are
+// built, in `streams` and `params`).
+pub use plumb_firmware::nav::{LandedState, MISSION_CAPACITY, MissionState};
+pub use plumb_firmware::params::ParamKind;
 
 /// Longest STATUSTEXT text (the MAVLink field is 50 bytes; longer texts are cut, not chunked).
 pub const STATUSTEXT_LEN: usize = 50;
@@ -18,11 +23,6 @@ pub const EVENT_QUEUE_LEN: usize = 16;
 
 /// A queue the vehicle may use for its events; [`Vehicle::next_event`] pops from it.
 pub type EventQueue = heapless::Deque<Event, EVENT_QUEUE_LEN>;
-
-/// Mission capacity in items. Budget: one item is 32 bytes, so the endpoint's upload staging
-/// list is 2 KiB (and the vehicle's accepted copy another 2 KiB); 64 items hold a survey of
-/// ~20 waypoints with speed and delay items, which is far beyond a slung-payload sortie.
-pub const MISSION_CAPACITY: usize = 64;
 
 /// A mission list of at most [`MISSION_CAPACITY`] items, for the vehicle's accepted copy.
 pub type MissionList = heapless::Vec<MissionItem, MISSION_CAPACITY>;
@@ -160,22 +160,6 @@ impl Outcome {
     }
 }
 
-/// Landed state for EXTENDED_SYS_STATE (MAVSDK's `arm()` and `in_air` need it).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum LandedState {
-    /// Unknown.
-    #[default]
-    Undefined,
-    /// On the ground.
-    OnGround,
-    /// Flying.
-    InAir,
-    /// Taking off.
-    Takeoff,
-    /// Landing.
-    Landing,
-}
-
 /// Overall system state for HEARTBEAT `system_status` (MAV_STATE).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SystemState {
@@ -209,84 +193,14 @@ pub struct VehicleStatus {
     pub state: SystemState,
 }
 
-/// MISSION_CURRENT `mission_state`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum MissionState {
-    /// No mission loaded.
-    #[default]
-    NoMission,
-    /// A mission is loaded and has not started.
-    NotStarted,
-    /// Executing.
-    Active,
-    /// Paused (not in mission mode, not complete).
-    Paused,
-    /// The last item has been done.
-    Complete,
-}
-
-/// GPS fix type.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum GpsFix {
-    /// No receiver.
-    NoGps,
-    /// Receiver without a fix.
-    #[default]
-    NoFix,
-    /// 2D fix.
-    Fix2d,
-    /// 3D fix.
-    Fix3d,
-}
-
-/// GPS receiver state (GPS_RAW_INT).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Gps {
-    /// Fix type.
-    pub fix: GpsFix,
-    /// Satellites used.
-    pub satellites: u8,
-    /// Horizontal dilution of precision, if known.
-    pub hdop: Option<f32>,
-    /// Vertical dilution of precision, if known.
-    pub vdop: Option<f32>,
-}
-
-/// Battery state (SYS_STATUS, BATTERY_STATUS).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Battery {
-    /// Pack voltage \[V\].
-    pub voltage_v: f32,
-    /// Current drawn \[A\], if measured.
-    pub current_a: Option<f32>,
-    /// Remaining charge as a fraction in `[0, 1]`, if estimated.
-    pub remaining: Option<f32>,
-    /// Charge consumed since boot \[A h\], if measured.
-    pub consumed_ah: Option<f32>,
-}
-
 /// Health of the subsystems, mapped onto SYS_STATUS sensor bits (MAVSDK health, QGC).
 ///
 /// Each `true` sets the sensor's health bit; every listed sensor is reported present and
 /// enabled (RC only when `rc` is `Some`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Health {
-    /// 3D gyro.
-    pub gyro: bool,
-    /// 3D accelerometer.
-    pub accel: bool,
-    /// 3D magnetometer.
-    pub mag: bool,
-    /// Absolute pressure (baro).
-    pub baro: bool,
-    /// GPS (MAVSDK `is_global_position_ok` needs it).
-    pub gps: bool,
-    /// Attitude and heading estimate (AHRS).
-    pub ahrs: bool,
-    /// Motor outputs.
-    pub motors: bool,
-    /// Battery.
-    pub battery: bool,
+    /// The board's sensors and outputs (GPS: MAVSDK `is_global_position_ok` needs it).
+    pub sensors: SensorHealth,
     /// RC receiver: `None` if there is none, else its health.
     pub rc: Option<bool>,
     /// Arming would be accepted now (MAV_SYS_STATUS_PREARM_CHECK; MAVSDK `is_armable`).
@@ -295,29 +209,7 @@ pub struct Health {
 
 impl Health {
     /// Everything present and healthy, no RC receiver.
-    pub const ALL_OK: Health = Health {
-        gyro: true,
-        accel: true,
-        mag: true,
-        baro: true,
-        gps: true,
-        ahrs: true,
-        motors: true,
-        battery: true,
-        rc: None,
-        prearm: true,
-    };
-}
-
-/// The slung payload as estimated by the flight core (sent as NAMED_VALUE_FLOAT).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Payload {
-    /// Swing angle α \[rad\].
-    pub swing_alpha_rad: f32,
-    /// Swing angle β \[rad\].
-    pub swing_beta_rad: f32,
-    /// Payload mass \[kg\].
-    pub mass_kg: f32,
+    pub const ALL_OK: Health = Health { sensors: SensorHealth::ALL_OK, rc: None, prearm: true };
 }
 
 /// One telemetry snapshot, read by the endpoint once per poll.
@@ -336,15 +228,15 @@ pub struct Telemetry {
     /// GLOBAL_POSITION_INT or GPS_RAW_INT position is sent).
     pub home: Option<Home>,
     /// Battery.
-    pub battery: Battery,
-    /// GPS.
-    pub gps: Gps,
+    pub battery: BatteryStatus,
+    /// GPS receiver.
+    pub gps: GpsStatus,
     /// Sequence number of the current mission item.
     pub mission_current: u16,
     /// Mission progress.
     pub mission_state: MissionState,
     /// Slung payload estimate.
-    pub payload: Payload,
+    pub payload: PayloadSample,
     /// Subsystem health.
     pub health: Health,
     /// Collective thrust command as a fraction in `[0, 1]` (VFR_HUD throttle).
@@ -359,24 +251,15 @@ impl Default for Telemetry {
             q_frd_to_ned: [1.0, 0.0, 0.0, 0.0],
             rates_frd_rad_s: [0.0; 3],
             home: None,
-            battery: Battery::default(),
-            gps: Gps::default(),
+            battery: BatteryStatus::default(),
+            gps: GpsStatus::default(),
             mission_current: 0,
             mission_state: MissionState::NoMission,
-            payload: Payload::default(),
+            payload: PayloadSample::default(),
             health: Health::default(),
             throttle: 0.0,
         }
     }
-}
-
-/// A parameter's kind (sent as MAV_PARAM_TYPE_INT32 or REAL32, PX4 bytewise encoding).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ParamKind {
-    /// A real number.
-    Float,
-    /// An integer, held as an exact integer in the `f32` value.
-    Int,
 }
 
 /// One parameter, as [`Vehicle::param`] shows it.

@@ -1,11 +1,28 @@
 //! The simulated board: the `plumb-hal` traits implemented over the plant, as a Cortex-M board
 //! implements them over its drivers. The runner talks to the core only through these.
 
-use plumb_hal::{ErrorKind, Instant, MotorCommands, Motors, NavSample, NavSource};
+use plumb_hal::{
+    BatteryStatus, BoardStatus, ErrorKind, GpsFix, GpsStatus, Instant, MotorCommands, Motors, NavSample,
+    NavSource, PayloadSample, PayloadSensor, SensorHealth, StatusSource,
+};
 
 use crate::ground::Ground;
-use crate::plant::{Inputs, Plant};
+use crate::plant::{Plant, PlantInputs};
 use crate::sensors::Sensors;
+
+/// What the simulated vehicle's avionics report besides navigation: no battery or GPS model yet,
+/// so fixed figures a scenario may change (a 12S pack at storage voltage, full; a good 3D fix;
+/// every sensor healthy).
+pub const SIM_STATUS: BoardStatus = BoardStatus {
+    battery: Some(BatteryStatus {
+        voltage_v: 46.8,
+        current_a: None,
+        remaining: Some(1.0),
+        consumed_ah: None,
+    }),
+    gps: Some(GpsStatus { fix: GpsFix::Fix3d, satellites: 14, hdop: Some(0.7), vdop: Some(1.0) }),
+    health: Some(SensorHealth::ALL_OK),
+};
 
 /// The plant with its sensors and the motor inputs currently applied.
 #[derive(Debug, Clone)]
@@ -15,11 +32,13 @@ pub struct SimBoard {
     /// The sensor model.
     pub sensors: Sensors,
     /// Inputs held on the plant until the next motor write (zero-order hold).
-    pub inputs: Inputs,
+    pub inputs: PlantInputs,
     /// The ground, if the vehicle can touch it (serve mode); the paper's experiments have none.
     pub ground: Option<Ground>,
     /// The vehicle rested on the ground after the last plant step.
     pub on_ground: bool,
+    /// Battery, GPS receiver and health ([`SIM_STATUS`] at first).
+    pub status: BoardStatus,
     now: Instant,
 }
 
@@ -27,9 +46,19 @@ impl SimBoard {
     /// A board whose motors hold the plant's current rotor speeds.
     pub fn new(plant: Plant, sensors: Sensors) -> Self {
         let w_max = plant.params.omega_max_rad_s;
-        let inputs =
-            Inputs { speed_cmd: plant.state.rotor_omega_rad_s.map(|w| w / w_max), ..Inputs::default() };
-        Self { plant, sensors, inputs, ground: None, on_ground: false, now: Instant::default() }
+        let inputs = PlantInputs {
+            speed_cmd: plant.state.rotor_omega_rad_s.map(|w| w / w_max),
+            ..PlantInputs::default()
+        };
+        Self {
+            plant,
+            sensors,
+            inputs,
+            ground: None,
+            on_ground: false,
+            status: SIM_STATUS,
+            now: Instant::default(),
+        }
     }
 
     /// Set the simulated time the next sample is taken at.
@@ -67,5 +96,29 @@ impl Motors for SimBoard {
             // The plant keeps the previous command; the caller learns why.
             Err(ErrorKind::OutOfRange)
         }
+    }
+}
+
+impl PayloadSensor for SimBoard {
+    type Error = ErrorKind;
+
+    /// The cable-angle encoder and load cell, ideal.
+    fn read(&mut self) -> Result<PayloadSample, ErrorKind> {
+        let (alpha, beta) = self.plant.swing_angles();
+        let s = &self.plant.state;
+        Ok(PayloadSample {
+            t_valid: self.now,
+            swing_alpha_rad: alpha as f32,
+            swing_beta_rad: beta as f32,
+            mass_kg: if s.payload_attached { s.payload_kg as f32 } else { 0.0 },
+        })
+    }
+}
+
+impl StatusSource for SimBoard {
+    type Error = ErrorKind;
+
+    fn status(&mut self) -> Result<BoardStatus, ErrorKind> {
+        Ok(self.status)
     }
 }

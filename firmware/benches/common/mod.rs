@@ -9,16 +9,17 @@ pub mod canned;
 
 use nalgebra::{UnitQuaternion, Vector3};
 use plumb_firmware::att_ibks::{AttEstimate, AttGains, AttitudeIbks};
-use plumb_firmware::autopilot::Autopilot;
 use plumb_firmware::gains::Gains;
 use plumb_firmware::gp_obs::{GP_INPUTS, GpStats};
 use plumb_firmware::math::GRAVITY_M_S2;
 use plumb_firmware::pos_ibks::{PosEstimate, PosRef};
+use plumb_firmware::tick::Stack;
 use plumb_firmware::timing::{LOOP_RATE_HZ, PERIOD_US};
 use plumb_firmware::{Controller, FlightCore, Inputs, Params};
-use plumb_hal::{Instant, NavSample, PayloadSample};
+use plumb_hal::{Instant, NavSample, PayloadSample, Readings};
+use plumb_mavlink::Autopilot;
 use plumb_mavlink::frame::{FrameReader, ReaderStats, STX_V1, STX_V2};
-use plumb_mavlink::{Home, LINK_COUNT, Link, STREAMS};
+use plumb_mavlink::{Home, LINK_COUNT, STREAMS};
 
 use canned::{CannedFlight, FullSogp};
 
@@ -128,6 +129,11 @@ fn payload(now: Instant) -> PayloadSample {
     PayloadSample { t_valid: now, swing_alpha_rad: 0.05, swing_beta_rad: 1.2, mass_kg: canned::PAYLOAD_KG }
 }
 
+/// What the board of the MAVLink cases reads: at rest, with the payload sample.
+fn readings(now: Instant) -> Readings {
+    Readings { payload: Some(payload(now)), ..Readings::nav(NavSample::at_rest(now, GRAVITY_M_S2)) }
+}
+
 /// An autopilot (default parameters, `Autopilot<DEFAULT_GP_BUDGET>`) disarmed on the ground at
 /// home, at rest, whose next [`TelemetrySet::transmit`] sends the whole default stream set
 /// ([`STREAMS`]: 13 streams, 15 messages with the three NAMED_VALUE_FLOATs) on both links.
@@ -144,8 +150,9 @@ impl TelemetrySet {
         let mut now = Instant::default();
         for k in 0..TELEMETRY_WARMUP_S * u64::from(LOOP_RATE_HZ) {
             now = Instant::from_micros(k * PERIOD_US);
-            ap.step(&NavSample::at_rest(now, GRAVITY_M_S2), Some(&payload(now)), now);
-            ap.transmit(now, &mut |_, _| {});
+            ap.begin(now);
+            ap.step(&readings(now));
+            ap.transmit(&mut |_, _| {});
         }
         let mut set = Self { ap, now };
         set.advance();
@@ -159,12 +166,13 @@ impl TelemetrySet {
     pub fn advance(&mut self) {
         self.now = self.now.add_micros(longest_stream_interval_us());
         let now = self.now;
-        self.ap.step(&NavSample::at_rest(now, GRAVITY_M_S2), Some(&payload(now)), now);
+        self.ap.begin(now);
+        self.ap.step(&readings(now));
     }
 
     /// The encode work: [`Autopilot::transmit`] at the current instant, every frame to `sink`.
-    pub fn transmit(&mut self, sink: &mut impl FnMut(Link, &[u8])) {
-        self.ap.transmit(self.now, sink);
+    pub fn transmit(&mut self, sink: &mut impl FnMut(usize, &[u8])) {
+        self.ap.transmit(sink);
     }
 }
 
@@ -175,7 +183,7 @@ pub struct TelemetryBytes {
     pub bytes: Vec<u8>,
     /// Frames.
     pub frames: usize,
-    /// Bytes per link ([`Link::index`] order).
+    /// Bytes per link ([`plumb_mavlink::Link::index`] order).
     pub link_bytes: [usize; LINK_COUNT],
     /// Message ids in the order sent, per link.
     pub link_ids: [Vec<u32>; LINK_COUNT],
@@ -195,9 +203,9 @@ pub fn telemetry_bytes() -> TelemetryBytes {
     set.transmit(&mut |link, frame| {
         out.bytes.extend_from_slice(frame);
         out.frames += 1;
-        out.link_bytes[link.index()] += frame.len();
+        out.link_bytes[link] += frame.len();
         // A v2 frame: the message id is bytes 7..10.
-        out.link_ids[link.index()].push(u32::from_le_bytes([frame[7], frame[8], frame[9], 0]));
+        out.link_ids[link].push(u32::from_le_bytes([frame[7], frame[8], frame[9], 0]));
     });
     for (l, ids) in out.link_ids.iter().enumerate() {
         for s in STREAMS {

@@ -32,7 +32,7 @@
 
 use nalgebra::{Vector2, Vector3};
 
-use crate::cmd_filter::{CommandFilter3, FilterConfig, MAX_WN_SUBSTEP};
+use crate::cmd_filter::{CommandFilter3, FilterConfig};
 use crate::math::finite3;
 use crate::pos_ibks::PosRef;
 
@@ -172,16 +172,6 @@ impl Shaper {
         &self.last
     }
 
-    /// The path point's position \[m, NED\].
-    pub fn path_pos_ned_m(&self) -> Vector3<f32> {
-        self.carrot_pos_ned_m
-    }
-
-    /// The path point's velocity \[m/s, NED\].
-    pub fn path_vel_ned_m_s(&self) -> Vector3<f32> {
-        self.carrot_vel_ned_m_s
-    }
-
     /// Where the path point stops if it brakes now within `lim` \[m, NED\]: the target that makes
     /// a hold start without a jump in acceleration (the braking profile asks for `v_c` itself).
     pub fn stop_point(&self, lim: &ShaperLimits) -> Vector3<f32> {
@@ -290,14 +280,19 @@ impl Shaper {
 
         // 2. Command filter (2.1), ζ = 1; the rate limit never cuts a rate already reached.
         let wn = if wn_rad_s.is_finite() && wn_rad_s > 0.0 { wn_rad_s } else { 1.0 };
-        let substeps = libm::ceilf(wn * dt_s / MAX_WN_SUBSTEP).clamp(1.0, f32::from(u8::MAX)) as u8;
+        let substeps = FilterConfig::substeps_for(wn, dt_s);
         let prev_vel = self.filter.rate();
         let axis_limit = [lim.xy_m_s, lim.xy_m_s, lim.up_m_s.max(lim.dn_m_s)];
-        let cfg = core::array::from_fn(|i| FilterConfig {
+        let rate_limits = [
+            axis_limit[0].max(prev_vel.x.abs()),
+            axis_limit[1].max(prev_vel.y.abs()),
+            axis_limit[2].max(prev_vel.z.abs()),
+        ];
+        let cfg = rate_limits.map(|rate_limit| FilterConfig {
             wn_rad_s: wn,
             zeta: SHAPER_ZETA,
             mag_limit: f32::INFINITY,
-            rate_limit: axis_limit[i].max(prev_vel[i].abs()),
+            rate_limit,
             substeps,
         });
         let out = self.filter.step(&p, &cfg, dt_s);

@@ -3,9 +3,10 @@
 //! A board (or the SITL) does three things per period: hands over the bytes each link received
 //! ([`Autopilot::receive`]), runs [`Autopilot::step`] with the navigation sample (motor commands
 //! out), and sends what [`Autopilot::transmit`] produces. Everything here is glue: the
-//! navigator decides modes, missions and setpoints ([`crate::nav`]), the core flies the setpoint
-//! ([`crate::flight`]), and `plumb-mavlink` speaks the protocol; this module maps between their
-//! types and units (MAVLink global positions ↔ local NED about home, PX4 modes ↔ flight modes).
+//! navigator decides modes, missions and setpoints ([`plumb_firmware::nav`]), the core flies the setpoint
+//! ([`plumb_firmware::flight`]), and the endpoint speaks the protocol; this module maps between
+//! their types and units (MAVLink global positions ↔ local NED about home, PX4 modes ↔ flight
+//! modes).
 //!
 //! Switching the controller configuration (`PLB_CTRL`, and the `PLB_GP_*` settings of the SOGP)
 //! is accepted while disarmed, or in the air in Hold when hovering (speed below
@@ -14,19 +15,21 @@
 //! in a hover and a jerk on the payload in a manoeuvre.
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
-use plumb_hal::{Instant, NavSample, PayloadSample};
-use plumb_mavlink::{
-    self as mav, CmdResult, Endpoint, Event, EventQueue, Home, Link, MissionCommand, MissionError,
-    MissionList, Outcome, Px4Mode, Reposition, Severity, SpeedKind, StatusText, Vehicle, VehicleStatus,
+use plumb_firmware::flight::{DEFAULT_GP_BUDGET, FlightCore, Inputs, Outputs, nav_is_fresh};
+use plumb_firmware::math::{e3, euler_zyx};
+use plumb_firmware::nav::{
+    self, FlightMode, ItemError, LandedState, NavConfig, NavEvent, NavRefusal, Navigator, OffboardSetpoint,
+    VehicleState,
 };
+use plumb_firmware::params::{PARAM_COUNT, ParamError, ParamId, Params};
+use plumb_firmware::tick::Stack;
+use plumb_hal::{GpsFix, GpsStatus, Instant, MOTOR_COUNT, NavSample, Readings, SensorHealth};
 
-use crate::flight::{DEFAULT_GP_BUDGET, FlightCore, Inputs, Outputs, nav_is_fresh};
-use crate::math::{e3, euler_zyx};
-use crate::nav::{
-    self, FlightMode, ItemError, LandedState, MissionState, NavConfig, NavEvent, NavRefusal, Navigator,
-    OffboardSetpoint, VehicleState,
+use crate::geo::check_lat_lon;
+use crate::{
+    self as mav, Endpoint, Event, EventQueue, Home, Link, MissionCommand, MissionError, MissionList, Outcome,
+    Px4Mode, Reposition, Severity, SpeedKind, StatusText, Vehicle, VehicleStatus,
 };
-use crate::params::{ParamError, ParamId, ParamKind, Params};
 
 /// `PLB_CTRL` may change while armed only in Hold below this speed \[m/s\].
 pub const SWITCH_MAX_SPEED_M_S: f32 = 0.5;
@@ -34,19 +37,17 @@ pub const SWITCH_MAX_SPEED_M_S: f32 = 0.5;
 /// DO_CHANGE_SPEED's "return to the default speed" value.
 const DEFAULT_SPEED: f32 = -2.0;
 
-/// The battery the SITL vehicle reports (no battery model yet): a 12S pack at storage voltage.
-const BATTERY_VOLTAGE_V: f32 = 46.8;
-
 /// The vehicle side of the MAVLink endpoint: the core and the navigator.
 #[derive(Debug, Clone)]
 pub struct AutopilotVehicle<const N: usize> {
     core: FlightCore<N>,
-    nav: Navigator,
+    navigator: Navigator,
     home: Home,
     /// The accepted mission as uploaded, for download (one navigator item per MAVLink item).
     mission: MissionList,
-    last_nav: Option<NavSample>,
-    payload: Option<PayloadSample>,
+    last_sample: Option<NavSample>,
+    /// The board's last readings besides navigation (payload, battery, GPS, health).
+    board: Readings,
     thrust_0_n: f32,
     status: VehicleStatus,
     events: EventQueue,
@@ -59,30 +60,9 @@ pub struct Autopilot<const N: usize = DEFAULT_GP_BUDGET> {
     vehicle: AutopilotVehicle<N>,
 }
 
-fn px4_mode(m: FlightMode) -> Px4Mode {
-    match m {
-        FlightMode::Hold => Px4Mode::AutoLoiter,
-        FlightMode::Takeoff => Px4Mode::AutoTakeoff,
-        FlightMode::Mission => Px4Mode::AutoMission,
-        FlightMode::Rtl => Px4Mode::AutoRtl,
-        FlightMode::Land => Px4Mode::AutoLand,
-        FlightMode::Offboard => Px4Mode::Offboard,
-    }
-}
-
-fn landed(s: LandedState) -> mav::LandedState {
-    match s {
-        LandedState::OnGround => mav::LandedState::OnGround,
-        LandedState::InAir => mav::LandedState::InAir,
-        LandedState::Takeoff => mav::LandedState::Takeoff,
-        LandedState::Landing => mav::LandedState::Landing,
-    }
-}
-
 fn refusal(r: NavRefusal) -> Outcome {
-    let result = if r.mav_result() == 4 { CmdResult::Failed } else { CmdResult::Denied };
-    let severity = if result == CmdResult::Failed { Severity::Critical } else { Severity::Warning };
-    Outcome::with_text(result, severity, r.reason())
+    // Pre-arm failures are FAILED and critical, as PX4 and ArduPilot send them.
+    if r.is_prearm() { Outcome::failed(r.reason()) } else { Outcome::denied(r.reason()) }
 }
 
 fn outcome(r: Result<(), NavRefusal>) -> Outcome {
@@ -102,28 +82,39 @@ fn item_error(e: ItemError) -> MissionError {
     }
 }
 
-fn finite_or_none(v: f32) -> Option<f32> {
-    v.is_finite().then_some(v)
+/// The STATUSTEXT of a navigator event, if it has one.
+fn event_text(e: NavEvent) -> Option<(Severity, &'static str)> {
+    use nav::{DisarmReason as Why, Failsafe as Fs};
+    Some(match e {
+        NavEvent::Armed => (Severity::Info, "Armed"),
+        NavEvent::Disarmed(Why::Command) => (Severity::Info, "Disarmed"),
+        NavEvent::Disarmed(Why::Forced) => (Severity::Info, "Disarmed (forced)"),
+        NavEvent::Disarmed(Why::Landed) => (Severity::Info, "Disarmed after landing"),
+        NavEvent::Disarmed(Why::Preflight) => (Severity::Info, "Disarmed: no takeoff"),
+        NavEvent::Liftoff => (Severity::Info, "Takeoff detected"),
+        NavEvent::Touchdown => (Severity::Info, "Landing detected"),
+        NavEvent::TakeoffComplete => (Severity::Info, "Takeoff complete"),
+        NavEvent::MissionComplete => (Severity::Info, "Mission finished"),
+        NavEvent::Failsafe(Fs::OffboardLoss) => (Severity::Critical, "Failsafe: offboard lost, holding"),
+        NavEvent::Failsafe(Fs::NavigationLoss) => (Severity::Critical, "Failsafe: navigation lost, landing"),
+        NavEvent::Failsafe(Fs::External) => (Severity::Critical, "Failsafe"),
+        NavEvent::ModeChanged(_)
+        | NavEvent::LandedStateChanged(_)
+        | NavEvent::MissionItemReached(_)
+        | NavEvent::RepositionReached
+        | NavEvent::MissionCurrent(_) => return None,
+    })
 }
 
-/// A latitude/longitude that is not on Earth cannot be projected.
-fn check_lat_lon(item: &mav::MissionItem) -> Result<(), MissionError> {
-    const LAT_MAX_E7: i32 = 900_000_000;
-    const LON_MAX_E7: i32 = 1_800_000_000;
-    if !(-LAT_MAX_E7..=LAT_MAX_E7).contains(&item.lat_e7) {
-        return Err(MissionError::InvalidX);
-    }
-    if !(-LON_MAX_E7..=LON_MAX_E7).contains(&item.lon_e7) {
-        return Err(MissionError::InvalidY);
-    }
-    Ok(())
+fn finite_or_none(v: f32) -> Option<f32> {
+    v.is_finite().then_some(v)
 }
 
 /// The navigator's item for a MAVLink item (one to one, so sequence numbers agree).
 fn nav_item(item: &mav::MissionItem, home: &Home) -> Result<nav::MissionItem, MissionError> {
     let p = item.params;
     let pos = || -> Result<Vector3<f32>, MissionError> {
-        check_lat_lon(item)?;
+        check_lat_lon(item.lat_e7, item.lon_e7)?;
         item.pos_ned_m(home).map(Vector3::from).ok_or(MissionError::UnsupportedFrame)
     };
     let out = match item.command {
@@ -163,25 +154,25 @@ impl<const N: usize> AutopilotVehicle<N> {
     }
 
     fn refresh_status(&mut self) {
-        let armed = self.nav.is_armed();
+        let armed = self.navigator.is_armed();
         self.status = VehicleStatus {
             armed,
-            mode: px4_mode(self.nav.mode()),
-            landed: landed(self.nav.landed_state()),
+            mode: self.navigator.mode().into(),
+            landed: self.navigator.landed_state(),
             state: if armed { mav::SystemState::Active } else { mav::SystemState::Standby },
         };
     }
 
     /// In the air in Hold, slower than [`SWITCH_MAX_SPEED_M_S`], with a fresh sample.
     fn hovering(&self) -> bool {
-        self.nav.mode() == FlightMode::Hold
-            && !self.nav.is_landed()
+        self.navigator.mode() == FlightMode::Hold
+            && !self.navigator.is_landed()
             && self.nav_fresh()
-            && self.last_nav.is_some_and(|n| n.vel_ned_m_s.norm() < SWITCH_MAX_SPEED_M_S)
+            && self.last_sample.is_some_and(|n| n.vel_ned_m_s.norm() < SWITCH_MAX_SPEED_M_S)
     }
 
     fn nav_fresh(&self) -> bool {
-        self.last_nav.is_some_and(|n| nav_is_fresh(&n, self.now))
+        self.last_sample.is_some_and(|n| nav_is_fresh(&n, self.now))
     }
 }
 
@@ -192,61 +183,40 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
 
     fn telemetry(&self) -> mav::Telemetry {
         let mut t = mav::Telemetry { home: Some(self.home), ..mav::Telemetry::default() };
-        if let Some(n) = &self.last_nav {
+        if let Some(n) = &self.last_sample {
             let q = n.q_frd_to_ned.quaternion();
             t.pos_ned_m = n.pos_ned_m.into();
             t.vel_ned_m_s = n.vel_ned_m_s.into();
             t.q_frd_to_ned = [q.w, q.i, q.j, q.k];
             t.rates_frd_rad_s = n.gyro_frd_rad_s.into();
         }
+        // The board says what its sensors are worth; a stale estimate makes them all unusable.
         let ok = self.nav_fresh();
-        t.health = mav::Health {
-            gyro: ok,
-            accel: ok,
-            mag: ok,
-            baro: ok,
-            gps: ok,
-            ahrs: ok,
-            motors: true,
-            battery: true,
-            rc: None,
-            prearm: ok && !self.nav.is_armed(),
+        let h = self.board.status.health.unwrap_or_default();
+        let sensors = SensorHealth {
+            gyro: ok && h.gyro,
+            accel: ok && h.accel,
+            mag: ok && h.mag,
+            baro: ok && h.baro,
+            gps: ok && h.gps,
+            ahrs: ok && h.ahrs,
+            ..h
         };
-        t.gps = mav::Gps {
-            fix: if ok { mav::GpsFix::Fix3d } else { mav::GpsFix::NoFix },
-            satellites: if ok { 14 } else { 0 },
-            hdop: Some(0.7),
-            vdop: Some(1.0),
-        };
-        t.battery = mav::Battery {
-            voltage_v: BATTERY_VOLTAGE_V,
-            current_a: None,
-            remaining: Some(1.0),
-            consumed_ah: None,
-        };
-        let progress = self.nav.mission_progress();
+        t.health = mav::Health { sensors, rc: None, prearm: ok && !self.navigator.is_armed() };
+        let gps = self.board.status.gps.unwrap_or_default();
+        t.gps = if ok { gps } else { GpsStatus { fix: GpsFix::NoFix, satellites: 0, ..gps } };
+        t.battery = self.board.status.battery.unwrap_or_default();
+        let progress = self.navigator.mission_progress();
         t.mission_current = progress.current;
-        t.mission_state = match progress.state {
-            MissionState::NoMission => mav::MissionState::NoMission,
-            MissionState::NotStarted => mav::MissionState::NotStarted,
-            MissionState::Active => mav::MissionState::Active,
-            MissionState::Paused => mav::MissionState::Paused,
-            MissionState::Complete => mav::MissionState::Complete,
-        };
-        if let Some(p) = &self.payload {
-            t.payload = mav::Payload {
-                swing_alpha_rad: p.swing_alpha_rad,
-                swing_beta_rad: p.swing_beta_rad,
-                mass_kg: p.mass_kg,
-            };
-        }
-        let max_n = 4.0 * self.core.gains().airframe.f_max_n;
+        t.mission_state = progress.state;
+        t.payload = self.board.payload.unwrap_or_default();
+        let max_n = MOTOR_COUNT as f32 * self.core.gains().airframe.f_max_n;
         t.throttle = if max_n > 0.0 { self.thrust_0_n / max_n } else { 0.0 };
         t
     }
 
     fn arm(&mut self, arm: bool, force: bool) -> Outcome {
-        let r = if arm { self.nav.arm(self.now) } else { self.nav.disarm(force) };
+        let r = if arm { self.navigator.arm(self.now) } else { self.navigator.disarm(force) };
         outcome(r)
     }
 
@@ -262,50 +232,44 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
                 above_home
             }
         });
-        outcome(self.nav.takeoff(alt))
+        outcome(self.navigator.takeoff(alt))
     }
 
     fn land(&mut self) -> Outcome {
-        if !self.nav.is_armed() {
+        if !self.navigator.is_armed() {
             return refusal(NavRefusal::NotArmed);
         }
-        self.nav.land();
+        self.navigator.land();
         Outcome::ACCEPTED
     }
 
     fn return_to_launch(&mut self) -> Outcome {
-        outcome(self.nav.set_mode(FlightMode::Rtl, self.now))
+        outcome(self.navigator.set_mode(FlightMode::Rtl, self.now))
     }
 
     fn set_mode(&mut self, mode: Px4Mode) -> Outcome {
-        let m = match mode {
-            Px4Mode::AutoLoiter => FlightMode::Hold,
-            Px4Mode::AutoTakeoff => FlightMode::Takeoff,
-            Px4Mode::AutoMission => FlightMode::Mission,
-            Px4Mode::AutoRtl => FlightMode::Rtl,
-            Px4Mode::AutoLand => FlightMode::Land,
-            Px4Mode::Offboard => FlightMode::Offboard,
-            _ => return Outcome::denied("Mode not available on Plumb"),
+        let Some(m) = mode.flight_mode() else {
+            return Outcome::denied("Mode not available on Plumb");
         };
-        let r = self.nav.set_mode(m, self.now);
+        let r = self.navigator.set_mode(m, self.now);
         self.refresh_status();
         outcome(r)
     }
 
     fn mission_start(&mut self, first: u16, _last: Option<u16>) -> Outcome {
-        outcome(self.nav.start_mission(first, self.now))
+        outcome(self.navigator.start_mission(first, self.now))
     }
 
     fn reposition(&mut self, target: &Reposition) -> Outcome {
-        let sp = self.nav.setpoint().pos.pos_ned_m;
+        let sp = self.navigator.setpoint().pos.pos_ned_m;
         let ne = target.north_east_m.map_or(sp.xy(), Vector2::from);
         let down = target.down_m.unwrap_or(sp.z);
-        if let Err(r) = self.nav.reposition(Vector3::new(ne.x, ne.y, down), target.yaw_rad) {
+        if let Err(r) = self.navigator.reposition(Vector3::new(ne.x, ne.y, down), target.yaw_rad) {
             return refusal(r);
         }
         // The speed changes only once the reposition is accepted.
         match target.ground_speed_m_s {
-            Some(v) => outcome(self.nav.change_speed(Some(v))),
+            Some(v) => outcome(self.navigator.change_speed(Some(v))),
             None => Outcome::ACCEPTED,
         }
     }
@@ -315,32 +279,31 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
             (_, None) => Outcome::ACCEPTED,
             // DEFAULT_SPEED on the wire: back to the default cruise speed.
             (SpeedKind::Air | SpeedKind::Ground, Some(v)) => {
-                outcome(self.nav.change_speed(if v == DEFAULT_SPEED { None } else { Some(v) }))
+                outcome(self.navigator.change_speed(if v == DEFAULT_SPEED { None } else { Some(v) }))
             }
             _ => Outcome::UNSUPPORTED,
         }
     }
 
     fn param_count(&self) -> u16 {
-        crate::params::PARAM_COUNT as u16
+        PARAM_COUNT as u16
     }
 
     fn param(&self, index: u16) -> Option<mav::Param<'_>> {
         let id = ParamId::from_index(usize::from(index))?;
         let info = id.info();
-        let kind = match info.kind {
-            ParamKind::Float => mav::ParamKind::Float,
-            ParamKind::Int => mav::ParamKind::Int,
-        };
-        Some(mav::Param { name: info.name, kind, value: self.core.params().get(id) })
+        Some(mav::Param { name: info.name, kind: info.kind, value: self.core.params().get(id) })
     }
 
     fn param_set(&mut self, index: u16, value: f32) -> Result<(), mav::ParamSetError> {
         let id = ParamId::from_index(usize::from(index)).ok_or(mav::ParamSetError::DoesNotExist)?;
         // The controller configuration and the GP's settings change the law in force: only while
         // disarmed or hovering in Hold (see the module doc).
-        let changes_law = id == ParamId::PLB_CTRL || id.info().name.starts_with("PLB_GP_");
-        if changes_law && self.core.params().get(id) != value && self.nav.is_armed() && !self.hovering() {
+        if id.info().rebuilds_law
+            && self.core.params().get(id) != value
+            && self.navigator.is_armed()
+            && !self.hovering()
+        {
             self.text(Severity::Warning, "Param: change the controller disarmed or hovering in Hold");
             return Err(mav::ParamSetError::PermissionDenied);
         }
@@ -350,7 +313,7 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
             ParamError::OutOfRange => mav::ParamSetError::OutOfRange,
             ParamError::NotInteger => mav::ParamSetError::NotInteger,
         })?;
-        self.nav.set_config(NavConfig::from_params(self.core.params()));
+        self.navigator.set_config(NavConfig::from_params(self.core.params()));
         Ok(())
     }
 
@@ -359,7 +322,10 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
     }
 
     fn mission_accept(&mut self, items: &[mav::MissionItem]) -> Result<(), MissionError> {
-        if self.nav.is_armed() && self.nav.mode() == FlightMode::Mission && !self.nav.is_landed() {
+        if self.navigator.is_armed()
+            && self.navigator.mode() == FlightMode::Mission
+            && !self.navigator.is_landed()
+        {
             return Err(MissionError::Denied);
         }
         let mut mission = nav::Mission::default();
@@ -370,7 +336,7 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
         for item in items {
             copy.push(*item).map_err(|_| MissionError::NoSpace)?;
         }
-        self.nav.load_mission(&mission);
+        self.navigator.load_mission(&mission);
         self.mission = copy;
         Ok(())
     }
@@ -384,14 +350,17 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
     }
 
     fn mission_set_current(&mut self, seq: u16) -> Result<(), MissionError> {
-        self.nav.set_current_mission_item(seq).map_err(item_error)
+        self.navigator.set_current_mission_item(seq).map_err(item_error)
     }
 
     fn mission_clear(&mut self) -> Result<(), MissionError> {
-        if self.nav.is_armed() && self.nav.mode() == FlightMode::Mission && !self.nav.is_landed() {
+        if self.navigator.is_armed()
+            && self.navigator.mode() == FlightMode::Mission
+            && !self.navigator.is_landed()
+        {
             return Err(MissionError::Denied);
         }
-        self.nav.clear_mission();
+        self.navigator.clear_mission();
         self.mission.clear();
         Ok(())
     }
@@ -402,7 +371,7 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
             _ => None,
         };
         let (pos, mut vel, acc) = (all(&sp.pos_m), all(&sp.vel_m_s), all(&sp.acc_m_s2));
-        let here = self.last_nav.map(|n| (n.pos_ned_m, euler_zyx(&n.q_frd_to_ned).z));
+        let here = self.last_sample.map(|n| (n.pos_ned_m, euler_zyx(&n.q_frd_to_ned).z));
         let (mut acc, mut pos) = (acc, pos);
         match (sp.frame, here) {
             (mav::SetpointFrame::LocalNed, _) => {}
@@ -422,7 +391,7 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
         let acc = if sp.accel_is_force { None } else { acc };
         let o = OffboardSetpoint { pos_ned_m: pos, vel_ned_m_s: vel, acc_ned_m_s2: acc, yaw_rad: sp.yaw_rad };
         // A refused setpoint (non-finite, or neither position nor velocity) is dropped.
-        let _ = self.nav.set_offboard_setpoint(o, sp.t_received);
+        let _ = self.navigator.set_offboard_setpoint(o, sp.t_received);
     }
 
     fn next_event(&mut self) -> Option<Event> {
@@ -433,19 +402,19 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
 impl<const N: usize> Autopilot<N> {
     /// A disarmed autopilot with system id `system_id`, home at `home`.
     pub fn new(params: Params, system_id: u8, home: Home) -> Self {
-        let nav = Navigator::new(NavConfig::from_params(&params));
+        let navigator = Navigator::new(NavConfig::from_params(&params));
         let mut vehicle = AutopilotVehicle {
             core: FlightCore::new(params),
-            nav,
+            navigator,
             home,
             mission: MissionList::new(),
-            last_nav: None,
-            payload: None,
+            last_sample: None,
+            board: Readings::nav(NavSample::at_rest(Instant::default(), 0.0)),
             thrust_0_n: 0.0,
             status: VehicleStatus {
                 armed: false,
                 mode: Px4Mode::AutoLoiter,
-                landed: mav::LandedState::OnGround,
+                landed: LandedState::OnGround,
                 state: mav::SystemState::Standby,
             },
             events: EventQueue::new(),
@@ -455,73 +424,6 @@ impl<const N: usize> Autopilot<N> {
         Self { endpoint: Endpoint::new(mav::Config::new(system_id)), vehicle }
     }
 
-    /// Bytes received on `link`.
-    pub fn receive(&mut self, link: Link, bytes: &[u8], now: Instant) {
-        self.vehicle.now = now;
-        self.endpoint.handle(link, bytes, now, &mut self.vehicle);
-    }
-
-    /// What is due on the links now (streams, replies, events).
-    pub fn transmit(&mut self, now: Instant, sink: &mut impl FnMut(Link, &[u8])) {
-        self.vehicle.now = now;
-        self.endpoint.poll(now, &mut self.vehicle, sink);
-    }
-
-    /// One control period: the navigator, then the core.
-    pub fn step(&mut self, nav_sample: &NavSample, payload: Option<&PayloadSample>, now: Instant) -> Outputs {
-        let v = &mut self.vehicle;
-        v.now = now;
-        v.payload = payload.copied();
-        if nav_sample.is_finite() {
-            v.last_nav = Some(*nav_sample);
-        }
-        let mass = v.core.gains().mass_kg;
-        let state = VehicleState::from_nav(nav_sample, v.thrust_0_n, mass);
-        let out = v.nav.step(&state, now);
-        if out.armed && !v.core.is_armed() {
-            v.core.arm();
-        } else if !out.armed && v.core.is_armed() {
-            v.core.disarm();
-        }
-        // Also while landing: near the ground the ground reaction is not a disturbance to learn.
-        v.core.set_on_ground(matches!(out.landed_state, LandedState::OnGround | LandedState::Landing));
-        // The navigator's setpoint is always finite, so the core never refuses it.
-        let _ = v.core.set_setpoint(out.setpoint);
-        let o = v.core.step(&Inputs { nav: *nav_sample }, now);
-        v.thrust_0_n = o.telemetry.thrust_0_n;
-        for e in &out.events {
-            match *e {
-                NavEvent::Armed => v.text(Severity::Info, "Armed"),
-                NavEvent::Disarmed(r) => {
-                    let why = match r {
-                        nav::DisarmReason::Command => "Disarmed",
-                        nav::DisarmReason::Forced => "Disarmed (forced)",
-                        nav::DisarmReason::Landed => "Disarmed after landing",
-                        nav::DisarmReason::Preflight => "Disarmed: no takeoff",
-                    };
-                    v.text(Severity::Info, why);
-                }
-                NavEvent::ModeChanged(_) | NavEvent::LandedStateChanged(_) => v.push(Event::StateChanged),
-                NavEvent::Liftoff => v.text(Severity::Info, "Takeoff detected"),
-                NavEvent::Touchdown => v.text(Severity::Info, "Landing detected"),
-                NavEvent::TakeoffComplete => v.text(Severity::Info, "Takeoff complete"),
-                NavEvent::MissionItemReached(seq) => v.push(Event::MissionItemReached(seq)),
-                NavEvent::MissionComplete => v.text(Severity::Info, "Mission finished"),
-                NavEvent::Failsafe(f) => {
-                    let text = match f {
-                        nav::Failsafe::OffboardLoss => "Failsafe: offboard lost, holding",
-                        nav::Failsafe::NavigationLoss => "Failsafe: navigation lost, landing",
-                        nav::Failsafe::External => "Failsafe",
-                    };
-                    v.text(Severity::Critical, text);
-                }
-                NavEvent::RepositionReached | NavEvent::MissionCurrent(_) => {}
-            }
-        }
-        v.refresh_status();
-        o
-    }
-
     /// The flight core.
     pub fn core(&self) -> &FlightCore<N> {
         &self.vehicle.core
@@ -529,7 +431,7 @@ impl<const N: usize> Autopilot<N> {
 
     /// The navigator.
     pub fn navigator(&self) -> &Navigator {
-        &self.vehicle.nav
+        &self.vehicle.navigator
     }
 
     /// Home.
@@ -544,15 +446,73 @@ impl<const N: usize> Autopilot<N> {
 
     /// Altitude above home of the last sample \[m\].
     pub fn altitude_m(&self) -> f32 {
-        self.vehicle.last_nav.map_or(0.0, |n| -(n.pos_ned_m.dot(&e3())))
+        self.vehicle.last_sample.map_or(0.0, |n| -(n.pos_ned_m.dot(&e3())))
+    }
+}
+
+/// The autopilot as the board tick runs it; links by their index in [`Link::ALL`].
+impl<const N: usize> Stack for Autopilot<N> {
+    /// The only place the autopilot learns the time: every call until the next `begin` is at
+    /// this `now`.
+    fn begin(&mut self, now: Instant) {
+        self.vehicle.now = now;
+    }
+
+    fn receive(&mut self, link: usize, bytes: &[u8]) {
+        if let Some(&l) = Link::ALL.get(link) {
+            self.endpoint.handle(l, bytes, self.vehicle.now, &mut self.vehicle);
+        }
+    }
+
+    /// One control period: the navigator, then the core.
+    fn step(&mut self, readings: &Readings) -> Outputs {
+        let v = &mut self.vehicle;
+        let now = v.now;
+        let nav_sample = &readings.nav;
+        v.board = *readings;
+        if nav_sample.is_finite() {
+            v.last_sample = Some(*nav_sample);
+        }
+        let mass = v.core.gains().mass_kg;
+        let state = VehicleState::from_nav(nav_sample, v.thrust_0_n, mass);
+        let out = v.navigator.step(&state, now);
+        if out.armed && !v.core.is_armed() {
+            v.core.arm();
+        } else if !out.armed && v.core.is_armed() {
+            v.core.disarm();
+        }
+        // Also while landing: near the ground the ground reaction is not a disturbance to learn.
+        v.core.set_on_ground(matches!(out.landed_state, LandedState::OnGround | LandedState::Landing));
+        // The navigator's setpoint is always finite, so the core never refuses it.
+        let _ = v.core.set_setpoint(out.setpoint);
+        let o = v.core.step(&Inputs { nav: *nav_sample }, now);
+        v.thrust_0_n = o.telemetry.thrust_0_n;
+        for e in &out.events {
+            match *e {
+                NavEvent::ModeChanged(_) | NavEvent::LandedStateChanged(_) => v.push(Event::StateChanged),
+                NavEvent::MissionItemReached(seq) => v.push(Event::MissionItemReached(seq)),
+                e => {
+                    if let Some((severity, text)) = event_text(e) {
+                        v.text(severity, text);
+                    }
+                }
+            }
+        }
+        v.refresh_status();
+        o
+    }
+
+    fn transmit(&mut self, sink: &mut dyn FnMut(usize, &[u8])) {
+        self.endpoint.poll(self.vehicle.now, &mut self.vehicle, &mut |l, bytes| sink(l.index(), bytes));
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::math::GRAVITY_M_S2;
-    use crate::timing::PERIOD_US;
+    use crate::CmdResult;
+    use plumb_firmware::math::GRAVITY_M_S2;
+    use plumb_firmware::timing::PERIOD_US;
 
     const HOME: Home = Home { lat_e7: 473_977_420, lon_e7: 85_455_940, alt_amsl_m: 488.0 };
 
@@ -561,7 +521,8 @@ mod tests {
         let mut now = Instant::default();
         for _ in 0..10 {
             now = now.add_micros(PERIOD_US);
-            ap.step(&NavSample::at_rest(now, GRAVITY_M_S2), None, now);
+            ap.begin(now);
+            ap.step(&Readings::nav(NavSample::at_rest(now, GRAVITY_M_S2)));
         }
         (ap, now)
     }
@@ -576,7 +537,8 @@ mod tests {
             // The shaped setpoint climbs to the takeoff altitude (the vehicle here stays put).
             for _ in 0..3000 {
                 now = now.add_micros(PERIOD_US);
-                ap.step(&NavSample::at_rest(now, GRAVITY_M_S2), None, now);
+                ap.begin(now);
+                ap.step(&Readings::nav(NavSample::at_rest(now, GRAVITY_M_S2)));
             }
             let z = ap.navigator().setpoint().pos.pos_ned_m.z;
             assert!((-z - expected_alt).abs() < 0.05, "param7 {param7}: setpoint at {} m", -z);
@@ -598,7 +560,8 @@ mod tests {
         for _ in 0..200 {
             t = t.add_micros(PERIOD_US);
             s.t_valid = t;
-            ap.step(&s, None, t);
+            ap.begin(t);
+            ap.step(&Readings::nav(s));
         }
         assert!(!ap.navigator().is_landed());
         assert_eq!(ap.vehicle.param_set(idx, 4.0), Err(mav::ParamSetError::PermissionDenied));
