@@ -47,6 +47,10 @@ const MAX_GAP_US: u64 = 5 * PERIOD_US;
 /// A sample older than this is stale and refused \[µs\] (three periods).
 pub const NAV_TIMEOUT_US: u64 = 3 * PERIOD_US;
 
+/// Achieved wrenches kept for synchronising with a delayed sample: every age a fresh sample
+/// can have (0 to `NAV_TIMEOUT_US`, in periods).
+const WRENCH_HISTORY: usize = (NAV_TIMEOUT_US / PERIOD_US) as usize + 1;
+
 /// Train the GP only with at least this fraction of hover thrust (airborne, not idling on the ground).
 const GP_TRAIN_MIN_THRUST_FRACTION: f32 = 0.5;
 
@@ -161,6 +165,8 @@ pub struct FlightCore<const N: usize = DEFAULT_GP_BUDGET> {
     pid: Pid,
     gp: Option<GpObserver<N>>,
     swing_obs: SwingObserver,
+    wrench_hist: [Wrench; WRENCH_HISTORY],
+    wrench_head: usize,
     shaper: RefShaper,
     motors: MotorModel,
     prev: Option<Previous>,
@@ -222,6 +228,8 @@ impl<const N: usize> FlightCore<N> {
             pid: Pid::new(),
             gp,
             swing_obs: SwingObserver::new(),
+            wrench_hist: [Wrench { thrust_n: 0.0, torque_frd_nm: Vector3::zeros() }; WRENCH_HISTORY],
+            wrench_head: 0,
             shaper: RefShaper::new(&Vector2::zeros()),
             motors: MotorModel::new(),
             prev: None,
@@ -350,7 +358,11 @@ impl<const N: usize> FlightCore<N> {
 
         // 2. achieved actuator state: the rotors turn whatever the sensors say.
         self.motors.propagate(&g.airframe, g.motor_tau_s, g.motor_delay, DT_S);
-        let w0 = self.motors.wrench(&g.airframe);
+        let w_now = self.motors.wrench(&g.airframe);
+        self.wrench_head = (self.wrench_head + 1) % WRENCH_HISTORY;
+        if let Some(slot) = self.wrench_hist.get_mut(self.wrench_head) {
+            *slot = w_now;
+        }
 
         if !nav.is_finite() {
             self.stats.nav_non_finite = self.stats.nav_non_finite.wrapping_add(1);
@@ -367,6 +379,13 @@ impl<const N: usize> FlightCore<N> {
             return self.hold();
         }
         self.last_t_valid = Some(nav.t_valid);
+        // The achieved wrench at the sample's time of validity: a delayed sample's acceleration
+        // was made by the thrust of then, not of now (the increments difference the two).
+        if !self.engaged {
+            // Nothing older than this step is known when the cascade engages.
+            self.wrench_hist = [w_now; WRENCH_HISTORY];
+        }
+        let w0 = self.wrench_at(nav.t_valid, now).unwrap_or(w_now);
 
         if !self.armed {
             self.prev = None;
@@ -509,6 +528,13 @@ impl<const N: usize> FlightCore<N> {
             },
         };
         self.last
+    }
+
+    /// The achieved wrench `now − t_valid` ago, to the nearest period (within the history).
+    fn wrench_at(&self, t_valid: Instant, now: Instant) -> Option<Wrench> {
+        let age = ((now.micros_since(t_valid) + PERIOD_US / 2) / PERIOD_US) as usize;
+        let age = age.min(WRENCH_HISTORY - 1);
+        self.wrench_hist.get((self.wrench_head + WRENCH_HISTORY - age) % WRENCH_HISTORY).copied()
     }
 
     /// The setpoint through the swing shaper on X–Y (unchanged when shaping is off).

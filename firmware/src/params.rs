@@ -122,7 +122,7 @@ params! {
     PLB_MOT_DELAY: Int = 0.0, unit "periods", min 0.0, max 4.0;
 
     /// Attitude error gain K_eta, roll and pitch.
-    PLB_ATT_KE_RP: Float = 5.0, unit "1/s", min 0.1, max 50.0;
+    PLB_ATT_KE_RP: Float = 4.0, unit "1/s", min 0.1, max 50.0;
     /// Attitude error gain K_eta, yaw.
     PLB_ATT_KE_Y: Float = 2.0, unit "1/s", min 0.1, max 50.0;
     /// Body-rate error gain K_omega, roll and pitch.

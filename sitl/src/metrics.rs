@@ -426,6 +426,42 @@ pub fn tail_start(t_s: &[f64], window_s: f64) -> usize {
     t_s.partition_point(|&t| t < from)
 }
 
+/// The swing over the last `window_s` of the run: the largest angle between the cable's
+/// direction and its mean direction over that window \[rad\], and the mean direction's angle
+/// from the vertical \[rad\]. In still air the mean is vertical and the first is the largest α;
+/// in wind the payload's drag holds the cable at a steady angle, which is not swing. NaN if a
+/// value is not finite, `None` for no samples.
+pub fn tail_swing(t_s: &[f64], alpha_rad: &[f64], beta_rad: &[f64], window_s: f64) -> Option<(f64, f64)> {
+    let k = tail_start(t_s, window_s);
+    let a = alpha_rad.get(k..)?;
+    let b = beta_rad.get(k..)?;
+    if a.is_empty() || a.len() != b.len() {
+        return None;
+    }
+    if a.iter().chain(b.iter()).any(|x| !x.is_finite()) {
+        return Some((f64::NAN, f64::NAN));
+    }
+    let q = |(al, be): (&f64, &f64)| [al.sin() * be.cos(), al.sin() * be.sin(), al.cos()];
+    let mut m = [0.0; 3];
+    for v in a.iter().zip(b.iter()).map(q) {
+        for (mi, vi) in m.iter_mut().zip(v) {
+            *mi += vi;
+        }
+    }
+    let n = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
+    if n <= 0.0 {
+        return Some((f64::NAN, f64::NAN));
+    }
+    let m = m.map(|x| x / n);
+    let dev = a
+        .iter()
+        .zip(b.iter())
+        .map(q)
+        .map(|v| (v[0] * m[0] + v[1] * m[1] + v[2] * m[2]).clamp(-1.0, 1.0).acos())
+        .fold(0.0, f64::max);
+    Some((dev, m[2].clamp(-1.0, 1.0).acos()))
+}
+
 /// Largest value of `xs` over the last `window_s` of the run (see [`tail_start`]); NaN if a value
 /// there is not finite (a diverged run must not read as a small one), `None` for no samples.
 pub fn tail_max(t_s: &[f64], xs: &[f64], window_s: f64) -> Option<f64> {
@@ -855,6 +891,25 @@ mod tests {
     fn decaying_swing(t: f64, alpha0: f64, sigma: f64, w: f64) -> f64 {
         let s = (t - T_ON_S).max(0.0);
         alpha0 * (-sigma * s).exp() * (w * s).cos().abs()
+    }
+
+    #[test]
+    fn residual_swing_is_measured_about_the_steady_cable_angle() {
+        // A 3° planar swing about a 20° steady deflection (a payload held out by wind drag).
+        let t: Vec<f64> = (0..1000).map(|k| k as f64 * 0.01).collect();
+        let w = 4.43;
+        let (steady, amp) = (20f64.to_radians(), 3f64.to_radians());
+        let alpha: Vec<f64> = t.iter().map(|t| steady + amp * (w * t).sin()).collect();
+        let beta = vec![0.3; t.len()];
+        let (dev, mean) = tail_swing(&t, &alpha, &beta, RESIDUAL_WINDOW_S).unwrap();
+        assert_close(dev, amp, 2e-3, "swing about the mean");
+        assert_close(mean, steady, 2e-3, "steady deflection");
+        // Still air, a planar swing through the vertical (β flips by π): the amplitude.
+        let alpha: Vec<f64> = t.iter().map(|t| (amp * (w * t).sin()).abs()).collect();
+        let beta: Vec<f64> = t.iter().map(|t| if (w * t).sin() >= 0.0 { 0.0 } else { core::f64::consts::PI }).collect();
+        let (dev, mean) = tail_swing(&t, &alpha, &beta, RESIDUAL_WINDOW_S).unwrap();
+        assert_close(dev, amp, 2e-3, "planar swing");
+        assert!(mean < 2e-3, "{mean}");
     }
 
     #[test]

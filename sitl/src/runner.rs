@@ -19,7 +19,7 @@ use crate::board::SimBoard;
 use crate::log::Row;
 use crate::metrics::{
     ARRIVAL_POS_TOL_M, ARRIVAL_SWING_MAX_RAD, AxisMetrics, AxisTrace, RESIDUAL_WINDOW_S, StepWindow,
-    arrival_time, axis_metrics, tail_max, tail_peak_to_peak,
+    arrival_time, axis_metrics, tail_swing, tail_peak_to_peak,
 };
 use crate::plant::{Plant, PlantParams};
 use crate::scenario::{Prefilter, SPRAY_PREFILTER_WN, SPRAY_RESIDUAL_KG, ScenarioName};
@@ -127,16 +127,21 @@ pub struct Axes {
 pub struct Swing {
     /// Largest α over the whole run \[deg\].
     pub peak_deg: f64,
-    /// Largest α over the last [`RESIDUAL_WINDOW_S`] of the run \[deg\].
+    /// Residual swing: the largest angle between the cable and its mean direction over the
+    /// last [`RESIDUAL_WINDOW_S`] of the run \[deg\] (in still air, the largest α there).
     pub residual_deg: f64,
+    /// The mean direction's angle from the vertical over that window \[deg\]: a steady
+    /// deflection (wind drag on the payload), not swing.
+    pub steady_deg: f64,
 }
 
 impl serde::Serialize for Swing {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeStruct as _;
-        let mut m = s.serialize_struct("Swing", 4)?;
+        let mut m = s.serialize_struct("Swing", 5)?;
         m.serialize_field("peak_deg", &self.peak_deg)?;
         m.serialize_field("residual_deg", &self.residual_deg)?;
+        m.serialize_field("steady_deg", &self.steady_deg)?;
         m.serialize_field("max_deg", &self.peak_deg)?;
         m.serialize_field("final_deg", &self.residual_deg)?;
         m.end()
@@ -348,6 +353,8 @@ fn summarise(
 ) -> Summary {
     let t: Vec<f64> = rows.iter().map(|r| r.t_s).collect();
     let alpha: Vec<f64> = rows.iter().map(|r| r.alpha_rad).collect();
+    let beta: Vec<f64> = rows.iter().map(|r| r.beta_rad).collect();
+    let (residual, steady) = tail_swing(&t, &alpha, &beta, RESIDUAL_WINDOW_S).unwrap_or((0.0, 0.0));
     let windows = spec.scenario.windows();
     let axis = |i: usize| {
         // Altitude is up: the paper's Z values are positive.
@@ -410,7 +417,8 @@ fn summarise(
         axes: Axes { x: axis(0), y: axis(1), z: axis(2) },
         swing: Swing {
             peak_deg: deg(peak),
-            residual_deg: deg(tail_max(&t, &alpha, RESIDUAL_WINDOW_S).unwrap_or(0.0)),
+            residual_deg: deg(residual),
+            steady_deg: deg(steady),
         },
         sogp: gp.map(|g| SogpSummary {
             budget: GP_BUDGET,
