@@ -427,10 +427,12 @@ pub fn tail_start(t_s: &[f64], window_s: f64) -> usize {
 }
 
 /// The swing over the last `window_s` of the run: the largest angle between the cable's
-/// direction and its mean direction over that window \[rad\], and the mean direction's angle
-/// from the vertical \[rad\]. In still air the mean is vertical and the first is the largest α;
-/// in wind the payload's drag holds the cable at a steady angle, which is not swing. NaN if a
-/// value is not finite, `None` for no samples.
+/// direction and the centre of its motion over that window \[rad\], and the centre's angle
+/// from the vertical \[rad\]. The centre is the midpoint of the extremes of the cable's North
+/// and East components (a mean would be biased by a window that is not a whole number of
+/// periods). In still air the centre is vertical and the first is the largest α; in wind the
+/// payload's drag holds the cable at a steady angle, which is not swing. NaN if a value is not
+/// finite, `None` for no samples.
 pub fn tail_swing(t_s: &[f64], alpha_rad: &[f64], beta_rad: &[f64], window_s: f64) -> Option<(f64, f64)> {
     let k = tail_start(t_s, window_s);
     let a = alpha_rad.get(k..)?;
@@ -442,24 +444,23 @@ pub fn tail_swing(t_s: &[f64], alpha_rad: &[f64], beta_rad: &[f64], window_s: f6
         return Some((f64::NAN, f64::NAN));
     }
     let q = |(al, be): (&f64, &f64)| [al.sin() * be.cos(), al.sin() * be.sin(), al.cos()];
-    let mut m = [0.0; 3];
-    for v in a.iter().zip(b.iter()).map(q) {
-        for (mi, vi) in m.iter_mut().zip(v) {
-            *mi += vi;
-        }
-    }
-    let n = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
-    if n <= 0.0 {
-        return Some((f64::NAN, f64::NAN));
-    }
-    let m = m.map(|x| x / n);
+    let mid = |i: usize| {
+        let (lo, hi) = a
+            .iter()
+            .zip(b.iter())
+            .map(q)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v[i]), hi.max(v[i])));
+        0.5 * (lo + hi)
+    };
+    let (cn, ce) = (mid(0), mid(1));
+    let cd = (1.0 - cn * cn - ce * ce).max(0.0).sqrt();
     let dev = a
         .iter()
         .zip(b.iter())
         .map(q)
-        .map(|v| (v[0] * m[0] + v[1] * m[1] + v[2] * m[2]).clamp(-1.0, 1.0).acos())
+        .map(|v| (v[0] * cn + v[1] * ce + v[2] * cd).clamp(-1.0, 1.0).acos())
         .fold(0.0, f64::max);
-    Some((dev, m[2].clamp(-1.0, 1.0).acos()))
+    Some((dev, cd.clamp(-1.0, 1.0).acos()))
 }
 
 /// Largest value of `xs` over the last `window_s` of the run (see [`tail_start`]); NaN if a value
