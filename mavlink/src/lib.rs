@@ -60,7 +60,8 @@
 pub mod autopilot;
 mod commands;
 mod endpoint;
-// Byte parsing at offsets the frame's length was checked against first.
+// The frame parser indexes its buffer at offsets checked against the frame length first
+// (left as it is: the resynchronising reader is proptested and the decode path is timed).
 #[allow(clippy::indexing_slicing)]
 pub mod frame;
 pub mod geo;
@@ -70,7 +71,6 @@ mod params;
 pub mod px4;
 mod streams;
 mod vehicle;
-#[allow(clippy::indexing_slicing)]
 mod wire;
 
 #[cfg(test)]

@@ -77,16 +77,21 @@ pub(crate) fn mission_current(seq: u16, total: u16, mission_state: u8, mission_m
     p
 }
 
+/// The `N` bytes at `at` (zeros past the end: payloads are zero-padded on the wire anyway).
+fn bytes_at<const N: usize>(p: &[u8], at: usize) -> [u8; N] {
+    p.get(at..at.saturating_add(N)).and_then(|b| b.try_into().ok()).unwrap_or([0; N])
+}
+
 fn f32_at(p: &[u8], at: usize) -> f32 {
-    f32::from_le_bytes([p[at], p[at + 1], p[at + 2], p[at + 3]])
+    f32::from_le_bytes(bytes_at(p, at))
 }
 
 fn i32_at(p: &[u8], at: usize) -> i32 {
-    i32::from_le_bytes([p[at], p[at + 1], p[at + 2], p[at + 3]])
+    i32::from_le_bytes(bytes_at(p, at))
 }
 
 fn u16_at(p: &[u8], at: usize) -> u16 {
-    u16::from_le_bytes([p[at], p[at + 1]])
+    u16::from_le_bytes(bytes_at(p, at))
 }
 
 /// Decode a frame if the endpoint handles its message (`None` otherwise).
