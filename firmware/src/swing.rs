@@ -11,8 +11,9 @@
 //!    `q̈ = −(g_eff/L) q − a_h/L` (small angles, suspension point accelerating with the
 //!    measured `a_h`, `g_eff = g − a_z`), corrected by `q_m` (a Luenberger observer with poles at
 //!    `PLB_SW_OBS_K · ω₀`), gives the swing rate `q̇` without differencing a noisy signal. `L` is
-//!    the setting `PLB_SW_L`; `ω₀ = √(g/L)`. With no payload (`|y|` below `Y_GATE_LO`) the
-//!    observer and everything it drives fade out.
+//!    the setting `PLB_SW_L`; `ω₀ = √(g/L)`. With no payload (`y_z` below `Y_GATE_LO`) the
+//!    observer and everything it drives fade out. The gate reads the vertical pull y_z (a cable
+//!    pulls down; wind drag on the vehicle pulls sideways).
 //! 2. [`damping`], the swing-rate feedback: `Δa_h = g (k_q q̂ + k_r q̂̇/ω₀)`, added to the
 //!    horizontal specific-thrust command of every law. For a suspension point that follows its
 //!    acceleration command (`ẍ = a`), `L q̈ + g q = −a`: with `a ∋ g k_r q̇/ω₀` the pendulum gets
@@ -38,10 +39,10 @@ use nalgebra::{Vector2, Vector3};
 
 use crate::math::{GRAVITY_M_S2, clamp};
 
-/// Below this |y| \[m/s²\] there is no payload to observe (≈ 0.5 kg under 17 kg): the swing
-/// terms are off. Full strength from [`Y_GATE_HI`].
+/// Below this downward pull y_z \[m/s²\] there is no payload to observe (≈ 0.5 kg under
+/// 17 kg): the swing terms are off. Full strength from [`Y_GATE_HI`].
 pub const Y_GATE_LO: f32 = 0.3;
-/// |y| from which the swing terms act fully \[m/s²\] (≈ 1.4 kg under 17 kg).
+/// Downward pull y_z from which the swing terms act fully \[m/s²\] (≈ 1.4 kg under 17 kg).
 pub const Y_GATE_HI: f32 = 0.8;
 /// Longest shaper span the history holds \[periods\]: one period of a 3.2 m pendulum
 /// (2π √(3.2/g) = 3.59 s), above the 3 m the `PLB_SW_L` range allows. 6 floats each: 8.6 KiB.
@@ -206,7 +207,9 @@ impl SwingObserver {
             return;
         }
         let norm = residual.norm();
-        let gate = clamp((norm - Y_GATE_LO) / (Y_GATE_HI - Y_GATE_LO), 0.0, 1.0);
+        // The cable pulls down (y_z > 0 in NED); wind drag on the vehicle pulls sideways. Only
+        // a downward pull says a payload hangs there.
+        let gate = clamp((residual.z - Y_GATE_LO) / (Y_GATE_HI - Y_GATE_LO), 0.0, 1.0);
         if gate <= 0.0 {
             self.reset();
             return;
