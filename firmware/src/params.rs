@@ -189,7 +189,7 @@ params! {
     /// PID proportional gain K_P, horizontal (acceleration per metre).
     PLB_PID_P_XY: Float = 2.4, unit "1/s^2", min 0.0, max 50.0;
     /// PID integral gain K_I, horizontal.
-    PLB_PID_I_XY: Float = 0.0, unit "1/s^3", min 0.0, max 20.0;
+    PLB_PID_I_XY: Float = 0.3, unit "1/s^3", min 0.0, max 20.0;
     /// PID derivative gain K_D, horizontal (on the velocity error).
     PLB_PID_D_XY: Float = 2.6, unit "1/s", min 0.0, max 50.0;
     /// P-PID outer position gain K_Po, vertical (Table 1).
