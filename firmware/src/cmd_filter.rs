@@ -35,6 +35,9 @@
 
 use nalgebra::Vector3;
 
+// `sat` cannot panic (`f32::clamp` panics on NaN bounds) and is compare and select, not calls.
+use crate::math::sat;
+
 /// Largest `ω_n h` (h = sub-step length) accepted by [`FilterConfig::validate_for_dt`]: the sheet's
 /// accuracy bound for semi-implicit Euler (§2.1).
 pub const MAX_WN_SUBSTEP: f32 = 0.1;
@@ -116,12 +119,6 @@ pub struct Filtered {
     /// The raw input after the magnitude limit, `S_M(x_c^0)` \[u\]. Equal to `value` when the
     /// input was not finite (so a compensation drive `x_c − raw` is then zero).
     pub raw: f32,
-}
-
-/// Symmetric clamp `sat(x, a)` that cannot panic (`f32::clamp` panics on NaN bounds).
-#[inline]
-fn sat(x: f32, a: f32) -> f32 {
-    x.max(-a).min(a)
 }
 
 /// One command filter (2.1): state `q1` \[u\] and `q2` \[u/s\].
@@ -300,7 +297,7 @@ impl Compensator3 {
             return self.xi;
         }
         for i in 0..3 {
-            let k = k_per_s[i].max(0.0);
+            let k = crate::math::fmax(k_per_s[i], 0.0);
             let u = drive[i];
             if !(k.is_finite() && u.is_finite()) {
                 continue;

@@ -25,14 +25,47 @@
 //!   the incremental law already cancels the residual through `a₀`, so a residual correction on
 //!   top of it would count the disturbance twice (sheet §2.3, §3.5).
 //!
-//! Each step predicts at `x_k` with the state of step k−1, then trains on `(x_k, y_k)`. Every
-//! output is bounded; a non-finite value gives a zero correction (nominal effectiveness) for that
-//! step, and a numerical failure resets the GP, so the cascade falls back to its base law at once.
+//! Each step predicts at `x_k` with the state of step k−1, then trains. Every output is bounded;
+//! a non-finite value gives a zero correction (nominal effectiveness) for that step, and a
+//! numerical failure resets the GP, so the cascade falls back to its base law at once.
+//!
+//! # Training schedule: one quantum of work per step
+//!
+//! A 100 Hz loop is sized for its worst step, so training is spread out: each step does at most
+//! one SOGP *work quantum*, of about the same cost (O(N²): 2.5 N² multiply-adds and N²/2 rotation
+//! elements, sheet §3.4), never two:
+//!
+//! 1. if an axis's GP has a deletion pending (its set was full and took a novel input as the
+//!    N+1-th vector, [`Sogp::update_deferred`]), complete it ([`Sogp::complete_pending`]);
+//! 2. otherwise train the next axis, in round-robin order x → y → z, that has a queued sample.
+//!
+//! Each axis queues its latest accepted sample `(x_k, y_k)`; a newer one replaces an older one
+//! not yet learned (the freshest data wins). Predictions always use every vector held, the
+//! pending N+1-th included.
+//!
+//! * **Training rate**: at most one update per period over the three axes, 100 updates/s in all:
+//!   33 Hz per axis when all three train and their inputs are not novel, down to 17 Hz per axis
+//!   while every update is novel on a full set (an update and a deletion, two periods). One
+//!   axis alone trains at up to 100 Hz (50 Hz with deletions). The sheet's §3.3 item 9 recommends
+//!   20–50 Hz training for the non-stationary spraying case anyway.
+//! * **Latency**: a sample is learned at most 5 periods (50 ms) after it was taken (the other
+//!   two axes' updates and up to three pending deletions first), or replaced by a fresher one.
+//! * When training is off (on the ground, saturated, landing) the queue is emptied; a pending
+//!   deletion is still completed, so the model is never left half-updated.
 
 use nalgebra::Vector3;
 
 use crate::math::{GRAVITY_M_S2, clamp, sat};
-use crate::sogp::{Reject, Sogp, SogpConfig};
+use crate::sogp::{Reject, Scalar, Sogp, SogpConfig};
+
+/// The SOGP scalar of the flight core: f32 on every target, host included, so that the SITL
+/// flies what the board flies. The `sogp-f64` feature builds the f64 oracle instead (for the
+/// f32-against-f64 flight comparison; an M7 with a double-precision FPU could also use it).
+#[cfg(not(feature = "sogp-f64"))]
+pub type GpScalar = f32;
+/// The SOGP scalar of the flight core (f64: the `sogp-f64` feature is on).
+#[cfg(feature = "sogp-f64")]
+pub type GpScalar = f64;
 
 /// Input dimension of each axis's GP (eq. 56).
 pub const GP_INPUTS: usize = 5;
@@ -122,10 +155,14 @@ fn sogp_config(cfg: &GpConfig, axis: usize) -> SogpConfig<GP_INPUTS> {
 /// The observer: three GPs of budget `N`.
 #[derive(Debug, Clone)]
 pub struct GpObserver<const N: usize> {
-    gps: [Sogp<N, GP_INPUTS>; 3],
+    gps: [Sogp<N, GP_INPUTS, GpScalar>; 3],
     cfg: GpConfig,
     prev: Option<(Vector3<f32>, Vector3<f32>)>,
     stats: GpStats,
+    /// The latest accepted sample of each axis, not yet learned (see the module doc).
+    queued: [Option<([f32; GP_INPUTS], f32)>; 3],
+    /// The axis whose turn is next.
+    turn: usize,
 }
 
 /// The GP configuration could not be built.
@@ -136,7 +173,14 @@ impl<const N: usize> GpObserver<N> {
     /// An empty observer.
     pub fn new(cfg: &GpConfig) -> Result<Self, GpConfigError> {
         let mk = |axis: usize| Sogp::new(sogp_config(cfg, axis)).map_err(|_| GpConfigError);
-        Ok(Self { gps: [mk(0)?, mk(1)?, mk(2)?], cfg: *cfg, prev: None, stats: GpStats::default() })
+        Ok(Self {
+            gps: [mk(0)?, mk(1)?, mk(2)?],
+            cfg: *cfg,
+            prev: None,
+            stats: GpStats::default(),
+            queued: [None; 3],
+            turn: 0,
+        })
     }
 
     /// Take a new configuration in place and forget what was learned; on an invalid
@@ -150,6 +194,8 @@ impl<const N: usize> GpObserver<N> {
         }
         self.cfg = *cfg;
         self.prev = None;
+        self.queued = [None; 3];
+        self.turn = 0;
         self.stats.basis = [0; 3];
         Ok(())
     }
@@ -165,6 +211,8 @@ impl<const N: usize> GpObserver<N> {
             gp.reset();
         }
         self.prev = None;
+        self.queued = [None; 3];
+        self.turn = 0;
         self.stats.basis = [0; 3];
     }
 
@@ -177,7 +225,7 @@ impl<const N: usize> GpObserver<N> {
         let gp = self.gps.get(axis)?;
         // Only the mean is used: the O(N) path, not the O(N²) variance.
         match gp.predict_mean(x) {
-            Ok(mean) => Some(mean as f32),
+            Ok(mean) => Some(mean.to_f32()),
             _ => {
                 self.stats.fallbacks = self.stats.fallbacks.wrapping_add(1);
                 None
@@ -185,20 +233,54 @@ impl<const N: usize> GpObserver<N> {
         }
     }
 
-    fn train(&mut self, axis: usize, x: &[f32; GP_INPUTS], y: f32) {
-        let Some(gp) = self.gps.get_mut(axis) else { return };
-        match gp.update(x, y) {
-            Ok(_) => self.stats.updates = self.stats.updates.wrapping_add(1),
+    /// Queue the sample of `axis` (replacing one not yet learned).
+    fn queue(&mut self, axis: usize, x: &[f32; GP_INPUTS], y: f32) {
+        if let Some(q) = self.queued.get_mut(axis) {
+            *q = Some((*x, y));
+        }
+    }
+
+    /// One work quantum (module doc): complete a pending deletion, else learn the next queued
+    /// sample in round-robin order. With `train` off the queue is emptied first.
+    fn work(&mut self, train: bool) {
+        if !train {
+            self.queued = [None; 3];
+        }
+        if let Some(axis) = self.gps.iter().position(|gp| gp.has_pending()) {
+            let r = self.gps[axis].complete_pending();
+            if let Some(r) = r {
+                self.count(axis, r.map(|_| ()));
+            }
+            return;
+        }
+        for k in 0..3 {
+            let axis = (self.turn + k) % 3;
+            if let Some((x, y)) = self.queued[axis].take() {
+                self.turn = (axis + 1) % 3;
+                let r = self.gps[axis].update_deferred(&x, y).map(|_| ());
+                if r.is_ok() {
+                    self.stats.updates = self.stats.updates.wrapping_add(1);
+                }
+                self.count(axis, r);
+                return;
+            }
+        }
+    }
+
+    /// Count an outcome's failure and refresh the basis size of `axis`.
+    fn count(&mut self, axis: usize, r: Result<(), Reject>) {
+        match r {
+            Ok(()) => {}
             Err(Reject::Numerical) => self.stats.resets = self.stats.resets.wrapping_add(1),
             Err(_) => self.stats.rejects = self.stats.rejects.wrapping_add(1),
         }
-        if let Some(b) = self.stats.basis.get_mut(axis) {
+        if let (Some(b), Some(gp)) = (self.stats.basis.get_mut(axis), self.gps.get(axis)) {
             *b = gp.len() as u16;
         }
     }
 
     /// Residual target: the correction `K_GP ŷ(x_k)` \[m/s², NED\] to subtract from `f_d`, then
-    /// train on `y_k = a₀ − (g e3 + a_T,0)` if `train`.
+    /// queue `y_k = a₀ − (g e3 + a_T,0)` if `train` and do one training quantum (module doc).
     pub fn residual_step(
         &mut self,
         x: &GpFeatures,
@@ -213,14 +295,16 @@ impl<const N: usize> GpObserver<N> {
             let y_hat = self.predict(axis, xa).unwrap_or(0.0);
             corr[axis] = k[axis] * sat(y_hat, self.cfg.y_max_m_s2[axis]);
             if train {
-                self.train(axis, xa, y[axis]);
+                self.queue(axis, xa, y[axis]);
             }
         }
+        self.work(train);
         if corr.iter().all(|c| c.is_finite()) { corr } else { Vector3::zeros() }
     }
 
     /// Effectiveness target: `Ĝ(x_k)` per axis (1 = nominal), then train on
-    /// `ζ − 1 = Δa₀/Δa_T,0 − 1` for the axes where `|Δa_T,0| > ε_u`, if `train`.
+    /// `ζ − 1 = Δa₀/Δa_T,0 − 1` for the axes where `|Δa_T,0| > ε_u`, if `train`: queued, and
+    /// one training quantum per step (module doc).
     pub fn effectiveness_step(
         &mut self,
         x: &GpFeatures,
@@ -241,10 +325,11 @@ impl<const N: usize> GpObserver<N> {
                     let zeta = da[axis] / du[axis];
                     // A bounded target: the ratio of two small increments can be wild.
                     let target = clamp(zeta - 1.0, EFF_MIN - 1.0, EFF_MAX - 1.0);
-                    self.train(axis, xa, target);
+                    self.queue(axis, xa, target);
                 }
             }
         }
+        self.work(train);
         self.prev = Some((*a0, *at0));
         if g.iter().all(|v| v.is_finite()) { g } else { Vector3::repeat(1.0) }
     }
@@ -321,11 +406,39 @@ mod tests {
     }
 
     #[test]
+    fn one_training_quantum_per_step_round_robin() {
+        let mut obs = GpObserver::<4>::new(&config(1.0)).unwrap();
+        let at0 = Vector3::new(0.3, -0.2, -GRAVITY_M_S2 * 27.0 / 17.0);
+        let mut pending_steps = 0;
+        for k in 0..60 {
+            // Novel inputs on every axis: the sets fill, then every update leaves a deletion.
+            let v = k as f32 * 0.7;
+            let x: GpFeatures = [[v, 0.0, 0.0, 0.0, 0.0], [0.0, v, 0.0, 0.0, 0.0], [at0.z, 0.0, v, 0.0, 0.0]];
+            let before = (obs.stats().updates, obs.gps.iter().filter(|g| g.has_pending()).count());
+            obs.residual_step(&x, &Vector3::zeros(), &at0, true);
+            let after = (obs.stats().updates, obs.gps.iter().filter(|g| g.has_pending()).count());
+            // Never two quanta in one step: an update, or a completed deletion, not both.
+            assert!(after.0 - before.0 <= 1, "step {k}: {before:?} → {after:?}");
+            assert!(after.1 <= 1, "step {k}: two pending deletions");
+            if before.1 == 1 {
+                assert_eq!(after.0, before.0, "step {k}: a deletion step also trained");
+                pending_steps += 1;
+            }
+        }
+        assert!(pending_steps > 10, "{pending_steps}");
+        assert!(obs.stats().basis.iter().all(|&b| b as usize <= 5));
+        assert_eq!(obs.stats().resets, 0);
+    }
+
+    #[test]
     fn non_finite_samples_give_the_nominal_law() {
         let mut obs = GpObserver::<16>::new(&config(1.0)).unwrap();
         let x: GpFeatures = [[f32::NAN; GP_INPUTS]; 3];
-        let corr = obs.residual_step(&x, &Vector3::zeros(), &Vector3::new(0.0, 0.0, -GRAVITY_M_S2), true);
-        assert_eq!(corr, Vector3::zeros());
+        // One training quantum per step: three steps try all three axes' samples.
+        for _ in 0..3 {
+            let corr = obs.residual_step(&x, &Vector3::zeros(), &Vector3::new(0.0, 0.0, -GRAVITY_M_S2), true);
+            assert_eq!(corr, Vector3::zeros());
+        }
         assert!(obs.stats().rejects >= 3);
         let g = obs.effectiveness_step(&x, &Vector3::repeat(f32::NAN), &Vector3::zeros(), true);
         assert_eq!(g, Vector3::repeat(1.0));

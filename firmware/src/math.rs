@@ -14,16 +14,128 @@ pub fn e3() -> Vector3<f32> {
     Vector3::new(0.0, 0.0, 1.0)
 }
 
-/// Clamp `x` to `[-a, a]`. A NaN `x` gives `-a` (`f32::max` ignores NaN), so check
-/// finiteness before clamping where NaN must be seen; never panics (unlike `f32::clamp`).
-pub fn sat(x: f32, a: f32) -> f32 {
-    x.max(-a).min(a)
+/// `max(a, b)` with IEEE maxNum semantics (a NaN operand is ignored: `fmax(NaN, b) = b`), as
+/// `f32::max`, but written as compare and select. On the Cortex-M4 (FPv4-SP, no `vmaxnm`)
+/// `f32::max` is a call into `fmaxf`; this is `vcmp` + a conditional move, inline.
+#[inline(always)]
+pub fn fmax(a: f32, b: f32) -> f32 {
+    if a < b || a.is_nan() { b } else { a }
 }
 
-/// Clamp `x` to `[lo, hi]` without the panic of `f32::clamp` when `lo > hi` or a bound is NaN.
-pub fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
-    x.max(lo).min(hi)
+/// `min(a, b)` with IEEE minNum semantics (a NaN operand is ignored), as `f32::min`, in compare
+/// and select (see [`fmax`]).
+#[inline(always)]
+pub fn fmin(a: f32, b: f32) -> f32 {
+    if a > b || a.is_nan() { b } else { a }
 }
+
+/// Clamp `x` to `[-a, a]`. A NaN `x` gives `-a` (NaN operands are ignored, as by `f32::max`), so
+/// check finiteness before clamping where NaN must be seen; never panics (unlike `f32::clamp`).
+#[inline(always)]
+pub fn sat(x: f32, a: f32) -> f32 {
+    fmin(fmax(x, -a), a)
+}
+
+/// Clamp `x` to `[lo, hi]` without the panic of `f32::clamp` when `lo > hi` or a bound is NaN:
+/// the same result as `x.max(lo).min(hi)`, in compare and select ([`fmax`], [`fmin`]).
+#[inline(always)]
+pub fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
+    fmin(fmax(x, lo), hi)
+}
+
+/// `(sin x, cos x)` in f32, without libm's `sinf`/`cosf` (which compute in f64: software
+/// floating point on the Cortex-M4).
+///
+/// Reduction `x = q π/2 + r`, `|r| ≤ π/4`, with π/2 split in three parts (Cody–Waite; the
+/// first two products are exact for `|q| < 2¹²`), then Cephes' `sinf`/`cosf` minimax polynomials
+/// on `r` and the quadrant's signs. Error against the exact values, tested over
+/// `|x| ≤ SIN_COS_MAX_ARG` (dense grid, against f64): at most [`SIN_COS_MAX_ERR`] absolute.
+/// Beyond that range the error grows with `|x|` (reduction by a rounded π/2); a non-finite `x`
+/// gives NaN.
+pub fn sin_cos(x: f32) -> (f32, f32) {
+    // π/2 = P1 + P2 + P3; P1 and P2 have few significant bits, so q·P1 and q·P2 are exact.
+    const P1: f32 = 1.570_312_5;
+    const P2: f32 = 4.837_513e-4;
+    const P3: f32 = 7.549_79e-8;
+    if !x.is_finite() {
+        return (f32::NAN, f32::NAN);
+    }
+    let t = x * core::f32::consts::FRAC_2_PI;
+    // Round to nearest (`as` truncates toward zero and saturates, so it never panics).
+    let q = if t >= 0.0 { (t + 0.5) as i32 } else { (t - 0.5) as i32 };
+    let qf = q as f32;
+    let r = ((x - qf * P1) - qf * P2) - qf * P3;
+    let z = r * r;
+    let s = ((-1.951_529_6e-4 * z + 8.332_161e-3) * z - 1.666_665_5e-1) * z * r + r;
+    let c = ((2.443_315_7e-5 * z - 1.388_731_6e-3) * z + 4.166_664_6e-2) * z * z - 0.5 * z + 1.0;
+    match q & 3 {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
+    }
+}
+
+/// `|x|` up to which [`sin_cos`] keeps [`SIN_COS_MAX_ERR`] (radians).
+pub const SIN_COS_MAX_ARG: f32 = 6000.0;
+/// The tested absolute error bound of [`sin_cos`] over `|x| ≤ SIN_COS_MAX_ARG`.
+pub const SIN_COS_MAX_ERR: f32 = 6e-7;
+
+/// `e^x` in f32, without libm.
+///
+/// `x = n ln 2 + r`, `|r| ≤ ln 2 / 2` (ln 2 in two parts), Cephes' `expf` minimax polynomial on
+/// `r`, and `2^n` built from its bits. Relative error at most [`EXP_MAX_REL_ERR`] over
+/// `[-87.3, 88.7]` (tested on a dense grid against f64). Below −87.3 the result is 0 (the exact
+/// value is below the smallest normal f32, 1.2e-38); above 88.72 it is +∞; NaN gives NaN.
+pub fn exp(x: f32) -> f32 {
+    const LN2_HI: f32 = 0.693_359_4;
+    const LN2_LO: f32 = -2.121_944_4e-4;
+    if x.is_nan() {
+        return x;
+    }
+    if x < -87.3 {
+        return 0.0;
+    }
+    if x > 88.72 {
+        return f32::INFINITY;
+    }
+    let t = x * core::f32::consts::LOG2_E;
+    let n = if t >= 0.0 { (t + 0.5) as i32 } else { (t - 0.5) as i32 };
+    let nf = n as f32;
+    let r = (x - nf * LN2_HI) - nf * LN2_LO;
+    let z = r * r;
+    let p = ((((1.987_569_1e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
+        + 1.666_666_5e-1)
+        * r
+        + 0.5;
+    let er = p * z + r + 1.0;
+    // 2^n for n in [-126, 128]: the exponent field n + 127 (n = 128 as 2^127 · 2).
+    let (n, extra) = if n > 127 { (127, 2.0) } else { (n, 1.0) };
+    let bits = ((n + 127).max(1) as u32) << 23;
+    er * f32::from_bits(bits) * extra
+}
+
+/// The tested relative error bound of [`exp`] over `[-87.3, 88.7]`.
+pub const EXP_MAX_REL_ERR: f32 = 2.5e-7;
+
+/// `1/√x` in f32 for normal `x > 0`: the bit-level initial guess (magic constant 0x5f375a86)
+/// and three Newton steps, relative error at most [`RSQRT_MAX_REL_ERR`] (tested over
+/// `[1e-30, 1e30]`). libm's `sqrtf` is a 60-instruction software routine on the Cortex-M4
+/// (2026-12: the `vsqrt` instruction is not reachable without `unsafe` asm, which this crate
+/// forbids); this is about 15. Zero, negative, subnormal or non-finite `x` give garbage:
+/// callers guard.
+#[inline]
+pub fn rsqrt(x: f32) -> f32 {
+    let mut y = f32::from_bits(0x5f37_5a86u32.wrapping_sub(x.to_bits() >> 1));
+    let hx = 0.5 * x;
+    y *= 1.5 - hx * y * y;
+    y *= 1.5 - hx * y * y;
+    y *= 1.5 - hx * y * y;
+    y
+}
+
+/// The tested relative error bound of [`rsqrt`].
+pub const RSQRT_MAX_REL_ERR: f32 = 4e-7;
 
 /// Per-component [`sat`].
 pub fn sat3(v: &Vector3<f32>, a: &Vector3<f32>) -> Vector3<f32> {
@@ -67,16 +179,17 @@ pub fn quat_from_euler(eta: &Vector3<f32>) -> UnitQuaternion<f32> {
 
 /// `E(η)`: `η̇ = E(η) ω` (sheet (1.4)). Singular at θ = ±90°, far outside the ±30° envelope.
 pub fn euler_rate_matrix(eta: &Vector3<f32>) -> Matrix3<f32> {
-    let (sp, cp) = (libm::sinf(eta.x), libm::cosf(eta.x));
-    let ct = guard_cos(libm::cosf(eta.y));
-    let tt = libm::sinf(eta.y) / ct;
+    let (sp, cp) = sin_cos(eta.x);
+    let (st, ct) = sin_cos(eta.y);
+    let ct = guard_cos(ct);
+    let tt = st / ct;
     Matrix3::new(1.0, sp * tt, cp * tt, 0.0, cp, -sp, 0.0, sp / ct, cp / ct)
 }
 
 /// `W(η) = E(η)^-1`: `ω = W(η) η̇` (sheet (1.4)).
 pub fn body_rate_matrix(eta: &Vector3<f32>) -> Matrix3<f32> {
-    let (sp, cp) = (libm::sinf(eta.x), libm::cosf(eta.x));
-    let (st, ct) = (libm::sinf(eta.y), libm::cosf(eta.y));
+    let (sp, cp) = sin_cos(eta.x);
+    let (st, ct) = sin_cos(eta.y);
     Matrix3::new(1.0, 0.0, -st, 0.0, cp, sp * ct, 0.0, -sp, cp * ct)
 }
 
@@ -127,6 +240,82 @@ mod tests {
         assert!((wrap_pi(-PI) - PI).abs() < 1e-5);
         assert!((wrap_pi(0.5) - 0.5).abs() < 1e-6);
         assert!((wrap_pi(-7.0) - (-7.0 + 2.0 * PI)).abs() < 1e-5);
+    }
+
+    #[test]
+    fn sin_cos_error_is_within_its_bound() {
+        let mut worst: f64 = 0.0;
+        let steps = 2_000_000;
+        for i in 0..=steps {
+            let x = -SIN_COS_MAX_ARG + 2.0 * SIN_COS_MAX_ARG * (i as f32 / steps as f32);
+            let (s, c) = sin_cos(x);
+            let xd = f64::from(x);
+            worst = worst.max((f64::from(s) - libm::sin(xd)).abs()).max((f64::from(c) - libm::cos(xd)).abs());
+        }
+        // Small arguments, where the cascade's angles live, on a finer grid.
+        for i in 0..=200_000 {
+            let x = -4.0 + 8.0 * (i as f32 / 200_000.0);
+            let (s, c) = sin_cos(x);
+            let xd = f64::from(x);
+            worst = worst.max((f64::from(s) - libm::sin(xd)).abs()).max((f64::from(c) - libm::cos(xd)).abs());
+        }
+        std::println!("sin_cos: worst absolute error {worst:.3e}");
+        assert!(worst <= f64::from(SIN_COS_MAX_ERR), "{worst}");
+        assert!(sin_cos(f32::NAN).0.is_nan() && sin_cos(f32::INFINITY).1.is_nan());
+        assert_eq!(sin_cos(0.0), (0.0, 1.0));
+    }
+
+    #[test]
+    fn exp_error_is_within_its_bound() {
+        let mut worst: f64 = 0.0;
+        let steps = 2_000_000;
+        for i in 0..=steps {
+            let x = -87.3 + (88.7 + 87.3) * (i as f32 / steps as f32);
+            let e = libm::exp(f64::from(x));
+            worst = worst.max((f64::from(exp(x)) - e).abs() / e);
+        }
+        for i in 0..=200_000 {
+            let x = -20.0 * (i as f32 / 200_000.0);
+            let e = libm::exp(f64::from(x));
+            worst = worst.max((f64::from(exp(x)) - e).abs() / e);
+        }
+        std::println!("exp: worst relative error {worst:.3e}");
+        assert!(worst <= f64::from(EXP_MAX_REL_ERR), "{worst}");
+        assert_eq!(exp(-100.0), 0.0);
+        assert_eq!(exp(f32::NEG_INFINITY), 0.0);
+        assert_eq!(exp(100.0), f32::INFINITY);
+        assert!(exp(f32::NAN).is_nan());
+        assert_eq!(exp(0.0), 1.0);
+    }
+
+    #[test]
+    fn rsqrt_error_is_within_its_bound() {
+        let mut worst: f64 = 0.0;
+        let mut x = 1e-30f32;
+        while x < 1e30 {
+            let r = 1.0 / f64::from(x).sqrt();
+            worst = worst.max((f64::from(rsqrt(x)) - r).abs() / r);
+            x *= 1.000_37;
+        }
+        std::println!("rsqrt: worst relative error {worst:.3e}");
+        assert!(worst <= f64::from(RSQRT_MAX_REL_ERR), "{worst}");
+    }
+
+    #[test]
+    fn compare_select_min_max_match_the_ieee_ones() {
+        let v = [f32::NAN, f32::NEG_INFINITY, -3.5, -0.0, 0.0, 1.0, 2.5, f32::INFINITY];
+        for &a in &v {
+            for &b in &v {
+                let (mx, mn) = (fmax(a, b), fmin(a, b));
+                let (emx, emn) = (a.max(b), a.min(b));
+                assert!(mx == emx || (mx.is_nan() && emx.is_nan()), "max {a} {b}");
+                assert!(mn == emn || (mn.is_nan() && emn.is_nan()), "min {a} {b}");
+                for &c in &v {
+                    let (x, y) = (clamp(a, b, c), a.max(b).min(c));
+                    assert!(x == y || (x.is_nan() && y.is_nan()), "clamp {a} {b} {c}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -29,6 +29,8 @@
 
 use nalgebra::Vector3;
 
+use crate::math::{clamp, fmax, fmin};
+
 /// Yaw-torque sign `s_i` of rotor i: +1 for CCW (rotors 1, 2), −1 for CW (rotors 3, 4).
 const SPIN: [f32; 4] = [1.0, 1.0, -1.0, -1.0];
 /// Roll-torque row of B divided by d: `−y_i/d`.
@@ -173,11 +175,11 @@ pub fn allocate(w: &Wrench, a: &Airframe) -> [f32; 4] {
 }
 
 fn max4(x: &[f32; 4]) -> f32 {
-    x.iter().copied().fold(f32::NEG_INFINITY, f32::max)
+    x.iter().copied().fold(f32::NEG_INFINITY, fmax)
 }
 
 fn min4(x: &[f32; 4]) -> f32 {
-    x.iter().copied().fold(f32::INFINITY, f32::min)
+    x.iter().copied().fold(f32::INFINITY, fmin)
 }
 
 /// Rotor thrusts and speed commands for the wrench `w`, with saturation priority
@@ -210,10 +212,10 @@ pub fn mix(w: &Wrench, a: &Airframe) -> MixOutput {
     let finite = w.thrust_n.is_finite() && w.torque_frd_nm.iter().all(|x| x.is_finite());
     let (f, saturated) = if finite { allocate_prioritised(w, a) } else { ([f_min; 4], all) };
     // Step 5: last-resort clip (NaN is impossible here, but the pattern cannot panic anyway).
-    let f = f.map(|x| x.max(f_min).min(f_max));
+    let f = f.map(|x| clamp(x, f_min, f_max));
     MixOutput {
         thrust_n: f,
-        speed_cmd: f.map(|x| libm::sqrtf((x / f_max).max(0.0)).min(1.0)),
+        speed_cmd: f.map(|x| fmin(libm::sqrtf(fmax(x / f_max, 0.0)), 1.0)),
         achieved: effect(&f, a),
         saturated,
     }
@@ -255,7 +257,7 @@ fn allocate_prioritised(w: &Wrench, a: &Airframe) -> ([f32; 4], Saturation) {
         let room = if yaw[i] > 0.0 { f_max - f[i] } else { f[i] - f_min };
         let need = yaw[i].abs();
         if need > room {
-            lambda = lambda.min(room.max(0.0) / need);
+            lambda = fmin(lambda, fmax(room, 0.0) / need);
         }
     }
     if lambda < 1.0 {

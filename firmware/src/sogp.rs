@@ -1,57 +1,209 @@
-//! Fixed-budget sparse online Gaussian process (SOGP) regression with a single output.
+//! Fixed-budget sparse online Gaussian process (SOGP) regression with a single output, in a
+//! square-root (Cholesky) form that runs in f32.
 //!
 //! Csató & Opper, "Sparse on-line Gaussian processes", Neural Computation 14(3), 2002. This
 //! module implements the equation sheet's (3.1)–(3.8), which replace the paper's eq. 49–51:
 //! the posterior mean `μ(x) = k_xᵀ α` (eq. 49), the posterior covariance
 //! `K0(x, x') + k_xᵀ C k_x'` (eq. 50, with `k_xᵀ` for the printed `k_x^t` and the sum over the
 //! basis-vector set BV only), and the squared-exponential kernel (eq. 51) with the signal
-//! variance σ_f² that eq. 51 leaves out.
+//! variance σ_f² that eq. 51 leaves out. The algorithm is the sheet's: novelty test (3.3), full
+//! update (3.5), projection with Csató's η scaling (3.6), deletion of the lowest score
+//! `ε_i = |α_i| / Q_ii` (3.7a) by (3.8). Only the representation of its state differs.
 //!
 //! * In: `x` in the caller's units, normalised per dimension as `x̃ = (x − offset) / scale`
 //!   with fixed scales (sheet (3.1): running statistics would silently move the stored BVs);
 //!   `y` in the caller's units, for which σ_f² and σ0² are given.
 //! * Out: [`Prediction`] with the posterior mean and the variance of the latent `f(x)` (no σ0²).
 //!
-//! # State, budget and memory
+//! # Representation: factors, not inverses
 //!
-//! `N` basis vectors of dimension `D`: BV `[[f64; D]; N]` (normalised inputs), `α: [f64; N]`,
-//! `C, Q: [[f64; N]; N]` (`Q = K_BV⁻¹`), and the active count `n ≤ N`; every routine works on the
-//! leading `n × n` block. Memory is `8·(2N² + N·D + N)` bytes: N = 50, D = 6 gives
-//! 2·50²·8 B = 40 KB for C and Q, about 42.8 KB in all. There is no rollback copy (it would double
-//! that): the scalars (γ, σ², η, r) are validated before an update is applied and the result
-//! (finite, `Q_ii > 0`, `−Q_ii ≤ C_ii ≤ 0` up to rounding) is checked after it; on failure the
-//! model resets and [`Reject::Numerical`] is returned. An update costs about 5–7 N² flops
-//! (sheet §3.4), a prediction about 2 N² (the variance needs `Q k` and `C k`).
+//! The sheet's recursion keeps `Q = K_BV⁻¹` and `C` explicitly; in f32 it diverged within about
+//! 100 updates (sheet §3.3 item 1: the bordering of Q amplifies rounding by `1/γ`, and `C` loses
+//! its definiteness to cancellation). As Csató's thesis recommends (§3.3 there: keep a Cholesky
+//! factor of the Gram matrix instead of its inverse), this module keeps
 //!
-//! # Why f64
+//! * `L`, the lower Cholesky factor of `K_BV + δ I` (`δ`: jitter, below);
+//! * `M`, a lower-triangular square root of the posterior covariance of the latent values at the
+//!   BVs, `Σ = M Mᵀ` (`Σ = K + K C K`, so `C = Q Σ Q − Q`), and their posterior mean `μ = K α`;
+//! * `α = Q μ` (recomputed by two triangular solves after every update, so it never drifts from
+//!   `L` and `μ`: the flight path needs only `μ(x) = k_xᵀα`, O(N·D)), and `diag(Q)` for the
+//!   deletion score.
 //!
-//! The recursion state (α, C, Q) and the kernel are f64. The sheet's §3.3 item 1 reports that the
-//! pure-f32 recursion diverged within about 100 updates (posterior covariance indefinite, entries
-//! reaching 1e30) for every ε_tol ≤ 0.01 at σ0²/σ_f² = 0.0025, while f64 never diverged. The
-//! Cortex-M7 has a double-precision FPU, but `thumbv7em-none-eabihf` assumes a single-precision
-//! one: build with `-C target-cpu=cortex-m7`, or every f64 operation becomes a soft-float call.
+//! Every step is a triangular solve or an orthogonal (Givens) rotation:
 //!
-//! # Safeguards (sheet §3.3)
+//! * (3.3): `w = L⁻¹ k`, `γ = k* − |w|²`, `ê = L⁻ᵀ w = Q k`, `u = Mᵀ ê`, and the
+//!   cancellation-free variance `σ² = γ + |u|²` (= `k* + kᵀ C k`; it cannot go negative).
+//! * (3.5)/(3.6) are one Kalman measurement update of `(μ, Σ)`: the projection (3.6) observes
+//!   `y = êᵀ f_BV + noise(σ0²)`, which is exactly Csató's η-scaled update; a novel input first
+//!   borders `L` with `[wᵀ, √(γ+δ)]` and `M` with `[uᵀ, √(γ+δ)]` (the prior of `f(x)` given
+//!   `f_BV`), then observes `y = f(x) + noise(σ0²)`. The update of `M` is the array
+//!   (square-root covariance filter) form: `[σ0, (Mᵀh)ᵀ; 0, M]` is brought to lower-triangular
+//!   form by N Givens rotations, O(N²), so `Σ` stays symmetric positive semidefinite by
+//!   construction, with no symmetrisation step and no rollback copy.
+//! * (3.8) is, in `(μ, Σ)`, the marginal over the remaining BVs: μ and the rows of `M` and `L` of
+//!   the deleted vector are dropped, and both factors are re-triangularised by Givens rotations,
+//!   O(N²), as mgcv's `choldrop`. `α` and `diag Q` follow from (3.8) directly.
 //!
-//! * Cancellation-free variance (3.3): `γ = clamp(k* − kᵀQk, 0, k*)`,
-//!   `σ² = γ + max(0, kᵀ(ê + Ck))`, clamped to `[γ, k*]`; so `η ≥ 1` is finite and
-//!   `r ∈ [−1/σ0², −1/(σ0² + k*)]`.
-//! * C and Q are updated on one triangle and mirrored, so they stay exactly symmetric.
+//! When the set is full, a novel input is first added as an (N+1)-th vector held in a separate
+//! row (never more than one), and the lowest-score vector of that N+1 set is deleted, which may be
+//! the new one: the sheet's virtual N+1 set. The deletion can run in the same call
+//! ([`Sogp::update`]) or be left pending for the next one ([`Sogp::update_deferred`],
+//! [`Sogp::complete_pending`]), so that a 100 Hz loop never pays for both in one period; the
+//! results are bit-identical either way.
+//!
+//! # Safeguards, and why
+//!
+//! * Jitter `δ = JITTER_REL · k*` on the diagonal of the Gram matrix (KRLS-T, Van Vaerenbergh
+//!   et al. 2012), with the reduced (projection) update whenever the novelty is below
+//!   `ε_tol k*`: no diagonal of `L` is below `√(ε_tol k* + δ)` when written, and a deletion only
+//!   increases the remaining ones, so `L` stays the factor of a positive definite matrix. For
+//!   f32, δ = 1e-7 k*, the size of the rounding of one kernel value (6e-8 k*). It is kept that
+//!   small on purpose: δ changes the model, and on the drifting stream of the tests a jitter of
+//!   1e-5 k* moved the predictions by 18 % of σ_f from the f64 oracle (through the
+//!   ill-conditioned directions of `K_BV` that ε_tol still allows), against 0.3 % at 1e-7.
+//!   Definiteness comes from the factored form and the novelty floor, not from the jitter.
+//! * The novelty `γ` is clamped to `[0, k*]` and `σ²` to `[γ, k*]` (variance floors, as the f32
+//!   EKFs of PX4 and ArduPilot floor their variances), so `η ≥ 1` is finite; `diag Q` is floored
+//!   at `1/(k* + δ)`, a true lower bound of `(K + δI)⁻¹_ii`.
 //! * Non-finite `x` or `y` is refused before any state is touched; so is an outlier
-//!   `|y − m| > outlier_sigmas · sqrt(σ0² + σ²)`.
-//! * Deletion uses score (3.7a) `ε_i = |α_i| / Q_ii` and the downdates (3.8); when the set is
-//!   full, a novel input is added to a virtual `N + 1` set (never stored) and the lowest-score
-//!   vector of that set is deleted, which may be the new one; the new vector takes the deleted
-//!   slot (swap-remove).
-//! * The sheet's rollback (§3.3 item 4) is replaced by a reset, to keep the memory at one copy.
-//! * Conditioning: ε_tol bounds γ from below and so bounds cond(K_BV). In a 1e5-update drifting
-//!   stream (N = 50, D = 3, σ0²/σ_f² = 0.0025) ε_tol = 1e-2 kept `|Q K − I| ≤ 3.1e-8`; at
-//!   ε_tol = 1e-3 it reached 3e-4 to 2e-3 while the set filled with near-duplicates (Q still
-//!   SPD, no reset), against about 1e-12 for a freshly computed inverse: the bordering step of
-//!   (3.5) amplifies rounding by about `1/γ`. Prefer ε_tol ≥ 1e-2 (the sheet suggests 0.02).
+//!   `|y − m| > outlier_sigmas · sqrt(σ0² + σ²)` (sheet §3.3 item 5).
+//! * After an update, the rotation norms, the gain and `μ`, `α`, `diag Q` are checked finite (a
+//!   rotation cannot make a finite factor non-finite); a failure resets the model (empty BV set)
+//!   and returns [`Reject::Numerical`]. In the 10⁶-update drifting stream of the tests this never
+//!   happens.
+//! * The kernel uses [`Scalar::exp_neg`]: for f32 the polynomial [`crate::math::exp`] (relative
+//!   error ≤ 2.5e-7), not libm's `expf`, and square roots use [`crate::math::rsqrt`].
+//!
+//! # Scalar type, budget and memory
+//!
+//! `Sogp<N, D, S>`: `N` basis vectors of dimension `D`, scalar `S` = `f32` (the default: what
+//! the flight core runs on every target, host included, so the SITL flies what the board flies)
+//! or `f64` (the oracle of the tests, or an M7 with a double-precision FPU). Both factors share
+//! one `N × N` array (`M` in the lower triangle with its diagonal, `L` reversed in the upper
+//! one), so the state is `S·(N² + N·(D + 6) + D + 4)` bytes: N = 50, D = 5, f32 gives
+//! about 12.3 KB (the f64 explicit-inverse form needed 42.8 KB). An update costs about
+//! 2.5 N² multiply-adds and N²/2 rotations; one that completes a deletion at slot j adds
+//! `N²/2 + (N−j)²/2` multiply-adds and `(N−j)²` rotation elements. The mean alone
+//! ([`Sogp::predict_mean`]) is O(N·D); the variance needs `w`, `ê` and `u`, O(N²).
 #![allow(clippy::needless_range_loop)] // Matrix code: explicit indices read like the equations.
 
-use libm::{exp, fabs, sqrt};
+use core::fmt::Debug;
+use core::ops::{Add, AddAssign, Div, Mul, Neg, Sub, SubAssign};
+
+/// The scalar of a [`Sogp`]: `f32` (flight) or `f64` (oracle).
+pub trait Scalar:
+    Copy
+    + Default
+    + PartialOrd
+    + Debug
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + AddAssign
+    + SubAssign
+    + 'static
+{
+    /// 0.
+    const ZERO: Self;
+    /// 1.
+    const ONE: Self;
+    /// Jitter δ on the Gram diagonal, relative to `k*` (see the module doc).
+    const JITTER_REL: Self;
+    /// Smallest squared norm a rotation is computed from; below it the rotation is the identity.
+    const TINY: Self;
+    /// From a configuration value.
+    fn from_f64(v: f64) -> Self;
+    /// From an input or target value.
+    fn from_f32(v: f32) -> Self;
+    /// To f64 (reports, tests).
+    fn to_f64(self) -> f64;
+    /// To f32 (the flight core's outputs).
+    fn to_f32(self) -> f32;
+    /// `1/√x` for `x ≥ TINY`.
+    fn rsqrt(self) -> Self;
+    /// `e^{−x}` for `x ≥ 0` (+∞ gives 0).
+    fn exp_neg(self) -> Self;
+    /// `|x|`.
+    fn abs(self) -> Self;
+    /// Neither NaN nor infinite.
+    fn is_finite(self) -> bool;
+    /// The bit pattern (determinism tests).
+    fn bits(self) -> u64;
+    /// `√x` for `x ≥ 0` (0 below `TINY`).
+    fn sqrt(self) -> Self {
+        if self >= Self::TINY { self * self.rsqrt() } else { Self::ZERO }
+    }
+}
+
+impl Scalar for f32 {
+    const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
+    const JITTER_REL: Self = 1e-7;
+    const TINY: Self = 1e-30;
+    fn from_f64(v: f64) -> Self {
+        v as f32
+    }
+    fn from_f32(v: f32) -> Self {
+        v
+    }
+    fn to_f64(self) -> f64 {
+        f64::from(self)
+    }
+    fn to_f32(self) -> f32 {
+        self
+    }
+    fn rsqrt(self) -> Self {
+        crate::math::rsqrt(self)
+    }
+    fn exp_neg(self) -> Self {
+        crate::math::exp(-self)
+    }
+    fn abs(self) -> Self {
+        f32::abs(self)
+    }
+    fn is_finite(self) -> bool {
+        f32::is_finite(self)
+    }
+    fn bits(self) -> u64 {
+        u64::from(self.to_bits())
+    }
+}
+
+impl Scalar for f64 {
+    const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
+    const JITTER_REL: Self = 1e-12;
+    const TINY: Self = 1e-200;
+    fn from_f64(v: f64) -> Self {
+        v
+    }
+    fn from_f32(v: f32) -> Self {
+        f64::from(v)
+    }
+    fn to_f64(self) -> f64 {
+        self
+    }
+    fn to_f32(self) -> f32 {
+        self as f32
+    }
+    fn rsqrt(self) -> Self {
+        1.0 / libm::sqrt(self)
+    }
+    fn exp_neg(self) -> Self {
+        libm::exp(-self)
+    }
+    fn abs(self) -> Self {
+        f64::abs(self)
+    }
+    fn is_finite(self) -> bool {
+        f64::is_finite(self)
+    }
+    fn bits(self) -> u64 {
+        self.to_bits()
+    }
+}
 
 /// Hyperparameters of the SOGP (sheet (3.1), §3.5 for starting values).
 ///
@@ -140,28 +292,32 @@ impl<const D: usize> SogpConfig<D> {
 
 /// Posterior of the latent function at one input (sheet (3.2)).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Prediction {
+pub struct Prediction<S = f32> {
     /// Posterior mean `μ(x) = k_xᵀ α`, in output units.
-    pub mean: f64,
+    pub mean: S,
     /// Posterior variance of `f(x)` (without σ0²), in `[0, σ_f²]`, output units squared.
-    pub var: f64,
+    pub var: S,
 }
 
 /// What an accepted update did to the basis-vector set.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Update {
-    /// Novel input (3.5): added as a new basis vector.
+    /// Novel input (3.5): added as a new basis vector (the last slot).
     Added,
-    /// Not novel (3.6): projected on the current BV set; BV and Q unchanged.
+    /// Not novel (3.6): projected on the current BV set; BV and `L` unchanged.
     Projected,
-    /// Set full and input novel: added to a virtual `N + 1` set, then the lowest-score vector
-    /// (3.7a) was deleted by (3.8). `deleted < N` is the slot that was removed; the new vector now
-    /// occupies it. `deleted == N` means the new vector itself scored lowest and was dropped (the
-    /// BV set is unchanged; α and C received the `η = 1` projection of the input).
+    /// Set full and input novel: added to the N + 1 set, then the lowest-score vector (3.7a) was
+    /// deleted by (3.8). `deleted < N`: that slot was removed, the vectors after it moved down one
+    /// slot and the new one is last. `deleted == N`: the new vector itself scored lowest and was
+    /// dropped (the BV set is unchanged; the result is the projection (3.6) with `η = 1`).
     AddedAndDeleted {
         /// Slot of the removed vector, or `N` for the incoming one.
         deleted: usize,
     },
+    /// From [`Sogp::update_deferred`] only: the input was added as the (N+1)-th vector and the
+    /// deletion waits for [`Sogp::complete_pending`] (or the next update, which completes it
+    /// first). Predictions meanwhile use all N + 1 vectors.
+    DeletionPending,
 }
 
 /// Why an update (or prediction) was refused.
@@ -173,127 +329,153 @@ pub enum Reject {
     NonFiniteTarget,
     /// `|y − m| > outlier_sigmas · sqrt(σ0² + σ²)`. State untouched.
     Outlier,
-    /// From [`Sogp::update`]: a scalar or the updated state failed its check; the model was reset
+    /// From an update: a scalar or the updated state failed its check; the model was reset
     /// (empty BV set). From [`Sogp::predict`]: the result was not finite (cannot happen while the
     /// state invariants hold); nothing was changed.
     Numerical,
 }
 
-/// Diagnostics of the stored state, from [`Sogp::health`].
+/// Diagnostics of the stored state, from [`Sogp::health`] (O(N³); tests and ground checks).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Health {
-    /// Active basis vectors.
+    /// Active basis vectors (a pending (N+1)-th one is not included in the checks).
     pub n: usize,
-    /// Every entry of α, C and Q (leading `n × n` block) is finite.
+    /// Every stored entry is finite.
     pub finite: bool,
-    /// `max_ij |(Q K_BV − I)_ij|`: how far Q is from `K_BV⁻¹`.
-    pub inverse_err: f64,
-    /// `max_ij |C_ij − C_ji|`.
-    pub c_asym: f64,
-    /// `max_ij |Q_ij − Q_ji|`.
-    pub q_asym: f64,
-    /// Q has a Cholesky factor without jitter (symmetric positive definite).
-    pub q_spd: bool,
-    /// The posterior covariance at the BVs, `K + K C K`, has a Cholesky factor after adding
-    /// [`Health::JITTER_REL`]`· k*` to its diagonal (positive semidefinite up to rounding).
-    pub post_cov_psd: bool,
-    /// `min_i (K + K C K)_ii`: the smallest posterior variance at a BV (`k*` when empty).
+    /// Smallest diagonal entry of `L`; > 0 means `K_BV + δI = L Lᵀ` is positive definite.
+    pub min_l_diag: f64,
+    /// `max_ij |(L Lᵀ − K_BV − δI)_ij| / k*`: how far the factor is from the Gram matrix.
+    pub chol_err: f64,
+    /// `max_i |q_i − Q_ii| / Q_ii` of the kept `diag Q` against `Q = (L Lᵀ)⁻¹`.
+    pub qdiag_err: f64,
+    /// `max_i |α_i − (Q μ)_i| / max_i |(Q μ)_i|`: α against the factor and μ.
+    pub alpha_err: f64,
+    /// `min_i Σ_ii`: the smallest posterior variance at a BV (`k*` when empty); ≥ 0 by
+    /// construction (`Σ = M Mᵀ`).
     pub min_post_var: f64,
+    /// `max_i Σ_ii / K_ii`: posterior over prior variance at the BVs (≤ 1 up to rounding).
+    pub max_post_ratio: f64,
 }
 
-impl Health {
-    /// Diagonal jitter for the PSD test of `K + K C K`, relative to `k*`.
-    pub const JITTER_REL: f64 = 1e-9;
+/// The pending (N+1)-th vector of a full set: row N of `L` and of `M` and its coefficients.
+#[derive(Clone, Copy, Debug)]
+struct Extra<const N: usize, const D: usize, S> {
+    bv: [S; D],
+    /// `L_Nj`, j < N.
+    l: [S; N],
+    /// `L_NN`.
+    ld: S,
+    /// `M_Nj`, j < N.
+    m: [S; N],
+    /// `M_NN`.
+    md: S,
+    /// `ê` of the input against the N set: `Q' = [[Q + ê êᵀ/d², −ê/d²], [−êᵀ/d², 1/d²]]`.
+    e: [S; N],
+    /// `1/d² = 1/(γ + δ)`.
+    inv_d2: S,
+    mu: S,
+    alpha: S,
 }
 
-/// Relative tolerance of the post-update diagonal check `−Q_ii ≤ C_ii ≤ 0`. In exact arithmetic
-/// `C ⪯ 0` (posterior variance ≤ prior) and `Q + C ⪰ 0` (posterior variance ≥ 0) hold after
-/// (3.5), (3.6) and (3.8); rounding moves the bounds by about machine epsilon times `Q_ii`.
-const DIAG_TOL_REL: f64 = 1e-6;
-
-/// The `N + 1` state after the full update (3.5) of a full set, read entry by entry without
-/// being stored. Extended index `N` is the incoming input.
-struct Grown<const N: usize> {
-    /// `C k` over the stored BVs.
-    ck: [f64; N],
-    /// `ê = Q k` over the stored BVs.
-    e: [f64; N],
-    /// `q` of (3.4).
-    q: f64,
-    /// `r` of (3.4).
-    r: f64,
-    /// `γ` of (3.3), > ε_tol k*.
-    gamma: f64,
-    /// `1/γ`.
-    inv_gamma: f64,
+impl<const N: usize, const D: usize, S: Scalar> Extra<N, D, S> {
+    const ZERO: Self = Self {
+        bv: [S::ZERO; D],
+        l: [S::ZERO; N],
+        ld: S::ZERO,
+        m: [S::ZERO; N],
+        md: S::ZERO,
+        e: [S::ZERO; N],
+        inv_d2: S::ZERO,
+        mu: S::ZERO,
+        alpha: S::ZERO,
+    };
 }
 
-impl<const N: usize> Grown<N> {
-    /// `α'_a = α_a + (Ck)_a q`, and `q` for the new vector.
-    fn alpha(&self, alpha: &[f64; N], a: usize) -> f64 {
-        match (alpha.get(a), self.ck.get(a)) {
-            (Some(al), Some(ck)) => al + ck * self.q,
-            _ => self.q,
-        }
-    }
+/// Kernel vector and the vectors of (3.3) at one input; `_x` is the pending extra vector's entry.
+struct Work<const N: usize, S> {
+    k: [S; N],
+    k_x: S,
+    w: [S; N],
+    w_x: S,
+    e: [S; N],
+    e_x: S,
+    u: [S; N],
+    u_x: S,
+}
 
-    /// `C' = [[C + r Ck Ckᵀ, r Ck], [r Ckᵀ, r]]`, symmetric by construction.
-    fn c(&self, c: &[[f64; N]; N], a: usize, b: usize) -> f64 {
-        let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
-        match (self.ck.get(lo), self.ck.get(hi)) {
-            (Some(cl), Some(ch)) => c[lo][hi] + self.r * cl * ch,
-            (Some(cl), None) => self.r * cl,
-            _ => self.r,
-        }
-    }
-
-    /// `Q' = [[Q + ê êᵀ/γ, −ê/γ], [−êᵀ/γ, 1/γ]]`, symmetric by construction.
-    fn qm(&self, qm: &[[f64; N]; N], a: usize, b: usize) -> f64 {
-        let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
-        match (self.e.get(lo), self.e.get(hi)) {
-            (Some(el), Some(eh)) => qm[lo][hi] + el * eh * self.inv_gamma,
-            (Some(el), None) => -el * self.inv_gamma,
-            _ => self.inv_gamma,
-        }
+impl<const N: usize, S: Scalar> Work<N, S> {
+    fn new() -> Self {
+        let z = [S::ZERO; N];
+        Self { k: z, k_x: S::ZERO, w: z, w_x: S::ZERO, e: z, e_x: S::ZERO, u: z, u_x: S::ZERO }
     }
 }
 
-/// Kernel vector and the moments of (3.3) at one input.
-struct Moments {
+/// The moments of (3.3).
+#[derive(Clone, Copy)]
+struct Moments<S> {
     /// `m = kᵀα`.
-    mean: f64,
-    /// `γ = clamp(k* − kᵀQk, 0, k*)`.
-    gamma: f64,
-    /// `σ² = γ + max(0, kᵀ(ê + Ck))`, clamped to `[γ, k*]`.
-    var: f64,
+    mean: S,
+    /// `γ = clamp(k* − |w|², 0, k*)`.
+    gamma: S,
+    /// `σ² = γ + |u|²`, clamped to `[γ, k*]`.
+    var: S,
 }
 
-/// Fixed-budget sparse online GP: at most `N` basis vectors of input dimension `D`, one output.
-///
-/// Memory: `8·(2N² + N·D + N)` bytes (N = 50, D = 6: 40 KB for C and Q, 42.8 KB in all). No heap.
-/// [`Sogp::health`] needs a further `2N²·8` bytes of stack (40 KB at N = 50).
+/// Test hook: the decisions of another model's update, imposed on this one.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Policy {
+    /// The model's own novelty test and scores.
+    Own,
+    /// Novel or not, and the slot to delete when full.
+    #[cfg_attr(not(test), allow(dead_code))]
+    Forced { novel: bool, deleted: usize },
+}
+
+/// Fixed-budget sparse online GP: at most `N` basis vectors of input dimension `D`, one output,
+/// scalar `S` (f32 by default; see the module doc for the representation and the memory).
 #[derive(Clone, Debug)]
-pub struct Sogp<const N: usize, const D: usize> {
+pub struct Sogp<const N: usize, const D: usize, S: Scalar = f32> {
     cfg: SogpConfig<D>,
+    /// `k* = σ_f²`.
+    kstar: S,
+    /// σ0².
+    noise: S,
     /// `1 / (2ℓ²)`.
-    inv_two_l2: f64,
+    inv_two_l2: S,
+    /// `ε_tol k*`.
+    novel_min: S,
+    /// δ.
+    jitter: S,
+    /// `1/(k* + δ)`, the floor of `diag Q`.
+    qdiag_floor: S,
+    outlier_sigmas: S,
+    offset: [S; D],
+    scale: [S; D],
     /// Basis vectors, normalised inputs `x̃`.
-    bv: [[f64; D]; N],
-    /// Mean coefficients α of (3.2).
-    alpha: [f64; N],
-    /// Covariance coefficients C of (3.2); symmetric.
-    c: [[f64; N]; N],
-    /// Inverse Gram matrix `Q = K_BV⁻¹`; symmetric positive definite.
-    q: [[f64; N]; N],
-    /// Active basis vectors, `n ≤ N`.
+    bv: [[S; D]; N],
+    /// Posterior mean of the latent values at the BVs, `μ = K α`.
+    mu: [S; N],
+    /// Mean coefficients α of (3.2), `α = Q μ`.
+    alpha: [S; N],
+    /// `diag Q`, `Q = (K_BV + δI)⁻¹`, for the score (3.7a).
+    qdiag: [S; N],
+    /// Diagonal of `L`.
+    ldiag: [S; N],
+    /// `M` (lower triangle with its diagonal: `tri[i][j] = M_ij`, `j ≤ i`) and the strict lower
+    /// triangle of `L`, row i reversed in the upper triangle: `tri[N−1−i][N−1−j] = L_ij`, `j < i`.
+    /// Every row of either factor is contiguous.
+    tri: [[S; N]; N],
+    extra: Extra<N, D, S>,
+    pending: bool,
+    /// Active basis vectors in the main storage, `n ≤ N` (the pending one is extra).
     n: usize,
     updates: u32,
     resets: u32,
     rejects: u32,
 }
 
-impl<const N: usize, const D: usize> Sogp<N, D> {
-    /// The budget: the most basis vectors the model holds.
+impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
+    /// The budget: the most basis vectors the model holds after a completed update.
     pub const BUDGET: usize = N;
 
     /// An empty model (prior `GP(0, K0)`), if the config is valid and `N ≥ 1`.
@@ -302,18 +484,45 @@ impl<const N: usize, const D: usize> Sogp<N, D> {
             return Err(ConfigError::ZeroBudget);
         }
         cfg.validate()?;
-        Ok(Self {
+        let mut s = Self {
             cfg,
-            inv_two_l2: 0.5 / (cfg.length_scale * cfg.length_scale),
-            bv: [[0.0; D]; N],
-            alpha: [0.0; N],
-            c: [[0.0; N]; N],
-            q: [[0.0; N]; N],
+            kstar: S::ZERO,
+            noise: S::ZERO,
+            inv_two_l2: S::ZERO,
+            novel_min: S::ZERO,
+            jitter: S::ZERO,
+            qdiag_floor: S::ZERO,
+            outlier_sigmas: S::ZERO,
+            offset: [S::ZERO; D],
+            scale: [S::ONE; D],
+            bv: [[S::ZERO; D]; N],
+            mu: [S::ZERO; N],
+            alpha: [S::ZERO; N],
+            qdiag: [S::ZERO; N],
+            ldiag: [S::ZERO; N],
+            tri: [[S::ZERO; N]; N],
+            extra: Extra::ZERO,
+            pending: false,
             n: 0,
             updates: 0,
             resets: 0,
             rejects: 0,
-        })
+        };
+        s.take_config(cfg);
+        Ok(s)
+    }
+
+    fn take_config(&mut self, cfg: SogpConfig<D>) {
+        self.cfg = cfg;
+        self.kstar = S::from_f64(cfg.signal_var);
+        self.noise = S::from_f64(cfg.noise_var);
+        self.inv_two_l2 = S::from_f64(0.5 / (cfg.length_scale * cfg.length_scale));
+        self.novel_min = S::from_f64(cfg.novelty_tol * cfg.signal_var);
+        self.jitter = S::JITTER_REL * self.kstar;
+        self.qdiag_floor = S::ONE / (self.kstar + self.jitter);
+        self.outlier_sigmas = S::from_f64(cfg.outlier_sigmas);
+        self.offset = cfg.offset.map(S::from_f32);
+        self.scale = cfg.scale.map(S::from_f32);
     }
 
     /// Take new hyperparameters in place (no second copy of the state on the stack) and empty
@@ -321,18 +530,21 @@ impl<const N: usize, const D: usize> Sogp<N, D> {
     /// (sheet §3.3 item 8). On an invalid config nothing changes.
     pub fn reconfigure(&mut self, cfg: SogpConfig<D>) -> Result<(), ConfigError> {
         cfg.validate()?;
-        self.cfg = cfg;
-        self.inv_two_l2 = 0.5 / (cfg.length_scale * cfg.length_scale);
+        self.take_config(cfg);
         self.reset();
         Ok(())
     }
 
     /// Empty the BV set (back to the prior). Keeps the config and the counters.
     pub fn reset(&mut self) {
-        self.bv = [[0.0; D]; N];
-        self.alpha = [0.0; N];
-        self.c = [[0.0; N]; N];
-        self.q = [[0.0; N]; N];
+        self.bv = [[S::ZERO; D]; N];
+        self.mu = [S::ZERO; N];
+        self.alpha = [S::ZERO; N];
+        self.qdiag = [S::ZERO; N];
+        self.ldiag = [S::ZERO; N];
+        self.tri = [[S::ZERO; N]; N];
+        self.extra = Extra::ZERO;
+        self.pending = false;
         self.n = 0;
     }
 
@@ -341,19 +553,24 @@ impl<const N: usize, const D: usize> Sogp<N, D> {
         &self.cfg
     }
 
-    /// Active basis vectors.
+    /// Basis vectors in use (N + 1 while a deletion is pending).
     pub fn len(&self) -> usize {
-        self.n
+        self.n + usize::from(self.pending)
     }
 
     /// No basis vectors: predictions are the prior.
     pub fn is_empty(&self) -> bool {
-        self.n == 0
+        self.len() == 0
+    }
+
+    /// A deletion waits for [`Sogp::complete_pending`].
+    pub fn has_pending(&self) -> bool {
+        self.pending
     }
 
     /// Prior variance σ_f² (= `k*`), the upper bound of [`Prediction::var`].
-    pub fn prior_var(&self) -> f64 {
-        self.cfg.signal_var
+    pub fn prior_var(&self) -> S {
+        self.kstar
     }
 
     /// Accepted updates (saturating).
@@ -372,176 +589,337 @@ impl<const N: usize, const D: usize> Sogp<N, D> {
     }
 
     /// Posterior mean and latent variance at `x` (sheet (3.2), (3.3); paper eq. 49–50).
-    pub fn predict(&self, x: &[f32; D]) -> Result<Prediction, Reject> {
+    pub fn predict(&self, x: &[f32; D]) -> Result<Prediction<S>, Reject> {
         let xt = self.normalise(x).ok_or(Reject::NonFiniteInput)?;
-        let mut k = [0.0; N];
-        let mut e = [0.0; N];
-        let mut ck = [0.0; N];
-        let m = self.moments(&xt, &mut k, &mut e, &mut ck).ok_or(Reject::Numerical)?;
+        let mut wk = Work::new();
+        let m = self.moments(&xt, &mut wk).ok_or(Reject::Numerical)?;
         Ok(Prediction { mean: m.mean, var: m.var })
     }
 
     /// The posterior mean `μ(x) = k_xᵀ α` alone (3.2): O(N·D), against O(N²) for
-    /// [`Sogp::predict`], which also needs `Q k` and `C k` for the variance. Bit-identical to
+    /// [`Sogp::predict`], which also needs `w`, `ê` and `u` for the variance. Bit-identical to
     /// `predict(x)?.mean` (the same sum in the same order).
-    pub fn predict_mean(&self, x: &[f32; D]) -> Result<f64, Reject> {
+    pub fn predict_mean(&self, x: &[f32; D]) -> Result<S, Reject> {
         let xt = self.normalise(x).ok_or(Reject::NonFiniteInput)?;
         let n = self.n.min(N);
-        let mut mean = 0.0;
+        let mut mean = S::ZERO;
         for i in 0..n {
             mean += self.kernel(&self.bv[i], &xt) * self.alpha[i];
+        }
+        if self.pending {
+            mean += self.kernel(&self.extra.bv, &xt) * self.extra.alpha;
         }
         if mean.is_finite() { Ok(mean) } else { Err(Reject::Numerical) }
     }
 
-    /// Learn one sample `(x, y)` by (3.3)–(3.8).
+    /// Learn one sample `(x, y)` by (3.3)–(3.8), deletion included.
     ///
     /// Non-finite data and outliers are refused with the model state unchanged (only
     /// [`Sogp::rejects`] counts them). [`Reject::Numerical`] means the model was reset.
     pub fn update(&mut self, x: &[f32; D], y: f32) -> Result<Update, Reject> {
+        match self.update_inner(x, y, Policy::Own)? {
+            Update::DeletionPending => self.complete_inner(Policy::Own),
+            u => Ok(u),
+        }
+    }
+
+    /// As [`Sogp::update`], but when the set is full and the input novel, stop after adding it as
+    /// the (N+1)-th vector and return [`Update::DeletionPending`]; [`Sogp::complete_pending`]
+    /// then deletes, at about the cost of one update. A pending deletion is completed first.
+    pub fn update_deferred(&mut self, x: &[f32; D], y: f32) -> Result<Update, Reject> {
+        self.update_inner(x, y, Policy::Own)
+    }
+
+    /// Complete a pending deletion (3.7a), (3.8); `None` if there is none.
+    pub fn complete_pending(&mut self) -> Option<Result<Update, Reject>> {
+        if self.pending { Some(self.complete_inner(Policy::Own)) } else { None }
+    }
+
+    /// The update with the novelty decision and deleted slot imposed (tests: the basis set of
+    /// an f32 model held equal to the f64 oracle's).
+    #[cfg(test)]
+    fn update_forced(&mut self, x: &[f32; D], y: f32, oracle: Update) -> Result<Update, Reject> {
+        let p = match oracle {
+            Update::Projected => Policy::Forced { novel: false, deleted: N },
+            Update::Added | Update::DeletionPending => Policy::Forced { novel: true, deleted: N },
+            Update::AddedAndDeleted { deleted } => Policy::Forced { novel: true, deleted },
+        };
+        match self.update_inner(x, y, p)? {
+            Update::DeletionPending => self.complete_inner(p),
+            u => Ok(u),
+        }
+    }
+
+    fn update_inner(&mut self, x: &[f32; D], y: f32, policy: Policy) -> Result<Update, Reject> {
+        if self.pending {
+            self.complete_inner(Policy::Own)?;
+        }
         let Some(xt) = self.normalise(x) else {
             return Err(self.refuse(Reject::NonFiniteInput));
         };
         if !y.is_finite() {
             return Err(self.refuse(Reject::NonFiniteTarget));
         }
-        let y = f64::from(y);
-        let kstar = self.cfg.signal_var;
+        let y = S::from_f32(y);
 
         // (3.3)
-        let mut k = [0.0; N];
-        let mut e = [0.0; N];
-        let mut ck = [0.0; N];
-        let Some(mo) = self.moments(&xt, &mut k, &mut e, &mut ck) else {
+        let mut wk = Work::new();
+        let Some(mo) = self.moments(&xt, &mut wk) else {
             return Err(self.fail());
         };
 
-        // (3.4); σ0² + σ² ≥ σ0² > 0 because σ² ≥ γ ≥ 0.
-        let s0 = self.cfg.noise_var + mo.var;
-        let resid = y - mo.mean;
-        if fabs(resid) > self.cfg.outlier_sigmas * sqrt(s0) {
+        // (3.4) gate; σ0² + σ² ≥ σ0² > 0 because σ² ≥ γ ≥ 0.
+        let s0 = self.noise + mo.var;
+        if (y - mo.mean).abs() > self.outlier_sigmas * s0.sqrt() {
             return Err(self.refuse(Reject::Outlier));
-        }
-        let q = resid / s0;
-        let r = -1.0 / s0;
-        if !(q.is_finite() && r.is_finite() && s0 > 0.0) {
-            return Err(self.fail());
         }
 
         let n = self.n.min(N);
-        let novel = mo.gamma > self.cfg.novelty_tol * kstar;
+        let novel = match policy {
+            Policy::Own => mo.gamma > self.novel_min,
+            Policy::Forced { novel, .. } => novel,
+        };
+        // Prior mean of f(x) given f_BV: êᵀμ (= kᵀα in exact arithmetic).
+        let mut m_bv = S::ZERO;
+        for i in 0..n {
+            m_bv += wk.e[i] * self.mu[i];
+        }
         let outcome = if !novel {
-            // (3.6): η = (σ0² + σ²)/(σ0² + σ² − γ); the denominator is ≥ σ0² > 0.
-            let eta = s0 / (s0 - mo.gamma);
-            if !(eta.is_finite() && eta >= 1.0) {
+            // (3.6): observe y = êᵀ f_BV + noise(σ0²); v = Mᵀ ê = u.
+            if !self.kalman(&wk.u, S::ZERO, self.noise, y - m_bv) {
                 return Err(self.fail());
             }
-            self.project(n, &ck, &e, eta * q, eta * r);
             Update::Projected
         } else {
-            // γ > ε_tol k* > 0, so 1/γ ≤ 1/(ε_tol k*).
-            let inv_gamma = 1.0 / mo.gamma;
-            if !inv_gamma.is_finite() {
+            // (3.5): border L and M with the prior of f(x) given f_BV, then observe it.
+            let d2 = mo.gamma + self.jitter;
+            let d = d2.sqrt();
+            let inv_d2 = S::ONE / d2;
+            if !(d > S::ZERO && inv_d2.is_finite()) {
                 return Err(self.fail());
             }
             if n < N {
-                self.add(n, &xt, &ck, &e, q, r, inv_gamma);
+                {
+                    let lrow = &mut self.tri[N - 1 - n][N - n..];
+                    for (t, l) in lrow.iter_mut().enumerate() {
+                        *l = wk.w[n - 1 - t];
+                    }
+                }
+                self.ldiag[n] = d;
+                self.tri[n][..n].copy_from_slice(&wk.u[..n]);
+                self.tri[n][n] = d;
+                for i in 0..n {
+                    self.qdiag[i] += wk.e[i] * wk.e[i] * inv_d2;
+                }
+                self.qdiag[n] = inv_d2;
+                self.bv[n] = xt;
+                self.mu[n] = m_bv;
+                self.n = n + 1;
+                // v = Mᵀ e_n = row n of M.
+                let mut v = wk.u;
+                v[n] = d;
+                if !self.kalman(&v, S::ZERO, self.noise, y - m_bv) {
+                    return Err(self.fail());
+                }
                 Update::Added
             } else {
-                let g = Grown { ck, e, q, r, gamma: mo.gamma, inv_gamma };
-                match self.add_and_delete(&xt, &g) {
-                    Some(deleted) => Update::AddedAndDeleted { deleted },
-                    None => return Err(self.fail()),
+                self.extra = Extra {
+                    bv: xt,
+                    l: wk.w,
+                    ld: d,
+                    m: wk.u,
+                    md: d,
+                    e: wk.e,
+                    inv_d2,
+                    mu: m_bv,
+                    alpha: S::ZERO,
+                };
+                self.pending = true;
+                if !self.kalman(&wk.u, d, self.noise, y - m_bv) {
+                    return Err(self.fail());
                 }
+                Update::DeletionPending
             }
         };
-
-        if !self.state_ok() {
+        self.refresh_alpha();
+        if !self.vectors_ok() {
             return Err(self.fail());
         }
         self.updates = self.updates.saturating_add(1);
         Ok(outcome)
     }
 
-    /// Diagnostics (tests, ground checks; O(N³), and 2N²·8 bytes of stack): the inverse error of
-    /// Q, the symmetry of C and Q, Q SPD, and `K + K C K` PSD (Cholesky with a tiny jitter).
-    pub fn health(&self) -> Health {
-        let n = self.n.min(N);
-        let kstar = self.cfg.signal_var;
-        let mut kb = [[0.0; N]; N];
-        for i in 0..n {
-            for j in i..n {
-                let v = self.kernel(&self.bv[i], &self.bv[j]);
-                kb[i][j] = v;
-                kb[j][i] = v;
-            }
+    /// (3.7a) on the N + 1 set, then (3.8).
+    fn complete_inner(&mut self, policy: Policy) -> Result<Update, Reject> {
+        if !self.pending {
+            return Ok(Update::Projected);
         }
-
-        let mut finite = true;
-        let mut c_asym: f64 = 0.0;
-        let mut q_asym: f64 = 0.0;
-        let mut inverse_err: f64 = 0.0;
-        for i in 0..n {
-            finite &= self.alpha[i].is_finite();
-            for j in 0..n {
-                finite &= self.c[i][j].is_finite() && self.q[i][j].is_finite();
-                c_asym = c_asym.max(fabs(self.c[i][j] - self.c[j][i]));
-                q_asym = q_asym.max(fabs(self.q[i][j] - self.q[j][i]));
-                let mut s = 0.0;
-                for l in 0..n {
-                    s += self.q[i][l] * kb[l][j];
+        let inv_d2 = self.extra.inv_d2;
+        let j = match policy {
+            Policy::Forced { deleted, .. } => deleted.min(N),
+            Policy::Own => {
+                // Q'_ii = Q_ii + ê_i²/d² (i < N), Q'_NN = 1/d²; ties go to the lower slot.
+                let mut j = N;
+                let mut best = S::ZERO;
+                for i in 0..=N {
+                    let (a, q) = if i < N {
+                        let e = self.extra.e[i];
+                        (self.alpha[i], self.qdiag[i] + e * e * inv_d2)
+                    } else {
+                        (self.extra.alpha, inv_d2)
+                    };
+                    let score = a.abs() / q;
+                    if !score.is_finite() {
+                        return Err(self.fail());
+                    }
+                    if i == 0 || score < best {
+                        best = score;
+                        j = i;
+                    }
                 }
-                let id = if i == j { 1.0 } else { 0.0 };
-                // NaN-propagating max: a NaN entry must not hide behind `f64::max`.
-                let d = fabs(s - id);
-                inverse_err = if d.is_nan() { d } else { inverse_err.max(d) };
+                j
             }
+        };
+        self.pending = false;
+        if j >= N {
+            // The new vector scored lowest: its marginal is dropped, which leaves L, M and μ of
+            // the N set as they are; (3.8) with `−Q'_{·N}/Q'_NN = ê` gives α.
+            let a_new = self.extra.alpha;
+            for i in 0..N {
+                self.alpha[i] += self.extra.e[i] * a_new;
+            }
+            self.extra = Extra::ZERO;
+            return if self.vectors_ok() {
+                Ok(Update::AddedAndDeleted { deleted: N })
+            } else {
+                Err(self.fail())
+            };
         }
 
-        let mut m = [[0.0; N]; N];
-        for i in 0..n {
-            m[i][..n].copy_from_slice(&self.q[i][..n]);
+        // Column j of Q (the N set), then of Q'.
+        let mut ej = [S::ZERO; N];
+        ej[j] = S::ONE;
+        let mut qc = [S::ZERO; N];
+        self.forward(&ej, S::ZERO, j, &mut qc);
+        let mut unused = S::ZERO;
+        self.backward(&mut qc, &mut unused);
+        let ejj = self.extra.e[j];
+        let qjj = qc[j] + ejj * ejj * inv_d2;
+        if !(qjj > S::ZERO && qjj.is_finite()) {
+            return Err(self.fail());
         }
-        let q_spd = cholesky_in_place(&mut m, n);
+        // (3.8): α ← α' − Q'_{·j} α'_j / Q'_jj, diag Q ← diag Q' − Q'_{·j}² / Q'_jj.
+        let aj = self.alpha[j] / qjj;
+        for i in 0..N {
+            if i == j {
+                continue;
+            }
+            let e = self.extra.e[i];
+            let qij = qc[i] + e * ejj * inv_d2;
+            self.alpha[i] -= qij * aj;
+            let qd = self.qdiag[i] + e * e * inv_d2 - qij * qij / qjj;
+            self.qdiag[i] = if qd > self.qdiag_floor { qd } else { self.qdiag_floor };
+        }
+        let qnj = -ejj * inv_d2;
+        let alpha_new = self.extra.alpha - qnj * aj;
+        let qd_new = inv_d2 - qnj * qnj / qjj;
+        let qd_new = if qd_new > self.qdiag_floor { qd_new } else { self.qdiag_floor };
 
-        // M = K + K C K, row by row: t = (K C)_i, M_ij = K_ij + t · K_j.
-        let mut min_post_var = kstar;
-        for i in 0..n {
-            let mut t = [0.0; N];
-            for l in 0..n {
-                let mut s = 0.0;
-                for p in 0..n {
-                    s += kb[i][p] * self.c[p][l];
-                }
-                t[l] = s;
-            }
-            for j in 0..n {
-                let mut s = kb[i][j];
-                for l in 0..n {
-                    s += t[l] * kb[l][j];
-                }
-                m[i][j] = s;
-            }
+        // Marginal over the remaining vectors: drop row j of L' and M', re-triangularise.
+        if !self.drop_l(j) {
+            return Err(self.fail());
         }
-        for i in 0..n {
-            for j in (i + 1)..n {
-                let v = 0.5 * (m[i][j] + m[j][i]);
-                m[i][j] = v;
-                m[j][i] = v;
-            }
-            min_post_var = min_post_var.min(m[i][i]);
-            m[i][i] += Health::JITTER_REL * kstar;
+        self.drop_m(j);
+        for i in j..N - 1 {
+            self.bv[i] = self.bv[i + 1];
+            self.mu[i] = self.mu[i + 1];
+            self.alpha[i] = self.alpha[i + 1];
+            self.qdiag[i] = self.qdiag[i + 1];
         }
-        let post_cov_psd = cholesky_in_place(&mut m, n);
-
-        Health { n, finite, inverse_err, c_asym, q_asym, q_spd, post_cov_psd, min_post_var }
+        self.bv[N - 1] = self.extra.bv;
+        self.mu[N - 1] = self.extra.mu;
+        self.alpha[N - 1] = alpha_new;
+        self.qdiag[N - 1] = qd_new;
+        self.extra = Extra::ZERO;
+        if self.vectors_ok() { Ok(Update::AddedAndDeleted { deleted: j }) } else { Err(self.fail()) }
     }
 
-    /// `x̃ = (x − offset) / scale` in f64; `None` if any component is not finite.
-    fn normalise(&self, x: &[f32; D]) -> Option<[f64; D]> {
-        let mut xt = [0.0; D];
+    /// Diagnostics (tests, ground checks; O(N³) and a few N×N arrays of stack).
+    pub fn health(&self) -> Health {
+        let n = self.n.min(N);
+        let kstar = self.kstar.to_f64();
+        let l = |i: usize, j: usize| -> f64 {
+            if j == i {
+                self.ldiag[i].to_f64()
+            } else if j < i {
+                self.tri[N - 1 - i][N - 1 - j].to_f64()
+            } else {
+                0.0
+            }
+        };
+        let mut finite = true;
+        let mut min_l_diag = f64::INFINITY;
+        let mut chol_err: f64 = 0.0;
+        let mut min_post_var = kstar;
+        let mut max_post_ratio: f64 = 0.0;
+        for i in 0..n {
+            finite &= self.mu[i].is_finite() && self.alpha[i].is_finite() && self.qdiag[i].is_finite();
+            finite &= self.ldiag[i].is_finite();
+            for j in 0..=i {
+                finite &= self.tri[i][j].is_finite();
+            }
+            for j in 0..i {
+                finite &= self.tri[N - 1 - i][N - 1 - j].is_finite();
+            }
+            min_l_diag = min_l_diag.min(l(i, i));
+            for j in 0..=i {
+                let mut s = 0.0;
+                for t in 0..=j {
+                    s += l(i, t) * l(j, t);
+                }
+                let kij = self.kernel(&self.bv[i], &self.bv[j]).to_f64()
+                    + if i == j { self.jitter.to_f64() } else { 0.0 };
+                chol_err = chol_err.max(libm::fabs(s - kij) / kstar);
+            }
+            let sii: f64 = (0..=i).map(|t| self.tri[i][t].to_f64() * self.tri[i][t].to_f64()).sum();
+            min_post_var = min_post_var.min(sii);
+            max_post_ratio = max_post_ratio.max(sii / kstar);
+        }
+        // Q = L⁻ᵀ L⁻¹ column by column in f64 from the stored factor.
+        let mut qdiag_err: f64 = 0.0;
+        let mut qmu = [0.0f64; N];
+        let mut inv = [[0.0f64; N]; N]; // inv[c] = L⁻¹ e_c
+        for c in 0..n {
+            for i in 0..n {
+                let mut s = if i == c { 1.0 } else { 0.0 };
+                for t in 0..i {
+                    s -= l(i, t) * inv[c][t];
+                }
+                inv[c][i] = s / l(i, i);
+            }
+        }
+        for c in 0..n {
+            let qcc: f64 = (0..n).map(|t| inv[c][t] * inv[c][t]).sum();
+            qdiag_err = qdiag_err.max(libm::fabs(self.qdiag[c].to_f64() - qcc) / qcc);
+            // (Q μ)_c = Σ_t (L⁻¹ e_c)_t (L⁻¹ μ)_t
+            let mut s = 0.0;
+            for t in 0..n {
+                let lmu_t: f64 = (0..n).map(|b| inv[b][t] * self.mu[b].to_f64()).sum();
+                s += inv[c][t] * lmu_t;
+            }
+            qmu[c] = s;
+        }
+        let scale = qmu[..n].iter().fold(0.0f64, |a, v| a.max(libm::fabs(*v))).max(1e-30);
+        let alpha_err =
+            (0..n).map(|i| libm::fabs(self.alpha[i].to_f64() - qmu[i]) / scale).fold(0.0, f64::max);
+        Health { n, finite, min_l_diag, chol_err, qdiag_err, alpha_err, min_post_var, max_post_ratio }
+    }
+
+    /// `x̃ = (x − offset) / scale`; `None` if any component is not finite.
+    fn normalise(&self, x: &[f32; D]) -> Option<[S; D]> {
+        let mut xt = [S::ZERO; D];
         for d in 0..D {
-            let v = (f64::from(x[d]) - f64::from(self.cfg.offset[d])) / f64::from(self.cfg.scale[d]);
+            let v = (S::from_f32(x[d]) - self.offset[d]) / self.scale[d];
             if !v.is_finite() {
                 return None;
             }
@@ -551,229 +929,262 @@ impl<const N: usize, const D: usize> Sogp<N, D> {
     }
 
     /// (3.1): `K0(a, b) = σ_f² exp(−|a − b|² / (2ℓ²))` on normalised inputs.
-    fn kernel(&self, a: &[f64; D], b: &[f64; D]) -> f64 {
-        let mut d2 = 0.0;
+    fn kernel(&self, a: &[S; D], b: &[S; D]) -> S {
+        let mut d2 = S::ZERO;
         for d in 0..D {
             let t = a[d] - b[d];
             d2 += t * t;
         }
         // d2 may be +∞ for far inputs: exp(−∞) = 0, still finite.
-        self.cfg.signal_var * exp(-d2 * self.inv_two_l2)
+        self.kstar * (d2 * self.inv_two_l2).exp_neg()
     }
 
-    /// (3.3): fill `k`, `ê = Q k`, `C k` (leading n) and return `m`, `γ`, `σ²`; `None` if a sum
-    /// is not finite (the clamps below would otherwise hide a NaN).
-    fn moments(
-        &self,
-        xt: &[f64; D],
-        k: &mut [f64; N],
-        e: &mut [f64; N],
-        ck: &mut [f64; N],
-    ) -> Option<Moments> {
+    /// (3.3): fill `k`, `w = L⁻¹k`, `ê = L⁻ᵀw`, `u = Mᵀê` and return `m`, `γ`, `σ²`; `None` if a
+    /// sum is not finite (the clamps below would otherwise hide a NaN).
+    fn moments(&self, xt: &[S; D], wk: &mut Work<N, S>) -> Option<Moments<S>> {
         let n = self.n.min(N);
-        let kstar = self.cfg.signal_var;
+        let kstar = self.kstar;
         for i in 0..n {
-            k[i] = self.kernel(&self.bv[i], xt);
+            wk.k[i] = self.kernel(&self.bv[i], xt);
         }
-        let mut mean = 0.0;
-        let mut kqk = 0.0;
-        let mut kpk = 0.0; // kᵀ(ê + Ck)
+        let mut mean = S::ZERO;
         for i in 0..n {
-            let mut ei = 0.0;
-            let mut ci = 0.0;
-            for j in 0..n {
-                ei += self.q[i][j] * k[j];
-                ci += self.c[i][j] * k[j];
-            }
-            e[i] = ei;
-            ck[i] = ci;
-            mean += k[i] * self.alpha[i];
-            kqk += k[i] * ei;
-            kpk += k[i] * (ei + ci);
+            mean += wk.k[i] * self.alpha[i];
         }
-        if !(mean.is_finite() && kqk.is_finite() && kpk.is_finite()) {
+        if self.pending {
+            wk.k_x = self.kernel(&self.extra.bv, xt);
+            mean += wk.k_x * self.extra.alpha;
+        }
+        wk.w_x = self.forward(&wk.k, wk.k_x, 0, &mut wk.w);
+        let mut ww = wk.w_x * wk.w_x;
+        for i in 0..n {
+            ww += wk.w[i] * wk.w[i];
+        }
+        wk.e = wk.w;
+        wk.e_x = wk.w_x;
+        self.backward(&mut wk.e, &mut wk.e_x);
+        wk.u_x = self.mt_mul(&wk.e, wk.e_x, &mut wk.u);
+        let mut uu = wk.u_x * wk.u_x;
+        for i in 0..n {
+            uu += wk.u[i] * wk.u[i];
+        }
+        if !(mean.is_finite() && ww.is_finite() && uu.is_finite()) {
             return None;
         }
-        let gamma = (kstar - kqk).max(0.0).min(kstar);
-        let var = (gamma + kpk.max(0.0)).min(kstar).max(gamma);
+        let g = kstar - ww;
+        let gamma = if g < S::ZERO {
+            S::ZERO
+        } else if g > kstar {
+            kstar
+        } else {
+            g
+        };
+        let v = gamma + uu;
+        let var = if v > kstar { kstar } else { v };
+        let var = if var < gamma { gamma } else { var };
         Some(Moments { mean, gamma, var })
     }
 
-    /// (3.6): `s = Ck + ê`, `α += s (η q)`, `C += (η r) s sᵀ` on the upper triangle, mirrored.
-    fn project(&mut self, n: usize, ck: &[f64; N], e: &[f64; N], eq: f64, er: f64) {
-        let n = n.min(N);
-        let mut s = [0.0; N];
-        for i in 0..n {
-            s[i] = ck[i] + e[i];
-            self.alpha[i] += s[i] * eq;
-        }
-        for i in 0..n {
-            let ri = er * s[i];
-            for j in i..n {
-                let v = self.c[i][j] + ri * s[j];
-                self.c[i][j] = v;
-                self.c[j][i] = v;
-            }
-        }
-    }
-
-    /// (3.5) into the free slot `n < N`: `s = [Ck; 1]`, `α ← [α; 0] + s q`,
-    /// `C ← [[C, 0], [0, 0]] + r s sᵀ`, `Q ← [[Q, 0], [0, 0]] + [ê; −1][ê; −1]ᵀ/γ`.
-    #[allow(clippy::too_many_arguments)]
-    fn add(&mut self, n: usize, xt: &[f64; D], ck: &[f64; N], e: &[f64; N], q: f64, r: f64, inv_gamma: f64) {
-        if n >= N {
-            return;
-        }
-        for i in 0..n {
-            self.alpha[i] += ck[i] * q;
-            let ri = r * ck[i];
-            let ei = e[i] * inv_gamma;
-            for j in i..n {
-                let cv = self.c[i][j] + ri * ck[j];
-                self.c[i][j] = cv;
-                self.c[j][i] = cv;
-                let qv = self.q[i][j] + ei * e[j];
-                self.q[i][j] = qv;
-                self.q[j][i] = qv;
-            }
-            self.c[i][n] = ri;
-            self.c[n][i] = ri;
-            self.q[i][n] = -ei;
-            self.q[n][i] = -ei;
-        }
-        self.alpha[n] = q;
-        self.c[n][n] = r;
-        self.q[n][n] = inv_gamma;
-        self.bv[n] = *xt;
-        self.n = n + 1;
-    }
-
-    /// Full set, novel input: (3.5) into the virtual `N + 1` set `g`, then delete
-    /// `j = argmin ε_i = |α_i|/Q'_ii` (3.7a) by (3.8). With `α* = α'_j, c* = C'_jj, q* = Q'_jj`,
-    /// `Q* = Q'_{·j}`, `C* = C'_{·j}` over the remaining vectors:
-    /// `α ← α' − Q* α*/q*`, `C ← C' + c* Q*Q*ᵀ/q*² − (Q*C*ᵀ + C*Q*ᵀ)/q*`, `Q ← Q' − Q*Q*ᵀ/q*`.
-    /// The new vector (extended index N) takes slot j (swap-remove). Returns j, or `None` if a
-    /// pivot is not positive.
-    ///
-    /// Q is computed in the equivalent order "delete j from Q, then add the new vector", because
-    /// in `Q' − Q*Q*ᵀ/q*` the `ê êᵀ/γ` terms, of size `1/γ`, would cancel. Both orders give
-    /// `K_BV⁻¹` of the final set in exact arithmetic.
-    fn add_and_delete(&mut self, xt: &[f64; D], g: &Grown<N>) -> Option<usize> {
-        let n = N;
-        let mut j = n;
-        let mut best = f64::INFINITY;
-        for a in 0..=n {
-            let qa = g.qm(&self.q, a, a);
-            if !(qa > 0.0 && qa.is_finite()) {
-                return None;
-            }
-            let score = fabs(g.alpha(&self.alpha, a)) / qa;
-            if score < best {
-                best = score;
-                j = a;
-            }
-        }
-        let j = if j < N {
-            j
-        } else {
-            // Deleting the vector just added gives exactly (3.6) with η = 1 and Q unchanged;
-            // applying it directly avoids the 1/γ cancellation in Q.
-            self.project(n, &g.ck, &g.e, g.q, g.r);
-            return Some(n);
-        };
-
-        let a_star = g.alpha(&self.alpha, j);
-        let c_star = g.c(&self.c, j, j);
-        let q_star = g.qm(&self.q, j, j);
-        let inv_q = 1.0 / q_star;
-        let qjj = self.q[j][j];
-        let inv_qjj = 1.0 / qjj;
-        let ej = g.e[j];
-        // Novelty of the new vector against the set without j: γ_r = γ + ê_j²/Q_jj ≥ γ.
-        let gamma_r = g.gamma + ej * ej * inv_qjj;
-        let inv_gr = 1.0 / gamma_r;
-        if !(inv_q.is_finite() && qjj > 0.0 && inv_qjj.is_finite() && inv_gr.is_finite()) {
-            return None;
-        }
-        // Final slots 0..N: slot j holds the new vector (extended index N), the others keep theirs.
-        let ext = |s: usize| if s == j { n } else { s };
-
-        // Column j of the extended Q' and C', indexed by final slot; stored column j of Q; and
-        // ê_r = Q_r k_r = ê − Q_{·j} ê_j/Q_jj, the projection on the set without j.
-        let mut qs = [0.0; N];
-        let mut cs = [0.0; N];
-        let mut qcol = [0.0; N];
-        let mut er = [0.0; N];
-        for s in 0..N {
-            qs[s] = g.qm(&self.q, ext(s), j);
-            cs[s] = g.c(&self.c, ext(s), j);
-        }
-        for a in 0..N {
-            if a == j {
-                continue;
-            }
-            qcol[a] = self.q[a][j];
-            er[a] = g.e[a] - qcol[a] * ej * inv_qjj;
-        }
-
-        // α and C by (3.8) on the extended state. Each remaining pair reads its own extended
-        // entry (a stored entry away from row j, or one not stored at all) before writing, so
-        // the update is in place.
-        for sa in 0..N {
-            let qa = qs[sa] * inv_q;
-            for sb in sa..N {
-                let cv = g.c(&self.c, ext(sa), ext(sb)) + c_star * qa * (qs[sb] * inv_q)
-                    - (qs[sa] * cs[sb] + cs[sa] * qs[sb]) * inv_q;
-                self.c[sa][sb] = cv;
-                self.c[sb][sa] = cv;
-            }
-        }
-        for s in 0..N {
-            self.alpha[s] = g.alpha(&self.alpha, ext(s)) - qs[s] * a_star * inv_q;
-        }
-
-        // Q: Q_r = Q^(r) − Q_{·j}Q_{j·}/Q_jj, then (3.5) with ê_r, γ_r into slot j.
-        for a in 0..N {
-            if a == j {
-                continue;
-            }
-            let qa = qcol[a] * inv_qjj;
-            let ea = er[a] * inv_gr;
-            for b in a..N {
-                if b == j {
-                    continue;
-                }
-                let v = self.q[a][b] - qa * qcol[b] + ea * er[b];
-                self.q[a][b] = v;
-                self.q[b][a] = v;
-            }
-            self.q[a][j] = -ea;
-            self.q[j][a] = -ea;
-        }
-        self.q[j][j] = inv_gr;
-        self.bv[j] = *xt;
-        Some(j)
-    }
-
-    /// Post-update check: α, C, Q finite; `Q_ii > 0`; `−Q_ii ≤ C_ii ≤ 0` within rounding.
-    fn state_ok(&self) -> bool {
+    /// `w = L⁻¹ b` over the main rows, where `b` (and so `w`) is zero below row `from`; returns
+    /// the pending extra row's entry (0 without one).
+    fn forward(&self, b: &[S; N], b_x: S, from: usize, w: &mut [S; N]) -> S {
         let n = self.n.min(N);
-        for i in 0..n {
-            if !self.alpha[i].is_finite() {
-                return false;
+        let from = from.min(n);
+        for v in w[..from].iter_mut() {
+            *v = S::ZERO;
+        }
+        for i in from..n {
+            // Row i of L reversed: lrow[t] = L_{i, i−1−t}.
+            let lrow = &self.tri[N - 1 - i][N - i..];
+            let mut s = b[i];
+            for (l, wj) in lrow[..i - from].iter().zip(w[from..i].iter().rev()) {
+                s -= *l * *wj;
             }
+            w[i] = s / self.ldiag[i];
+        }
+        if self.pending {
+            let mut s = b_x;
+            for j in from..n {
+                s -= self.extra.l[j] * w[j];
+            }
+            s / self.extra.ld
+        } else {
+            S::ZERO
+        }
+    }
+
+    /// `x ← L⁻ᵀ x` in place (the pending extra row's entry in `x_x`).
+    fn backward(&self, x: &mut [S; N], x_x: &mut S) {
+        let n = self.n.min(N);
+        if self.pending {
+            let xe = *x_x / self.extra.ld;
+            *x_x = xe;
             for j in 0..n {
-                if !(self.c[i][j].is_finite() && self.q[i][j].is_finite()) {
-                    return false;
-                }
+                x[j] -= self.extra.l[j] * xe;
             }
-            let qii = self.q[i][i];
-            let cii = self.c[i][i];
-            if !(qii > 0.0 && cii <= DIAG_TOL_REL * qii && cii >= -(1.0 + DIAG_TOL_REL) * qii) {
+        }
+        for k in (0..n).rev() {
+            let xk = x[k] / self.ldiag[k];
+            x[k] = xk;
+            let lrow = &self.tri[N - 1 - k][N - k..];
+            for (l, xi) in lrow.iter().zip(x[..k].iter_mut().rev()) {
+                *xi -= *l * xk;
+            }
+        }
+    }
+
+    /// `v = Mᵀ h`; returns the pending extra column's entry.
+    fn mt_mul(&self, h: &[S; N], h_x: S, v: &mut [S; N]) -> S {
+        let n = self.n.min(N);
+        for x in v[..n].iter_mut() {
+            *x = S::ZERO;
+        }
+        for i in 0..n {
+            let hi = h[i];
+            for (vj, m) in v[..=i].iter_mut().zip(self.tri[i][..=i].iter()) {
+                *vj += *m * hi;
+            }
+        }
+        if self.pending {
+            for j in 0..n {
+                v[j] += self.extra.m[j] * h_x;
+            }
+            self.extra.md * h_x
+        } else {
+            S::ZERO
+        }
+    }
+
+    /// Kalman measurement update of `(μ, Σ = M Mᵀ)` by an observation of row `h` with variance
+    /// `noise` and innovation `nu`, given `v = Mᵀ h` (`v_x` for the pending row). Array form: the
+    /// pre-array `[√noise, vᵀ; 0, M]` is rotated to `[√(noise + |v|²), 0; g, M']`, with
+    /// `M' M'ᵀ = Σ − g gᵀ` and `μ ← μ + g ν / √(noise + |v|²)`. False if not finite.
+    fn kalman(&mut self, v: &[S; N], v_x: S, noise: S, nu: S) -> bool {
+        let n = self.n.min(N);
+        let mut c = [S::ZERO; N];
+        let mut s = [S::ZERO; N];
+        let mut a2 = noise;
+        let mut a = noise.sqrt();
+        let (mut cx, mut sx) = (S::ONE, S::ZERO);
+        if self.pending {
+            a2 += v_x * v_x;
+            let inv = a2.rsqrt();
+            cx = a * inv;
+            sx = v_x * inv;
+            a = a2 * inv;
+        }
+        for j in (0..n).rev() {
+            a2 += v[j] * v[j];
+            let inv = a2.rsqrt();
+            c[j] = a * inv;
+            s[j] = v[j] * inv;
+            a = a2 * inv;
+        }
+        if !(a.is_finite() && a > S::ZERO) {
+            return false;
+        }
+        let scale = nu / a;
+        for i in 0..n {
+            let row = &mut self.tri[i][..=i];
+            let mut g = S::ZERO;
+            for ((m, cj), sj) in row.iter_mut().rev().zip(c[..=i].iter().rev()).zip(s[..=i].iter().rev()) {
+                let mv = *m;
+                *m = *cj * mv - *sj * g;
+                g = *cj * g + *sj * mv;
+            }
+            self.mu[i] += g * scale;
+        }
+        if self.pending {
+            let ex = &mut self.extra;
+            let mv = ex.md;
+            ex.md = cx * mv;
+            let mut g = sx * mv;
+            for j in (0..n).rev() {
+                let mv = ex.m[j];
+                ex.m[j] = c[j] * mv - s[j] * g;
+                g = c[j] * g + s[j] * mv;
+            }
+            ex.mu += g * scale;
+        }
+        scale.is_finite()
+    }
+
+    /// `α = Q μ = L⁻ᵀ L⁻¹ μ` (the pending vector included).
+    fn refresh_alpha(&mut self) {
+        let mut w = [S::ZERO; N];
+        let mut w_x = self.forward(&self.mu, self.extra.mu, 0, &mut w);
+        self.backward(&mut w, &mut w_x);
+        let n = self.n.min(N);
+        self.alpha[..n].copy_from_slice(&w[..n]);
+        if self.pending {
+            self.extra.alpha = w_x;
+        }
+    }
+
+    /// Drop row j of the (N+1)-row `L'` (rows 0..N, row N the pending one) and re-triangularise
+    /// by Givens rotations of columns (r, r+1), r = j..N−1 (mgcv `choldrop`); false if a new
+    /// diagonal is not positive.
+    fn drop_l(&mut self, j: usize) -> bool {
+        let mut c = [S::ZERO; N];
+        let mut s = [S::ZERO; N];
+        let mut buf = [S::ZERO; N];
+        for i in j..N {
+            // Old row i+1 (columns 0..=i strict, diagonal at i+1) into buf, natural order.
+            let d_old = if i + 1 == N {
+                buf.copy_from_slice(&self.extra.l);
+                self.extra.ld
+            } else {
+                let r = i + 1;
+                let lrow = &self.tri[N - 1 - r][N - r..];
+                for (t, l) in lrow.iter().enumerate() {
+                    buf[r - 1 - t] = *l;
+                }
+                self.ldiag[r]
+            };
+            let d_new = rotate_row(&mut buf[..=i], d_old, j, i, &mut c, &mut s);
+            if !(d_new > S::ZERO && d_new.is_finite()) {
                 return false;
             }
+            let lrow = &mut self.tri[N - 1 - i][N - i..];
+            for (t, l) in lrow.iter_mut().enumerate() {
+                *l = buf[i - 1 - t];
+            }
+            self.ldiag[i] = d_new;
         }
         true
+    }
+
+    /// As [`Sogp::drop_l`], for `M'`.
+    fn drop_m(&mut self, j: usize) {
+        let mut c = [S::ZERO; N];
+        let mut s = [S::ZERO; N];
+        let mut buf = [S::ZERO; N];
+        for i in j..N {
+            let d_old = if i + 1 == N {
+                buf.copy_from_slice(&self.extra.m);
+                self.extra.md
+            } else {
+                buf[..=i].copy_from_slice(&self.tri[i + 1][..=i]);
+                self.tri[i + 1][i + 1]
+            };
+            let d_new = rotate_row(&mut buf[..=i], d_old, j, i, &mut c, &mut s);
+            self.tri[i][..i].copy_from_slice(&buf[..i]);
+            self.tri[i][i] = d_new;
+        }
+    }
+
+    /// μ, α, diag Q (and the pending row) finite, diag Q > 0.
+    fn vectors_ok(&self) -> bool {
+        let n = self.n.min(N);
+        let mut ok = true;
+        for i in 0..n {
+            ok &= self.mu[i].is_finite() && self.alpha[i].is_finite() && self.qdiag[i] > S::ZERO;
+            ok &= self.qdiag[i].is_finite() && self.ldiag[i] > S::ZERO;
+        }
+        if self.pending {
+            ok &= self.extra.mu.is_finite() && self.extra.alpha.is_finite() && self.extra.md.is_finite();
+        }
+        ok
     }
 
     /// Count a refusal that leaves the model untouched.
@@ -790,28 +1201,38 @@ impl<const N: usize, const D: usize> Sogp<N, D> {
     }
 }
 
-/// In-place Cholesky of the leading `n × n` block (lower triangle); true if every pivot is > 0.
-fn cholesky_in_place<const N: usize>(a: &mut [[f64; N]; N], n: usize) -> bool {
-    let n = n.min(N);
-    for j in 0..n {
-        let mut d = a[j][j];
-        for k in 0..j {
-            d -= a[j][k] * a[j][k];
-        }
-        if !(d > 0.0 && d.is_finite()) {
-            return false;
-        }
-        let l = sqrt(d);
-        a[j][j] = l;
-        for i in (j + 1)..n {
-            let mut s = a[i][j];
-            for k in 0..j {
-                s -= a[i][k] * a[j][k];
-            }
-            a[i][j] = s / l;
-        }
+/// One row of a factor whose row j was dropped: `row` holds columns 0..=i of the old row i+1
+/// and `d_old` its diagonal (column i+1). Apply the rotations r = j..i−1 already defined (by the
+/// rows above) to columns (r, r+1), then define rotation i, which zeroes column i+1; return the
+/// new diagonal (column i). `row[..i]` is the new row's strict part.
+fn rotate_row<S: Scalar, const N: usize>(
+    row: &mut [S],
+    d_old: S,
+    j: usize,
+    i: usize,
+    c: &mut [S; N],
+    s: &mut [S; N],
+) -> S {
+    if i >= row.len() || i >= N {
+        return S::ZERO;
     }
-    true
+    let mut carry = row[j];
+    for r in j..i {
+        let b = row[r + 1];
+        row[r] = c[r] * carry + s[r] * b;
+        carry = c[r] * b - s[r] * carry;
+    }
+    let rho2 = carry * carry + d_old * d_old;
+    if rho2 >= S::TINY {
+        let inv = rho2.rsqrt();
+        c[i] = carry * inv;
+        s[i] = d_old * inv;
+        rho2 * inv
+    } else {
+        c[i] = S::ONE;
+        s[i] = S::ZERO;
+        carry
+    }
 }
 
 #[cfg(test)]
@@ -914,24 +1335,47 @@ mod tests {
         (mean, var)
     }
 
-    fn state_bits<const N: usize, const D: usize>(g: &Sogp<N, D>) -> Vec<u64> {
+    fn state_bits<const N: usize, const D: usize, S: Scalar>(g: &Sogp<N, D, S>) -> Vec<u64> {
         let mut v = Vec::new();
-        v.extend(g.alpha.iter().map(|a| a.to_bits()));
-        v.extend(g.c.iter().flatten().map(|a| a.to_bits()));
-        v.extend(g.q.iter().flatten().map(|a| a.to_bits()));
-        v.extend(g.bv.iter().flatten().map(|a| a.to_bits()));
+        v.extend(g.alpha.iter().map(|a| a.bits()));
+        v.extend(g.mu.iter().map(|a| a.bits()));
+        v.extend(g.qdiag.iter().map(|a| a.bits()));
+        v.extend(g.ldiag.iter().map(|a| a.bits()));
+        v.extend(g.tri.iter().flatten().map(|a| a.bits()));
+        v.extend(g.bv.iter().flatten().map(|a| a.bits()));
         v.push(g.n as u64);
+        v.push(u64::from(g.pending));
         v.push(u64::from(g.updates));
         v.push(u64::from(g.resets));
         v
     }
 
-    #[test]
-    fn learns_smooth_5d_function_within_budget() {
+    /// Dense `Q = (K + δI)⁻¹` and `C = Q Σ Q − Q` of an f64 model (references of (3.8)).
+    fn dense_q_c<const N: usize, const D: usize>(g: &Sogp<N, D, f64>) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+        let n = g.n;
+        let k: Vec<Vec<f64>> = (0..n)
+            .map(|i| {
+                (0..n).map(|j| g.kernel(&g.bv[i], &g.bv[j]) + if i == j { g.jitter } else { 0.0 }).collect()
+            })
+            .collect();
+        let q = inverse(&k);
+        let sig: Vec<Vec<f64>> = (0..n)
+            .map(|i| (0..n).map(|j| (0..=i.min(j)).map(|t| g.tri[i][t] * g.tri[j][t]).sum()).collect())
+            .collect();
+        let qs: Vec<Vec<f64>> =
+            (0..n).map(|i| (0..n).map(|j| (0..n).map(|t| q[i][t] * sig[t][j]).sum()).collect()).collect();
+        let c = (0..n)
+            .map(|i| (0..n).map(|j| (0..n).map(|t| qs[i][t] * q[t][j]).sum::<f64>() - q[i][j]).collect())
+            .collect();
+        (q, c)
+    }
+
+    /// Held-out RMS error of a budget-50 model of `f5` after 5000 noisy samples.
+    fn smooth_5d_rms<S: Scalar>() -> (f64, f64) {
         const N: usize = 50;
         let mut c = cfg::<5>(1.0, 1.0, 1e-3, 1e-3);
         c.scale = [1.5; 5];
-        let mut gp = Sogp::<N, 5>::new(c).expect("valid config");
+        let mut gp = Sogp::<N, 5, S>::new(c).expect("valid config");
         let mut rng = Rng::new(0x5eed_0001);
         for _ in 0..5000 {
             let x = rng.point::<5>(-1.5, 1.5);
@@ -939,32 +1383,27 @@ mod tests {
             assert!(gp.update(&x, y as f32).is_ok());
         }
         assert_eq!(gp.len(), N);
+        assert_eq!(gp.resets(), 0);
         let mut test = Rng::new(0xfeed_0002);
-        let (mut se, mut sf, mut sm) = (0.0, 0.0, 0.0);
+        let (mut se, mut sf) = (0.0, 0.0);
         let m = 2000;
-        let mut mean_f = 0.0;
-        let mut ys = Vec::new();
         for _ in 0..m {
             let x = test.point::<5>(-1.5, 1.5);
             let f = f5(&x);
             let p = gp.predict(&x).expect("finite");
-            se += (p.mean - f) * (p.mean - f);
+            se += (p.mean.to_f64() - f) * (p.mean.to_f64() - f);
             sf += f * f;
-            mean_f += f;
-            ys.push(f);
         }
-        mean_f /= m as f64;
-        for f in &ys {
-            sm += (f - mean_f) * (f - mean_f);
-        }
-        let rms = (se / m as f64).sqrt();
-        let f_rms = (sf / m as f64).sqrt();
-        let f_std = (sm / m as f64).sqrt();
-        std::println!("5-D: held-out RMS error {rms:.4}, RMS(f) {f_rms:.4}, std(f) {f_std:.4}");
-        assert!(
-            rms < 0.15 && rms < 0.2 * f_rms,
-            "held-out RMS error {rms} (limit 0.15) vs RMS of f {f_rms} (std {f_std})"
-        );
+        ((se / m as f64).sqrt(), (sf / m as f64).sqrt())
+    }
+
+    #[test]
+    fn learns_smooth_5d_function_within_budget() {
+        let (rms64, f_rms) = smooth_5d_rms::<f64>();
+        let (rms32, _) = smooth_5d_rms::<f32>();
+        std::println!("5-D: held-out RMS error f32 {rms32:.4}, f64 {rms64:.4}, RMS(f) {f_rms:.4}");
+        assert!(rms64 < 0.15 && rms64 < 0.2 * f_rms, "f64 held-out RMS error {rms64}");
+        assert!(rms32 <= 1.1 * rms64, "f32 {rms32} against f64 {rms64}: more than 10 % worse");
     }
 
     #[test]
@@ -989,53 +1428,172 @@ mod tests {
         assert_eq!(gp.resets(), 0);
     }
 
-    #[test]
-    fn drifting_stream_of_1e5_updates_stays_healthy() {
-        const N: usize = 50;
-        // σ0²/σ_f² = 0.0025: the ratio at which the sheet's f32 recursion diverged (§3.3 item 1).
-        let mut gp = Sogp::<N, 3>::new(cfg(0.5, 1.0, 2.5e-3, 1e-2)).expect("valid config");
-        let mut rng = Rng::new(7);
-        let mut x = [0.0f64; 3];
-        let (mut added, mut projected, mut del_old, mut del_new) = (0u32, 0u32, 0u32, 0u32);
-        let mut worst_inverse: f64 = 0.0;
-        let mut min_post_var = f64::INFINITY;
-        for t in 0..100_000u32 {
-            // Mean-reverting random walk (stationary std ≈ 0.4) and a target drifting in time.
-            for v in x.iter_mut() {
-                *v = 0.999 * *v + rng.uniform(-0.03, 0.03);
+    /// The drifting stream of the long-run tests: a mean-reverting random walk input (stationary
+    /// std ≈ 0.4) and a target drifting in time. Returns (x, noisy y, true f) of update t.
+    struct Drift {
+        rng: Rng,
+        x: [f64; 3],
+    }
+
+    impl Drift {
+        fn new() -> Self {
+            Self { rng: Rng::new(7), x: [0.0; 3] }
+        }
+        fn next(&mut self, t: u32) -> ([f32; 3], f32, f64) {
+            for v in self.x.iter_mut() {
+                *v = 0.999 * *v + self.rng.uniform(-0.03, 0.03);
             }
+            let x = self.x;
             let f = libm::sin(2.0 * x[0] + 0.0005 * f64::from(t)) + 0.5 * libm::cos(1.5 * x[1]) + 0.3 * x[2];
-            let y = f + rng.uniform(-0.05, 0.05);
-            match gp.update(&x.map(|v| v as f32), y as f32) {
+            let y = f + self.rng.uniform(-0.05, 0.05);
+            (x.map(|v| v as f32), y as f32, f)
+        }
+    }
+
+    /// σ0²/σ_f² = 0.0025: the ratio at which the sheet's f32 recursion diverged (§3.3 item 1).
+    fn drift_cfg() -> SogpConfig<3> {
+        cfg(0.5, 1.0, 2.5e-3, 1e-2)
+    }
+
+    fn drift_run(updates: u32) {
+        const N: usize = 50;
+        let mut gp = Sogp::<N, 3>::new(drift_cfg()).expect("valid config");
+        let mut stream = Drift::new();
+        let (mut added, mut projected, mut del_old, mut del_new) = (0u32, 0u32, 0u32, 0u32);
+        let (mut worst_chol, mut worst_qdiag, mut worst_alpha): (f64, f64, f64) = (0.0, 0.0, 0.0);
+        let mut min_l = f64::INFINITY;
+        let mut min_post_var = f64::INFINITY;
+        let mut max_ratio: f64 = 0.0;
+        let every = (updates / 100).max(1);
+        for t in 0..updates {
+            let (x, y, _) = stream.next(t);
+            match gp.update(&x, y) {
                 Ok(Update::Added) => added += 1,
                 Ok(Update::Projected) => projected += 1,
                 Ok(Update::AddedAndDeleted { deleted }) if deleted == N => del_new += 1,
                 Ok(Update::AddedAndDeleted { .. }) => del_old += 1,
-                Err(e) => panic!("update {t} refused: {e:?}"),
+                other => panic!("update {t}: {other:?}"),
             }
             assert!(gp.len() <= N);
-            if t % 1000 == 999 {
+            if t % every == every - 1 {
                 let h = gp.health();
                 assert!(h.finite, "t {t}: non-finite state");
-                assert!(h.q_spd, "t {t}: Q not SPD");
-                assert!(h.post_cov_psd, "t {t}: K + K C K not PSD: {h:?}");
-                assert!(h.c_asym == 0.0 && h.q_asym == 0.0, "t {t}: asymmetry {h:?}");
-                assert!(h.inverse_err < 1e-6, "t {t}: |Q K - I| = {}", h.inverse_err);
-                worst_inverse = worst_inverse.max(h.inverse_err);
+                assert!(h.min_l_diag > 0.0, "t {t}: Gram factor not positive definite: {h:?}");
+                assert!(h.chol_err < 1e-4, "t {t}: |L Lᵀ − K| = {}", h.chol_err);
+                assert!(h.qdiag_err < 1e-2, "t {t}: diag Q drift {}", h.qdiag_err);
+                assert!(h.alpha_err < 1e-2, "t {t}: α drift {}", h.alpha_err);
+                assert!(h.max_post_ratio <= 1.0 + 1e-4, "t {t}: posterior above prior {h:?}");
+                worst_chol = worst_chol.max(h.chol_err);
+                worst_qdiag = worst_qdiag.max(h.qdiag_err);
+                worst_alpha = worst_alpha.max(h.alpha_err);
+                min_l = min_l.min(h.min_l_diag);
                 min_post_var = min_post_var.min(h.min_post_var);
+                max_ratio = max_ratio.max(h.max_post_ratio);
             }
         }
         std::println!(
-            "drift: added {added}, projected {projected}, deleted old {del_old}, dropped new \
-             {del_new}; worst |QK-I| {worst_inverse:.3e}; min posterior var at BVs \
-             {min_post_var:.3e}; resets {}",
+            "drift f32, {updates} updates: added {added}, projected {projected}, deleted old {del_old}, \
+             dropped new {del_new}; worst |LLᵀ−K|/k* {worst_chol:.3e}, diag Q {worst_qdiag:.3e}, \
+             α {worst_alpha:.3e}; min L_ii {min_l:.3e}; posterior var at BVs in [{min_post_var:.3e}, \
+             {max_ratio:.4} k*]; resets {}",
             gp.resets()
         );
         assert_eq!(gp.resets(), 0, "numerical reset");
         assert_eq!(gp.rejects(), 0);
-        assert_eq!(gp.updates(), 100_000);
-        assert!(del_old > 500 && del_old + del_new > 5000, "too few deletions: {del_old}, {del_new}");
+        assert_eq!(gp.updates(), updates);
+        assert!(
+            del_old > updates / 200 && del_old + del_new > updates / 20,
+            "too few deletions: {del_old}, {del_new}"
+        );
         assert!(min_post_var >= 0.0);
+    }
+
+    #[test]
+    fn drifting_stream_of_1e5_updates_stays_healthy() {
+        drift_run(100_000);
+    }
+
+    /// The 10⁶-update run of issue 10 (about a minute in release): `cargo test --release -p
+    /// plumb-firmware -- --ignored drifting_stream_of_1e6`.
+    #[test]
+    #[ignore]
+    fn drifting_stream_of_1e6_updates_stays_healthy() {
+        drift_run(1_000_000);
+    }
+
+    /// f32 against the f64 oracle on the drifting stream, (a) with the oracle's novelty and
+    /// deletion decisions imposed (the same basis set): predictions within 1 % of σ_f; (b) each
+    /// choosing its own set: RMS error against the true function within 10 % of the oracle's.
+    #[test]
+    fn f32_model_tracks_the_f64_oracle_on_a_drifting_stream() {
+        const N: usize = 50;
+        let c = drift_cfg();
+        let sigma_f = c.signal_var.sqrt();
+        let mut oracle = Sogp::<N, 3, f64>::new(c).expect("valid config");
+        let mut forced = Sogp::<N, 3, f32>::new(c).expect("valid config");
+        let mut own = Sogp::<N, 3, f32>::new(c).expect("valid config");
+        let mut stream = Drift::new();
+        let mut probe = Rng::new(99);
+        let (mut worst_forced, mut se64, mut se32, mut count) = (0.0f64, 0.0f64, 0.0f64, 0u32);
+        for t in 0..30_000u32 {
+            let (x, y, _) = stream.next(t);
+            let u = oracle.update(&x, y).expect("oracle accepts");
+            forced.update_forced(&x, y, u).expect("forced accepts");
+            own.update(&x, y).expect("own accepts");
+            assert_eq!(forced.bv, oracle.bv.map(|r| r.map(|v| v as f32)), "t {t}: basis sets differ");
+            if t % 10 == 0 {
+                // Probes near the current input (where the model has data) and the truth there.
+                let (_, _, _) = (0, 0, 0);
+                for _ in 0..4 {
+                    let xp: [f32; 3] = core::array::from_fn(|d| x[d] + probe.uniform(-0.1, 0.1) as f32);
+                    let p64 = oracle.predict(&xp).expect("finite").mean;
+                    let p32 = forced.predict(&xp).expect("finite").mean;
+                    worst_forced = worst_forced.max((f64::from(p32) - p64).abs());
+                    let xd = xp.map(f64::from);
+                    let f = libm::sin(2.0 * xd[0] + 0.0005 * f64::from(t))
+                        + 0.5 * libm::cos(1.5 * xd[1])
+                        + 0.3 * xd[2];
+                    let po = f64::from(own.predict(&xp).expect("finite").mean);
+                    se64 += (p64 - f) * (p64 - f);
+                    se32 += (po - f) * (po - f);
+                    count += 1;
+                }
+            }
+        }
+        let (rms64, rms32) = ((se64 / f64::from(count)).sqrt(), (se32 / f64::from(count)).sqrt());
+        std::println!(
+            "f32 vs f64 oracle: same basis set, worst |Δmean| {:.3e} σ_f; own set RMS f32 {rms32:.4}, f64 {rms64:.4}",
+            worst_forced / sigma_f
+        );
+        assert!(worst_forced <= 0.01 * sigma_f, "forced-basis f32 off by {worst_forced}");
+        assert!(rms32 <= 1.1 * rms64, "own-set f32 RMS {rms32} against f64 {rms64}");
+    }
+
+    #[test]
+    fn deferred_deletion_gives_bit_identical_results() {
+        let mut whole = Sogp::<20, 3>::new(drift_cfg()).expect("valid config");
+        let mut split = Sogp::<20, 3>::new(drift_cfg()).expect("valid config");
+        let mut stream = Drift::new();
+        let mut pending_seen = 0;
+        for t in 0..5000u32 {
+            let (x, y, _) = stream.next(t);
+            let a = whole.update(&x, y).expect("accepted");
+            let b = split.update_deferred(&x, y).expect("accepted");
+            if b == Update::DeletionPending {
+                pending_seen += 1;
+                assert_eq!(split.len(), 21);
+                // Predictions meanwhile use the N + 1 set: finite, within the prior.
+                let p = split.predict(&x).expect("finite");
+                assert!(p.var >= 0.0 && p.var <= split.prior_var());
+                assert_eq!(split.predict_mean(&x).expect("finite").to_bits(), p.mean.to_bits());
+                assert_eq!(split.complete_pending(), Some(Ok(a)));
+            } else {
+                assert_eq!(a, b);
+            }
+            assert_eq!(split.complete_pending(), None);
+            assert_eq!(state_bits(&whole), state_bits(&split), "t {t}");
+        }
+        assert!(pending_seen > 100, "{pending_seen}");
     }
 
     #[test]
@@ -1047,7 +1605,7 @@ mod tests {
             gp.update(&x, x[0] * x[1]).expect("finite data accepted");
         }
         let probes = [[0.0f32, 0.0], [0.5, -1.0], [1.7, 1.2], [-3.0, 0.4]];
-        let before: Vec<(u64, u64)> = probes
+        let before: Vec<(u32, u32)> = probes
             .iter()
             .map(|p| {
                 let q = gp.predict(p).expect("finite");
@@ -1069,7 +1627,7 @@ mod tests {
         assert_eq!(state_bits(&gp), bits, "state changed");
         assert_eq!((gp.len(), gp.updates()), (len, updates));
         assert_eq!(gp.rejects(), rejects + 6, "refusals are counted");
-        let after: Vec<(u64, u64)> = probes
+        let after: Vec<(u32, u32)> = probes
             .iter()
             .map(|p| {
                 let q = gp.predict(p).expect("finite");
@@ -1149,16 +1707,16 @@ mod tests {
         }
         let x = [0.2f32, 0.1];
         let p = gated.predict(&x).expect("finite");
-        let sd = (c.noise_var + p.var).sqrt();
+        let sd = (c.noise_var as f32 + p.var).sqrt();
         let bits = state_bits(&gated);
         let rejects = gated.rejects();
         // 6 predictive standard deviations off: refused, state untouched.
-        let y_out = (p.mean + 6.0 * sd) as f32;
+        let y_out = p.mean + 6.0 * sd;
         assert_eq!(gated.update(&x, y_out), Err(Reject::Outlier));
         assert_eq!(state_bits(&gated), bits);
         assert_eq!(gated.rejects(), rejects + 1);
         // 4 standard deviations: accepted.
-        let y_in = (p.mean + 4.0 * sd) as f32;
+        let y_in = p.mean + 4.0 * sd;
         assert!(gated.update(&x, y_in).is_ok());
         // Gate disabled with +∞: the outlier is learned.
         assert!(open.update(&x, y_out).is_ok());
@@ -1266,7 +1824,7 @@ mod tests {
     #[test]
     fn few_points_match_exact_full_gp_posterior() {
         let c = cfg_1d(1e-9);
-        let mut gp = Sogp::<8, 1>::new(c).expect("valid config");
+        let mut gp = Sogp::<8, 1, f64>::new(c).expect("valid config");
         let xd = [-2.0f32, -1.1, -0.3, 0.4, 1.2, 2.1];
         let yd = [0.5f32, -0.7, 0.9, 1.4, -0.2, 0.3];
         let (mut xs, mut ys) = (Vec::new(), Vec::new());
@@ -1289,7 +1847,7 @@ mod tests {
     #[test]
     fn repeated_input_is_projected_and_matches_exact_gp() {
         let c = cfg_1d(1e-6);
-        let mut gp = Sogp::<8, 1>::new(c).expect("valid config");
+        let mut gp = Sogp::<8, 1, f64>::new(c).expect("valid config");
         let mut xs = std::vec![-1.0, 0.0, 1.0];
         // Targets exactly representable in f32, so the reference sees what the model sees.
         let mut ys = std::vec![0.375, -0.5, 0.8125];
@@ -1330,7 +1888,7 @@ mod tests {
         // ε_tol = 0.5: well-separated BVs are added, a point 0.3ℓ from one is projected (γ ≈ 0.09 k*,
         // so η = (σ0² + σ²)/(σ0² + σ² − γ) is far from 1).
         let c = cfg_1d(0.5);
-        let mut gp = Sogp::<8, 1>::new(c).expect("valid config");
+        let mut gp = Sogp::<8, 1, f64>::new(c).expect("valid config");
         let xb = [-1.5f32, -0.1, 1.3];
         let yb = [0.4f32, -0.6, 0.9];
         for (&x, &y) in xb.iter().zip(&yb) {
@@ -1398,8 +1956,8 @@ mod tests {
         // Budget 6 against a budget-7 twin that keeps every vector: after the 7th novel input the
         // small model must equal the twin with BV j replaced by its projection on the others, (3.8).
         let c = cfg_1d(1e-6);
-        let mut small = Sogp::<6, 1>::new(c).expect("valid config");
-        let mut twin = Sogp::<7, 1>::new(c).expect("valid config");
+        let mut small = Sogp::<6, 1, f64>::new(c).expect("valid config");
+        let mut twin = Sogp::<7, 1, f64>::new(c).expect("valid config");
         let xd = [-2.4f32, -1.5, -0.6, 0.3, 1.2, 2.1, 0.75];
         let yd = [0.9f32, -0.8, 0.02, 1.1, -1.0, 0.7, 0.6];
         for (&x, &y) in xd.iter().zip(&yd) {
@@ -1409,12 +1967,13 @@ mod tests {
             assert_eq!(small.update(&[x], y), Ok(Update::Added));
         }
         // The twin's lowest score |α_i|/Q_ii (3.7a) picks the deleted vector.
-        let score = |i: usize| twin.alpha[i].abs() / twin.q[i][i];
+        let score = |i: usize| twin.alpha[i].abs() / twin.qdiag[i];
+        let (_, twin_c) = dense_q_c(&twin);
         let j = (0..7).min_by(|&a, &b| score(a).total_cmp(&score(b))).unwrap_or(0);
         assert!(j < 6, "test data should delete an old vector, got {j}");
         assert_eq!(small.update(&[xd[6]], yd[6]), Ok(Update::AddedAndDeleted { deleted: j }));
         let h = small.health();
-        assert!(h.q_spd && h.post_cov_psd && h.inverse_err < 1e-9, "{h:?}");
+        assert!(h.min_l_diag > 0.0 && h.chol_err < 1e-12 && h.qdiag_err < 1e-9, "{h:?}");
 
         // Projection coefficients p = K_R⁻¹ k_{R,j} of BV j on the remaining set R.
         let xt: Vec<f64> = (0..7).map(|i| twin.bv[i][0]).collect();
@@ -1431,7 +1990,7 @@ mod tests {
             kt[j] = rest.iter().zip(&p).map(|(&a, pa)| pa * kt[a]).sum();
             let m_ref: f64 = (0..7).map(|a| twin.alpha[a] * kt[a]).sum();
             let v_ref = c.signal_var
-                + (0..7).map(|a| (0..7).map(|b| kt[a] * twin.c[a][b] * kt[b]).sum::<f64>()).sum::<f64>();
+                + (0..7).map(|a| (0..7).map(|b| kt[a] * twin_c[a][b] * kt[b]).sum::<f64>()).sum::<f64>();
             let q = small.predict(&[t as f32]).expect("finite");
             assert!(
                 (q.mean - m_ref).abs() < 1e-9 && (q.var - v_ref).abs() < 1e-9,
@@ -1443,20 +2002,21 @@ mod tests {
     #[test]
     fn uninformative_novel_input_on_a_full_set_is_dropped() {
         let c = cfg_1d(1e-6);
-        let mut gp = Sogp::<4, 1>::new(c).expect("valid config");
+        let mut gp = Sogp::<4, 1, f64>::new(c).expect("valid config");
         for (&x, &y) in [-2.0f32, -0.7, 0.6, 1.9].iter().zip(&[1.0f32, -1.0, 1.0, -1.0]) {
             assert_eq!(gp.update(&[x], y), Ok(Update::Added));
         }
         let x = [3.5f32];
         let y = gp.predict(&x).expect("finite").mean as f32; // zero residual: score ≈ 0
         let bv = gp.bv;
-        let q = gp.q;
+        let (ldiag, qdiag) = (gp.ldiag, gp.qdiag);
         assert_eq!(gp.update(&x, y), Ok(Update::AddedAndDeleted { deleted: 4 }));
         assert_eq!(gp.len(), 4);
         assert_eq!(gp.bv.map(|r| r.map(f64::to_bits)), bv.map(|r| r.map(f64::to_bits)));
-        assert_eq!(gp.q.map(|r| r.map(f64::to_bits)), q.map(|r| r.map(f64::to_bits)));
+        assert_eq!(gp.ldiag.map(f64::to_bits), ldiag.map(f64::to_bits), "L unchanged");
+        assert_eq!(gp.qdiag.map(f64::to_bits), qdiag.map(f64::to_bits), "diag Q unchanged");
         let h = gp.health();
-        assert!(h.q_spd && h.post_cov_psd && h.inverse_err < 1e-9, "{h:?}");
+        assert!(h.min_l_diag > 0.0 && h.chol_err < 1e-12 && h.qdiag_err < 1e-9, "{h:?}");
     }
 
     #[test]
@@ -1465,7 +2025,7 @@ mod tests {
         for x in [-1.0f32, 0.0, 1.0] {
             gp.update(&[x], x).expect("accepted");
         }
-        gp.c[1][1] = f64::NAN;
+        gp.alpha[1] = f32::NAN;
         assert_eq!(gp.update(&[0.5], 0.2), Err(Reject::Numerical));
         assert!(gp.is_empty());
         assert_eq!((gp.resets(), gp.rejects()), (1, 1));

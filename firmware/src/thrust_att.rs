@@ -7,7 +7,7 @@
 
 use nalgebra::Vector3;
 
-use crate::math::{GRAVITY_M_S2, clamp, finite3, sat};
+use crate::math::{GRAVITY_M_S2, clamp, finite3, fmax, fmin, sat, sin_cos};
 
 /// Limits of the conversion.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -58,9 +58,9 @@ pub fn thrust_attitude(
         };
     }
     // (2.20) force upward thrust.
-    let f = Vector3::new(f_d_ned_m_s2.x, f_d_ned_m_s2.y, f_d_ned_m_s2.z.min(-MIN_UP_SPECIFIC_THRUST_M_S2));
+    let f = Vector3::new(f_d_ned_m_s2.x, f_d_ned_m_s2.y, fmin(f_d_ned_m_s2.z, -MIN_UP_SPECIFIC_THRUST_M_S2));
     // (2.21) into the yaw frame.
-    let (s_psi, c_psi) = (libm::sinf(yaw_rad), libm::cosf(yaw_rad));
+    let (s_psi, c_psi) = sin_cos(yaw_rad);
     let fx = c_psi * f.x + s_psi * f.y;
     let fy = -s_psi * f.x + c_psi * f.y;
     let norm = f.norm();
@@ -73,7 +73,7 @@ pub fn thrust_attitude(
     let tilt_limited = phi_c != phi || theta_c != theta;
     // (2.24) altitude priority: compensate the measured tilt, bounded at 45°.
     let r33 = if r33_measured.is_finite() { r33_measured } else { 1.0 };
-    let thrust = lim.mass_kg * (-f.z) / r33.max(MIN_TILT_COMPENSATION);
+    let thrust = lim.mass_kg * (-f.z) / fmax(r33, MIN_TILT_COMPENSATION);
     let thrust_c = clamp(thrust, lim.thrust_min_n, lim.thrust_max_n);
     ThrustAttCmd {
         thrust_n: thrust_c,
