@@ -37,7 +37,15 @@
 //!
 //! 1. if an axis's GP has a deletion pending (its set was full and took a novel input as the
 //!    N+1-th vector, [`Sogp::update_deferred`]), complete it ([`Sogp::complete_pending`]);
-//! 2. otherwise train the next axis, in round-robin order x → y → z, that has a queued sample.
+//! 2. otherwise train the next axis, in round-robin order x → y → z, that has a queued sample;
+//! 3. otherwise (nothing to learn: hover without novelty, training off) a maintenance quantum:
+//!    recompute a few entries of one GP's diag Q exactly from its Cholesky factor
+//!    ([`Sogp::refresh_qdiag`]), which bounds the drift of the only recursively kept quantity.
+//!
+//! The SOGP's O(N²) kernels run over the whole budget N whatever the number of basis vectors in
+//! use (inert padding rows, bit-identical results), so a quantum costs the same with 5 vectors
+//! as with 50, and every period does about the same work: the worst period is what the loop is
+//! sized for, and it is close to the mean (see README, Loop timing).
 //!
 //! Each axis queues its latest accepted sample `(x_k, y_k)`; a newer one replaces an older one
 //! not yet learned (the freshest data wins). Predictions always use every vector held, the
@@ -128,6 +136,10 @@ const EFF_MAX: f32 = 3.0;
 /// Reject an update whose innovation exceeds this many predictive standard deviations (§3.3 item 5).
 const OUTLIER_SIGMAS: f64 = 5.0;
 
+/// Entries of diag Q a maintenance quantum recomputes: six forward solves of N²/2
+/// multiply-adds, about the work of one update (module doc).
+const MAINTENANCE_ROWS: usize = 6;
+
 /// Input normalisation x̃ = (x − offset)/scale (fixed, never running statistics: sheet (3.1)).
 fn input_offset(axis: usize) -> [f32; GP_INPUTS] {
     let u0 = if axis == 2 { -GRAVITY_M_S2 } else { 0.0 };
@@ -163,6 +175,8 @@ pub struct GpObserver<const N: usize> {
     queued: [Option<([f32; GP_INPUTS], f32)>; 3],
     /// The axis whose turn is next.
     turn: usize,
+    /// The axis whose diag Q a maintenance quantum refreshes next.
+    maint_turn: usize,
 }
 
 /// The GP configuration could not be built.
@@ -180,6 +194,7 @@ impl<const N: usize> GpObserver<N> {
             stats: GpStats::default(),
             queued: [None; 3],
             turn: 0,
+            maint_turn: 0,
         })
     }
 
@@ -264,6 +279,12 @@ impl<const N: usize> GpObserver<N> {
                 self.count(axis, r);
                 return;
             }
+        }
+        // Nothing to learn: a maintenance quantum of about the same cost (module doc).
+        let axis = self.maint_turn % 3;
+        self.maint_turn = (axis + 1) % 3;
+        if let Some(gp) = self.gps.get_mut(axis) {
+            gp.refresh_qdiag(MAINTENANCE_ROWS);
         }
     }
 

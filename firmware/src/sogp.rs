@@ -467,6 +467,8 @@ pub struct Sogp<const N: usize, const D: usize, S: Scalar = f32> {
     tri: [[S; N]; N],
     extra: Extra<N, D, S>,
     pending: bool,
+    /// Next entry of diag Q that [`Sogp::refresh_qdiag`] recomputes.
+    qdiag_cursor: usize,
     /// Active basis vectors in the main storage, `n ≤ N` (the pending one is extra).
     n: usize,
     updates: u32,
@@ -499,10 +501,11 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
             mu: [S::ZERO; N],
             alpha: [S::ZERO; N],
             qdiag: [S::ZERO; N],
-            ldiag: [S::ZERO; N],
+            ldiag: [S::ONE; N],
             tri: [[S::ZERO; N]; N],
             extra: Extra::ZERO,
             pending: false,
+            qdiag_cursor: 0,
             n: 0,
             updates: 0,
             resets: 0,
@@ -541,7 +544,8 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
         self.mu = [S::ZERO; N];
         self.alpha = [S::ZERO; N];
         self.qdiag = [S::ZERO; N];
-        self.ldiag = [S::ZERO; N];
+        // Unit diagonal past n: the inert rows of the constant-time kernels (see `forward`).
+        self.ldiag = [S::ONE; N];
         self.tri = [[S::ZERO; N]; N];
         self.extra = Extra::ZERO;
         self.pending = false;
@@ -633,6 +637,34 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
     /// Complete a pending deletion (3.7a), (3.8); `None` if there is none.
     pub fn complete_pending(&mut self) -> Option<Result<Update, Reject>> {
         if self.pending { Some(self.complete_inner(Policy::Own)) } else { None }
+    }
+
+    /// A maintenance quantum: recompute `rows` entries of diag Q exactly from the factor,
+    /// `Q_ii = |L⁻¹ e_i|²` (one forward solve each), in round-robin order. diag Q is the one
+    /// quantity kept by recursion (the downdate of (3.8)) rather than recomputed from `L`, so this
+    /// bounds its drift; the flight core runs it in the periods that have no sample to learn, so
+    /// that every period does about the same work. Constant time (each solve runs over the whole
+    /// budget); nothing to do while a deletion is pending.
+    pub fn refresh_qdiag(&mut self, rows: usize) {
+        if self.pending {
+            return;
+        }
+        let n = self.n.min(N);
+        for _ in 0..rows {
+            let i = self.qdiag_cursor % N;
+            self.qdiag_cursor = (i + 1) % n.max(1);
+            let mut ei = [S::ZERO; N];
+            ei[i] = S::ONE;
+            let mut w = [S::ZERO; N];
+            self.forward(&ei, S::ZERO, 0, &mut w);
+            let mut q = S::ZERO;
+            for v in w.iter() {
+                q += *v * *v;
+            }
+            if i < n && q.is_finite() {
+                self.qdiag[i] = if q > self.qdiag_floor { q } else { self.qdiag_floor };
+            }
+        }
     }
 
     /// The update with the novelty decision and deleted slot imposed (tests: the basis set of
@@ -987,8 +1019,14 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
 
     /// `w = L⁻¹ b` over the main rows, where `b` (and so `w`) is zero below row `from`; returns
     /// the pending extra row's entry (0 without one).
+    ///
+    /// Constant time: this and the other O(N²) kernels ([`Sogp::backward`], [`Sogp::mt_mul`],
+    /// [`Sogp::kalman`]) run over all N rows of the budget, not just the n in use. The rows
+    /// past n are inert (zero factor rows, unit diagonal of `L`, zero `b`, identity rotations),
+    /// so they add exact zeros and the results are bit-identical to loops over n; the cost of a
+    /// step then does not depend on how full the set is, which is what a 100 Hz slot is sized for.
     fn forward(&self, b: &[S; N], b_x: S, from: usize, w: &mut [S; N]) -> S {
-        let n = self.n.min(N);
+        let n = N;
         let from = from.min(n);
         for v in w[..from].iter_mut() {
             *v = S::ZERO;
@@ -1015,7 +1053,7 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
 
     /// `x ← L⁻ᵀ x` in place (the pending extra row's entry in `x_x`).
     fn backward(&self, x: &mut [S; N], x_x: &mut S) {
-        let n = self.n.min(N);
+        let n = N;
         if self.pending {
             let xe = *x_x / self.extra.ld;
             *x_x = xe;
@@ -1035,7 +1073,7 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
 
     /// `v = Mᵀ h`; returns the pending extra column's entry.
     fn mt_mul(&self, h: &[S; N], h_x: S, v: &mut [S; N]) -> S {
-        let n = self.n.min(N);
+        let n = N;
         for x in v[..n].iter_mut() {
             *x = S::ZERO;
         }
@@ -1061,7 +1099,8 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
     /// `M' M'ᵀ = Σ − g gᵀ` and `μ ← μ + g ν / √(noise + |v|²)`. False if not finite.
     fn kalman(&mut self, v: &[S; N], v_x: S, noise: S, nu: S) -> bool {
         let n = self.n.min(N);
-        let mut c = [S::ZERO; N];
+        // Identity rotations for the inert rows past n (see `forward`).
+        let mut c = [S::ONE; N];
         let mut s = [S::ZERO; N];
         let mut a2 = noise;
         let mut a = noise.sqrt();
@@ -1084,7 +1123,7 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
             return false;
         }
         let scale = nu / a;
-        for i in 0..n {
+        for i in 0..N {
             let row = &mut self.tri[i][..=i];
             let mut g = S::ZERO;
             for ((m, cj), sj) in row.iter_mut().rev().zip(c[..=i].iter().rev()).zip(s[..=i].iter().rev()) {

@@ -67,6 +67,9 @@ const CPUID: *const u32 = 0xE000_ED00 as *const u32;
 /// Stack paint, to find the deepest stack use of the step.
 const PAINT: u32 = 0xA5C3_5A3C;
 
+/// diag Q entries of a maintenance quantum (as `plumb_firmware::gp_obs`).
+const MAINTENANCE_ROWS: usize = 6;
+
 /// Instructions of the calibration loop: 100 000 iterations of `subs` + `bne`.
 const CAL_INSNS: u64 = 200_000;
 
@@ -263,13 +266,25 @@ fn sogp(meter: &Meter) {
     let (r, update) = meter.count(|| black_box(scratch.update(black_box(&full.x), full.y)));
     let stack = stack_used(top);
     let worst = matches!(r, Ok(Update::AddedAndDeleted { deleted }) if deleted < N);
+    // The flight core's quanta (gp_obs): the same update split in two, and a maintenance one.
+    scratch.clone_from(&full.gp);
+    let (r1, begin) = meter.count(|| black_box(scratch.update_deferred(black_box(&full.x), full.y)));
+    let (r2, complete) = meter.count(|| black_box(scratch.complete_pending()));
+    let split_ok = r1 == Ok(Update::DeletionPending) && r2 == Some(r);
+    let (_, predict_mean) = meter.count(|| black_box(full.gp.predict_mean(black_box(&full.x))));
+    let (_, maintain) = meter.count(|| black_box(scratch.refresh_qdiag(MAINTENANCE_ROWS)));
     hprintln!(
-        "{{\"kind\":\"sogp\",\"n\":{},\"predict\":{},\"update_worst\":{},\"is_add_delete\":{},\"update_stack_bytes\":{}}}",
+        "{{\"kind\":\"sogp\",\"n\":{},\"predict\":{},\"predict_mean\":{},\"update_worst\":{},\"is_add_delete\":{},\"update_stack_bytes\":{},\"quantum_update\":{},\"quantum_delete\":{},\"quantum_maintain\":{},\"split_same\":{}}}",
         N,
         predict,
+        predict_mean,
         update,
         worst,
-        stack
+        stack,
+        begin,
+        complete,
+        maintain,
+        split_ok
     );
 }
 
