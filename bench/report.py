@@ -7,6 +7,8 @@ Subcommands (all called by bench/run.sh):
   symbols ELF                     bytes of code and data of an image by crate, on stdout
   check RAW BASELINE MARGIN_PCT   the regression check of tests/run.sh (exit 1 on a regression)
   baseline RAW BASELINE           write BASELINE from RAW (callgrind counts)
+  gate JSONL LIMIT                exit 1 if a configuration's worst step in one M4 image's output
+                                  exceeds LIMIT instructions (tests/run.sh, via bench/run.sh --gate)
   assemble RAW_DIR RESULTS_DIR README FULL [STEPS [CRITERION_FILTER]]
                                   results.json, results.md, the README section; prints the table.
                                   STEPS (default 2,3,4,5, and 1 if FULL is 1): the steps of
@@ -33,8 +35,11 @@ BUDGETS = [16, 32, 50, 100]
 PERIOD_S = 0.01  # 100 Hz: the flight core's period (firmware/src/timing.rs)
 M4_HZ = 168e6
 M4_BUDGET = int(M4_HZ * PERIOD_S)  # instructions in one period at one instruction per cycle
-TARGET_STEP_SOGP = 84_000  # 5 % of M4_BUDGET
-TARGET_CASCADE = 15_000
+TARGET_STEP_SOGP = 84_000  # 5 % of M4_BUDGET: the mean of a SOGP step
+TARGET_STEP_SOGP_WORST = 126_000  # 7.5 % of M4_BUDGET: the worst SOGP step (gated by tests/run.sh)
+TARGET_CASCADE = 12_000
+TARGET_CORE_BYTES = 64 * 1024  # FlightCore<50>
+TARGET_FLASH_BYTES = 128 * 1024  # the M4 image
 TARGET_WORST_OVER_MEAN = 1.5
 TARGET_GROWTH = (3.5, 4.5)  # per doubling of N
 TARGET_RTF = 1000.0
@@ -444,17 +449,21 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
                    f"instructions (called from {callers(pr_ibks, 2)}: libm's sinf/cosf evaluate their polynomials in "
                    f"f64), and {100 * pr_ibks.get('f32_minmax_libcall_share', 0):.0f} % in fminf/fmaxf calls "
                    f"(f32::max/min, the clamps, are library calls on ARMv7E-M)")
-    why_sogp = (f"the SOGP's f64 arithmetic in software: {100 * pr_sogp.get('f64_softfloat_share', 0):.0f} % of the "
-                f"ibks-sogp step's instructions are in compiler_builtins' f64 routines (≈ "
-                f"{m50['flops'].get('f64_add', 0):.0f}/{m50['flops'].get('f64_mul', 0):.0f} instructions per f64 "
-                f"add/mul against ≈ {m50['flops'].get('f32_add', 0):.0f} for f32), called from {callers(pr_sogp)}: "
-                f"the O(N²) kᵀQk and Ck products of Sogp::moments, which a training step computes twice per axis "
-                f"(predict, then again in update), and one f64 exp per basis vector for the kernel")
+    sg = m50.get("sogp", {})
+    why_sogp = (f"the SOGP work quantum of each step (one per period, O(N²) over the whole budget: update "
+                f"{fmt(sg.get('quantum_update', 0))}, deletion {fmt(sg.get('quantum_delete', 0))}, maintenance "
+                f"{fmt(sg.get('quantum_maintain', 0))} instructions at N = 50), plus three O(N·D) mean predictions "
+                f"({fmt(sg.get('predict_mean', 0))} each)")
     for c in ("pid-sogp", "ibs-sogp", "ibks-sogp"):
         target(f"{c} step, N = 50, mean (M4 instructions)", steps[c]["mean"], TARGET_STEP_SOGP, "instructions",
                why=why_sogp)
-        target(f"{c} step, N = 50, worst (M4 instructions)", steps[c]["worst"], TARGET_STEP_SOGP, "instructions",
-               why=why_sogp)
+        target(f"{c} step, N = 50, worst (M4 instructions)", steps[c]["worst"], TARGET_STEP_SOGP_WORST,
+               "instructions", why=why_sogp)
+    z50 = m50.get("size", {})
+    if z50:
+        target("FlightCore<50> bytes", z50["core_bytes"], TARGET_CORE_BYTES, "B",
+               why="three SOGPs of N² + N(D + 6) scalars each")
+        target("M4 image flash bytes", z50["flash"], TARGET_FLASH_BYTES, "B", why="code and read-only data")
     target("cascade alone (ibks) mean (M4 instructions)", cascade["mean"], TARGET_CASCADE, "instructions",
            why=why_cascade)
     target("cascade alone (ibks) worst (M4 instructions)", cascade["worst"], TARGET_CASCADE, "instructions",
@@ -462,12 +471,12 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
     for c in CONTROLLERS:
         s = steps[c]
         target(f"{c} worst/mean step (M4)", s["worst"] / s["mean"], TARGET_WORST_OVER_MEAN, "",
-               why="SOGP training is intermittent: a step that adds a basis vector (and, with a full set, "
-                   "deletes one) costs several times a predict-only step (ibks-sogp trains only when the thrust "
-                   "increment exceeds PLB_GP_EPS_U; its first second of hover, with small sets, costs " +
-                   fmt(steps["ibks-sogp"]["hover_mean"]) + " a step against a mean of " + fmt(steps["ibks-sogp"]["mean"]) + ")" if "sogp" in c else "")
+               why="the quanta differ: a deletion at slot j costs O((N − j)²) rotations, a maintenance "
+                   "quantum less than an update, and the mean predictions grow with the set (" +
+                   fmt(steps["ibks-sogp"]["hover_mean"]) + " a step in the first second of hover against a mean of " +
+                   fmt(steps["ibks-sogp"]["mean"]) + " for ibks-sogp)" if "sogp" in c else "")
     gr = []
-    for kind in ("update_worst", "predict"):
+    for kind in ("update_worst", "quantum_update", "predict"):
         vals = {n: m4[f"m4-n{n}"]["sogp"][kind] for n in BUDGETS if f"m4-n{n}" in m4}
         for a, b in zip(BUDGETS, BUDGETS[1:]):
             if a in vals and b in vals:
@@ -477,9 +486,8 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
                 targets.append({"target": f"SOGP {kind} growth per doubling of N, {a}→{b} (M4)", "value": g,
                                 "limit": TARGET_GROWTH, "unit": "×", "met": ok,
                                 "verdict": "met" if ok else f"{g:.2f}× is outside {TARGET_GROWTH[0]}–{TARGET_GROWTH[1]}×",
-                                "why": "" if ok else "the O(N) terms (kernel vector: one f64 exp per basis vector, "
-                                                     "≈ " + f"{m50['flops'].get('f64_exp', 0):.0f} instructions each) "
-                                                     "still weigh at small N"})
+                                "why": "" if ok else "the O(N) terms (kernel vector: one exp per basis vector, "
+                                                     "rotation set-up: one rsqrt per row) still weigh at small N"})
     sogp_rtf = [v for k, v in rtf.items() if k.endswith("-sogp")]
     if sogp_rtf:
         worst_key = min((k for k in rtf if k.endswith("-sogp")), key=lambda k: rtf[k])
@@ -514,7 +522,9 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
     results = {
         "machine": mach,
         "budgets": {"period_s": PERIOD_S, "m4_hz": M4_HZ, "m4_instructions_per_period": M4_BUDGET,
-                    "target_step_sogp": TARGET_STEP_SOGP, "target_cascade": TARGET_CASCADE},
+                    "target_step_sogp": TARGET_STEP_SOGP, "target_step_sogp_worst": TARGET_STEP_SOGP_WORST,
+                    "target_cascade": TARGET_CASCADE, "target_core_bytes": TARGET_CORE_BYTES,
+                    "target_flash_bytes": TARGET_FLASH_BYTES},
         "method": {
             "cortex_m": "QEMU 'mps2-an386' (Cortex-M4F) and 'mps2-an500' (Cortex-M7), -icount shift=7: "
                         "every instruction advances virtual time by 128 ns; the CMSDK APB timer (25 MHz) "
@@ -564,6 +574,28 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
     print(md["full"])
 
 
+def gate(jsonl, limit):
+    """Exit 1 if a configuration's worst M4 step in JSONL (one image's output) exceeds LIMIT."""
+    worst = {}
+    for line in open(jsonl):
+        line = line.strip()
+        if line.startswith("{"):
+            d = json.loads(line)
+            if d.get("kind") == "step":
+                worst[d["controller"]] = d["worst"]
+            elif d.get("kind") == "panic":
+                sys.exit(f"bench gate: the M4 image panicked: {d.get('msg')}")
+    if sorted(worst) != sorted(CONTROLLERS):
+        sys.exit(f"bench gate: expected the six configurations, got {sorted(worst)}")
+    bad = {c: w for c, w in worst.items() if w > limit}
+    for c in CONTROLLERS:
+        print(f"  {c:10s} worst {worst[c]:>9,} instructions {'> ' if c in bad else '<='} {limit:,}")
+    if bad:
+        sys.exit("bench gate: worst M4 flight-core step over the limit: "
+                 + ", ".join(f"{c} {w:,}" for c, w in bad.items()))
+    print("bench gate: passed")
+
+
 def ns_text(ns):
     return f"{ns / 1000:.2f} µs" if ns >= 1000 else f"{ns:.0f} ns"
 
@@ -593,29 +625,47 @@ def markdown(r, scenarios):
                  f"{fmt(host.get(f'step/n50/{c}', float('nan')))} | "
                  + (f"{ns_text(cr['median_ns'])}, {100 * cr['median_ns'] / (PERIOD_S * 1e9):.3f} %" if cr else "–") + " |")
     s.append("")
-    s.append("**SOGP budget N** (Cortex-M4F). Step: `ibks-sogp` on the canned flight (its sets hold at most about 60 "
-             "basis vectors, so N = 100 flies like N = 50). SOGP alone: one GP at a full budget; the worst update "
-             "adds a point and deletes another. Estimate: cascade worst + 3 × (predict + worst update), a step in "
-             "which all three axes do the worst case. RAM: the core's state (a static) plus the step's stack.\n")
-    s.append("| N | step mean | step worst | SOGP predict | SOGP worst update | worst-case estimate | estimate, % of 10 ms "
-             "| flash | `FlightCore<N>` | step stack | host Ir, worst update |")
-    s.append("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    s.append("**SOGP budget N** (Cortex-M4F). Step: `ibks-sogp` on the canned flight (mean / p99 / worst). SOGP "
+             "alone, one GP at a full budget: the mean prediction the step uses (O(N·D)), the full prediction with "
+             "the variance, and the three work quanta of `gp_obs` (one per step: an update, the deletion it leaves "
+             "pending on a full set, or a diag-Q maintenance quantum); the whole update (both halves in one call) "
+             "for reference. Estimate: cascade worst + 3 mean predictions + the largest quantum, the worst a step "
+             "can do. RAM: the core's state (a static) plus the step's stack.\n")
+    s.append("| N | step mean | step p99 | step worst | predict mean | predict with var | quantum: update | deletion "
+             "| maintenance | whole update | worst-case estimate | estimate, % of 10 ms | flash | `FlightCore<N>` "
+             "| step stack | host Ir, whole update |")
+    s.append("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for n in BUDGETS:
         k = f"m4-n{n}"
         if k not in m4:
             continue
         d, g, z = m4[k]["steps"]["ibks-sogp"], m4[k]["sogp"], m4[k]["size"]
-        est = m4[k]["steps"]["ibks"]["worst"] + 3 * (g["predict"] + g["update_worst"])
-        s.append(f"| {n} | {fmt(d['mean'])} | {fmt(d['worst'])} | {fmt(g['predict'])} | {fmt(g['update_worst'])} | "
-                 f"{fmt(est)} | {pct(est, B)} | {z['flash'] / 1024:.1f} KiB | {z['core_bytes'] / 1024:.1f} KiB | "
-                 f"{d['stack_bytes'] / 1024:.1f} KiB | {fmt(host.get(f'sogp_update_worst/n{n}', float('nan')))} |")
+        quanta = [g.get(q, 0) for q in ("quantum_update", "quantum_delete", "quantum_maintain")]
+        est = m4[k]["steps"]["ibks"]["worst"] + 3 * g.get("predict_mean", g["predict"]) + max(quanta)
+        s.append(f"| {n} | {fmt(d['mean'])} | {fmt(d['p99'])} | {fmt(d['worst'])} | {fmt(g.get('predict_mean', 0))} | "
+                 f"{fmt(g['predict'])} | {fmt(quanta[0])} | {fmt(quanta[1])} | {fmt(quanta[2])} | "
+                 f"{fmt(g['update_worst'])} | {fmt(est)} | {pct(est, B)} | {z['flash'] / 1024:.1f} KiB | "
+                 f"{z['core_bytes'] / 1024:.1f} KiB | {d['stack_bytes'] / 1024:.1f} KiB | "
+                 f"{fmt(host.get(f'sogp_update_worst/n{n}', float('nan')))} |")
+    s.append("")
+    s.append("Every SOGP configuration at each N (M4 instructions per step, mean / p99 / worst):\n")
+    s.append("| N | " + " | ".join(c for c in CONTROLLERS if "sogp" in c) + " |")
+    s.append("|---:|" + "---|" * 3)
+    for n in BUDGETS:
+        k = f"m4-n{n}"
+        if k not in m4:
+            continue
+        st = m4[k]["steps"]
+        s.append(f"| {n} | " + " | ".join(f"{fmt(st[c]['mean'])} / {fmt(st[c]['p99'])} / {fmt(st[c]['worst'])}"
+                                          for c in CONTROLLERS if "sogp" in c) + " |")
     s.append("")
     gr = r["sogp_growth"]
     if gr:
         s.append("SOGP cost per doubling of N (M4; target × 3.5–4.5): " + "; ".join(
             f"{g['kind'].replace('_', ' ')} {g['from']}→{g['to']} × {g['per_doubling']:.2f}" for g in gr) + ".\n")
-    s.append("**f64 on the M4 against the M7** (mps2-an500, `-C target-cpu=cortex-m7`: double-precision FPU). The "
-             "SOGP keeps its state in f64; the M4's FPU is single precision, so each f64 operation is a call into "
+    s.append("**The M4 against the M7** (mps2-an500, `-C target-cpu=cortex-m7`). The SOGP runs in f32 on both "
+             "(`Sogp<N, D, f32>`; the f64 oracle is `Sogp<N, D, f64>`, or the `sogp-f64` feature for the flight core). "
+             "For reference, the M4's FPU is single precision, so each f64 operation is a call into "
              f"compiler_builtins: f64 add ≈ {m50['flops']['f64_add']:.0f}, mul ≈ {m50['flops']['f64_mul']:.0f}, "
              f"exp ≈ {m50['flops']['f64_exp']:.0f} instructions on the M4 against ≈ "
              f"{m4.get('m7-n50', m50)['flops']['f64_add']:.0f}, {m4.get('m7-n50', m50)['flops']['f64_mul']:.0f}, "
@@ -631,7 +681,8 @@ def markdown(r, scenarios):
         s.append(f"| {n} | {fmt(sa['mean'])} | {fmt(sb['mean'])} | {sa['mean'] / sb['mean']:.1f} | {fmt(sa['worst'])} | "
                  f"{fmt(sb['worst'])} | {fmt(ua)} | {fmt(ub)} | {ua / ub:.1f} |")
     s.append("")
-    s.append("**Targets** (reported, not gated):\n")
+    s.append("**Targets** (reported; `tests/run.sh` gates the worst M4 step of every configuration at N = 50, "
+             f"`bench/run.sh --gate`, ≤ {fmt(TARGET_STEP_SOGP_WORST)} instructions):\n")
     s.append("| target | measured | verdict |")
     s.append("|---|---:|---|")
     for t in r["targets"]:
@@ -748,9 +799,7 @@ def markdown(r, scenarios):
     fits = [(n, m4[f"m4-n{n}"]["size"]["core_bytes"] + m4[f"m4-n{n}"]["steps"]["ibks-sogp"]["stack_bytes"])
             for n in BUDGETS if f"m4-n{n}" in m4]
     ok = [(n, b) for n, b in fits if b <= 192 * 1024]
-    f.append("The step's stack holds a frame of about twice `FlightCore<N>`: `refresh_gains`, inlined into `step`, "
-             "can rebuild the `GpObserver`, and the frame reserves room for its temporaries on every call (the "
-             "`sub sp` of `step`'s prologue), whether or not the parameters changed. State + step stack: "
+    f.append("State + step stack: "
              + ", ".join(f"N = {n}: {b / 1024:.0f} KiB" for n, b in fits) + "; on a 192 KB STM32F405 "
              + (f"that leaves N ≤ {ok[-1][0]}.\n" if ok else "no budget fits.\n"))
     f.append("## Host instruction counts\n")
@@ -810,6 +859,8 @@ def main(argv):
         baseline(*args)
     elif cmd == "assemble":
         assemble(*args)
+    elif cmd == "gate":
+        gate(args[0], int(args[1]))
     else:
         print(__doc__)
         return 2

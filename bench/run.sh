@@ -10,6 +10,9 @@
 #   bench/run.sh --check          the instruction-count regression check of tests/run.sh: callgrind
 #                                 counts against bench/baseline/host-icount.json (+10 % fails)
 #   bench/run.sh --update-baseline  rewrite that baseline from the current counts
+#   bench/run.sh --gate           the deterministic M4 gate of tests/run.sh: the N = 50 Cortex-M4F
+#                                 image under QEMU; fails if any configuration's worst flight-core
+#                                 step exceeds 126,000 instructions (7.5 % of the 10 ms period)
 #
 # Step 5 serves the vehicle in real time for BENCH_SERVE_S seconds (default 60) and 60 simulated
 # seconds at --speed 10; the serve target is stated over 10 minutes, which
@@ -32,6 +35,11 @@ RESULTS=bench/results
 BASELINE=bench/baseline/host-icount.json
 # A count may grow by this much over the baseline before --check fails [%].
 MARGIN_PCT=10
+# --gate: the worst M4 flight-core step allowed, any configuration, N = 50 [instructions].
+GATE_WORST=126000
+# The bench/m4 project's own target directory, absolute: an exported CARGO_TARGET_DIR would
+# otherwise move the images away from where this script looks for them.
+M4_TARGET_DIR=$PWD/bench/m4/target
 # QEMU: one instruction = 2^7 ns of virtual time, so the 25 MHz timer ticks 3.2 times per
 # instruction and counts are exact (see bench/m4/src/main.rs).
 QEMU_ICOUNT="shift=7,align=off,sleep=off"
@@ -49,6 +57,7 @@ CRIT_FILTER=${BENCH_CRITERION_FILTER:-}
 FULL=0
 CHECK=0
 UPDATE_BASELINE=0
+GATE=0
 ONLY=""
 while [ $# -gt 0 ]; do
   arg=$1
@@ -57,6 +66,7 @@ while [ $# -gt 0 ]; do
     --full) FULL=1 ;;
     --check) CHECK=1 ;;
     --update-baseline) UPDATE_BASELINE=1 ;;
+    --gate) GATE=1 ;;
     --only)
       [ $# -gt 0 ] || {
         echo "bench/run.sh: --only needs a list of steps (try --help)" >&2
@@ -67,7 +77,7 @@ while [ $# -gt 0 ]; do
       ;;
     --only=*) ONLY=${arg#--only=} ;;
     -h | --help)
-      sed -n '2,25p' "$0"
+      sed -n '2,28p' "$0"
       exit 0
       ;;
     *)
@@ -166,6 +176,39 @@ host_icount() {
   fi
 }
 
+qemu() {
+  local machine=$1 elf=$2
+  timeout 1800 qemu-system-arm -machine "$machine" -display none -monitor none -serial none \
+    -semihosting-config enable=on,target=native -icount "$QEMU_ICOUNT" -kernel "$elf"
+}
+
+m4_build() {
+  # $1: cpu (m4|m7), $2: cargo features ("" for N = 50); prints the image's path
+  local cpu=$1 features=$2 dir=bench/m4
+  if [ "$cpu" = m7 ]; then
+    (cd "$dir" && RUSTFLAGS="-C link-arg=-Tlink.x -C target-cpu=cortex-m7" \
+      cargo build --locked --release --quiet --target-dir "$M4_TARGET_DIR/m7" ${features:+--features "$features"})
+    echo "$M4_TARGET_DIR/m7/$MCU_TARGET/release/plumb-bench-m4"
+  else
+    (cd "$dir" && cargo build --locked --release --quiet --target-dir "$M4_TARGET_DIR" ${features:+--features "$features"})
+    echo "$M4_TARGET_DIR/$MCU_TARGET/release/plumb-bench-m4"
+  fi
+}
+
+if [ "$GATE" = 1 ]; then
+  mkdir -p "$RAW/m4"
+  step "M4 gate: worst flight-core step of every configuration, N = 50, Cortex-M4F (QEMU -icount)"
+  need_qemu
+  elf=$(m4_build m4 "")
+  qemu mps2-an386 "$elf" >"$RAW/m4/gate-m4-n50.jsonl"
+  grep -q '"kind":"end"' "$RAW/m4/gate-m4-n50.jsonl" || {
+    echo "bench/run.sh: the M4 gate image did not finish" >&2
+    exit 1
+  }
+  python3 bench/report.py gate "$RAW/m4/gate-m4-n50.jsonl" "$GATE_WORST"
+  exit 0
+fi
+
 if [ "$CHECK" = 1 ] || [ "$UPDATE_BASELINE" = 1 ]; then
   mkdir -p "$RAW"
   need_valgrind || true
@@ -198,23 +241,6 @@ fi
 if runs 3; then
   step "3. Cortex-M4 / Cortex-M7 instruction counts (qemu-system-arm -icount)"
   need_qemu
-  qemu() {
-    local machine=$1 elf=$2
-    timeout 1800 qemu-system-arm -machine "$machine" -display none -monitor none -serial none \
-      -semihosting-config enable=on,target=native -icount "$QEMU_ICOUNT" -kernel "$elf"
-  }
-  m4_build() {
-    # $1: cpu (m4|m7), $2: cargo features ("" for N = 50)
-    local cpu=$1 features=$2 dir=bench/m4
-    if [ "$cpu" = m7 ]; then
-      (cd "$dir" && RUSTFLAGS="-C link-arg=-Tlink.x -C target-cpu=cortex-m7" \
-        cargo build --locked --release --quiet --target-dir target/m7 ${features:+--features "$features"})
-      echo "$dir/target/m7/$MCU_TARGET/release/plumb-bench-m4"
-    else
-      (cd "$dir" && cargo build --locked --release --quiet ${features:+--features "$features"})
-      echo "$dir/target/$MCU_TARGET/release/plumb-bench-m4"
-    fi
-  }
   for cpu in m4 m7; do
     machine=mps2-an386
     [ "$cpu" = m7 ] && machine=mps2-an500

@@ -35,8 +35,9 @@ use crate::pos_ibks::{PosEstimate, PosRef, PositionIbks};
 use crate::thrust_att::thrust_attitude;
 use crate::timing::{DT_S, PERIOD_US};
 
-/// Default SOGP budget per axis. N = 50: three GPs of 2·50²·8 B (C and Q in f64) ≈ 120 KB of
-/// state and O(N²) ≈ 15 kflop per axis and update; see [`crate::sogp`].
+/// Default SOGP budget per axis. N = 50: three f32 GPs of about 12.3 KB each (two Cholesky
+/// factors in one 50 × 50 array) and one O(N²) work quantum per step; see [`crate::sogp`] and
+/// [`crate::gp_obs`].
 pub const DEFAULT_GP_BUDGET: usize = 50;
 
 /// Longest interval between accepted samples over which the increments (ω̇₀, and the GP's

@@ -79,7 +79,7 @@ pub fn sin_cos(x: f32) -> (f32, f32) {
 /// `|x|` up to which [`sin_cos`] keeps [`SIN_COS_MAX_ERR`] (radians).
 pub const SIN_COS_MAX_ARG: f32 = 6000.0;
 /// The tested absolute error bound of [`sin_cos`] over `|x| ≤ SIN_COS_MAX_ARG`.
-pub const SIN_COS_MAX_ERR: f32 = 6e-7;
+pub const SIN_COS_MAX_ERR: f32 = 1.5e-7;
 
 /// `e^x` in f32, without libm.
 ///
@@ -116,7 +116,7 @@ pub fn exp(x: f32) -> f32 {
 }
 
 /// The tested relative error bound of [`exp`] over `[-87.3, 88.7]`.
-pub const EXP_MAX_REL_ERR: f32 = 2.5e-7;
+pub const EXP_MAX_REL_ERR: f32 = 1.5e-7;
 
 /// `1/√x` in f32 for normal `x > 0`: the bit-level initial guess (magic constant 0x5f375a86)
 /// and three Newton steps, relative error at most [`RSQRT_MAX_REL_ERR`] (tested over
@@ -135,7 +135,7 @@ pub fn rsqrt(x: f32) -> f32 {
 }
 
 /// The tested relative error bound of [`rsqrt`].
-pub const RSQRT_MAX_REL_ERR: f32 = 4e-7;
+pub const RSQRT_MAX_REL_ERR: f32 = 2e-7;
 
 /// Per-component [`sat`].
 pub fn sat3(v: &Vector3<f32>, a: &Vector3<f32>) -> Vector3<f32> {

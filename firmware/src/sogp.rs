@@ -72,7 +72,7 @@
 //!   and returns [`Reject::Numerical`]. In the 10⁶-update drifting stream of the tests this never
 //!   happens.
 //! * The kernel uses [`Scalar::exp_neg`]: for f32 the polynomial [`crate::math::exp`] (relative
-//!   error ≤ 2.5e-7), not libm's `expf`, and square roots use [`crate::math::rsqrt`].
+//!   error ≤ 1.5e-7), not libm's `expf`, and square roots use [`crate::math::rsqrt`].
 //!
 //! # Scalar type, budget and memory
 //!
