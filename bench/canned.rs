@@ -235,8 +235,8 @@ pub fn sogp_config() -> SogpConfig<GP_INPUTS> {
 }
 
 /// A SOGP whose budget is full, and a sample whose update is the worst case: novel, so it is
-/// added to the virtual N + 1 set, and another basis vector is deleted (the O(N²) downdate of
-/// (3.8) on top of the bordering of (3.5)).
+/// added to the N + 1 set, and another basis vector is deleted (the O(N²) downdate of (3.8) on
+/// top of the bordering of (3.5)), at the lowest slot found (the most rows to re-triangularise).
 #[derive(Clone)]
 pub struct FullSogp<const N: usize> {
     /// The full model.
@@ -256,21 +256,40 @@ pub fn fill_sogp<const N: usize>(out: &mut FullSogp<N>, scratch: &mut Sogp<N, GP
         let x = rng.point();
         let _ = out.gp.update(&x, target(&x));
     }
-    loop {
+    let mut best = loop {
         let x = rng.point();
         let y = target(&x);
         scratch.clone_from(&out.gp);
         if let Ok(Update::AddedAndDeleted { deleted }) = scratch.update(&x, y)
             && deleted < N
         {
-            out.x = x;
-            out.y = y;
-            return;
+            break (deleted, x, y);
         }
         // Keep the model full and moving, so the search ends.
         let _ = out.gp.update(&x, y);
+    };
+    // The deletion's cost grows with N − j (the rows below the deleted slot j are rotated):
+    // with the model held, look among more samples for the smallest j, so that the worst case
+    // is the same one at every N.
+    for _ in 0..WORST_SEARCH {
+        if best.0 == 0 {
+            break;
+        }
+        let x = rng.point();
+        let y = target(&x);
+        scratch.clone_from(&out.gp);
+        if let Ok(Update::AddedAndDeleted { deleted }) = scratch.update(&x, y)
+            && deleted < best.0
+        {
+            best = (deleted, x, y);
+        }
     }
+    out.x = best.1;
+    out.y = best.2;
 }
+
+/// Samples [`fill_sogp`] tries, with the model held, for a deletion at a lower slot.
+const WORST_SEARCH: usize = 400;
 
 /// An empty SOGP of the [`sogp_config`].
 pub fn empty_sogp<const N: usize>() -> Sogp<N, GP_INPUTS> {

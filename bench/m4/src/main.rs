@@ -266,6 +266,10 @@ fn sogp(meter: &Meter) {
     let (r, update) = meter.count(|| black_box(scratch.update(black_box(&full.x), full.y)));
     let stack = stack_used(top);
     let worst = matches!(r, Ok(Update::AddedAndDeleted { deleted }) if deleted < N);
+    let slot = match r {
+        Ok(Update::AddedAndDeleted { deleted }) => deleted,
+        _ => N,
+    };
     // The flight core's quanta (gp_obs): the same update split in two, and a maintenance one.
     scratch.clone_from(&full.gp);
     let (r1, begin) = meter.count(|| black_box(scratch.update_deferred(black_box(&full.x), full.y)));
@@ -274,7 +278,7 @@ fn sogp(meter: &Meter) {
     let (_, predict_mean) = meter.count(|| black_box(full.gp.predict_mean(black_box(&full.x))));
     let (_, maintain) = meter.count(|| black_box(scratch.refresh_qdiag(MAINTENANCE_ROWS)));
     hprintln!(
-        "{{\"kind\":\"sogp\",\"n\":{},\"predict\":{},\"predict_mean\":{},\"update_worst\":{},\"is_add_delete\":{},\"update_stack_bytes\":{},\"quantum_update\":{},\"quantum_delete\":{},\"quantum_maintain\":{},\"split_same\":{}}}",
+        "{{\"kind\":\"sogp\",\"n\":{},\"predict\":{},\"predict_mean\":{},\"update_worst\":{},\"is_add_delete\":{},\"update_stack_bytes\":{},\"quantum_update\":{},\"quantum_delete\":{},\"quantum_maintain\":{},\"split_same\":{},\"deleted_slot\":{}}}",
         N,
         predict,
         predict_mean,
@@ -284,7 +288,8 @@ fn sogp(meter: &Meter) {
         begin,
         complete,
         maintain,
-        split_ok
+        split_ok,
+        slot
     );
 }
 
