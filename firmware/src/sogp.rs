@@ -1552,7 +1552,7 @@ mod tests {
         drift_run(100_000);
     }
 
-    /// The 10⁶-update run of issue 10 (about a minute in release): `cargo test --release -p
+    /// The 10⁶-update run of issue 10 (about 10 s in release): `cargo test --release -p
     /// plumb-firmware -- --ignored drifting_stream_of_1e6`.
     #[test]
     #[ignore]
