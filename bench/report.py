@@ -476,6 +476,25 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
                    fmt(steps["ibks-sogp"]["hover_mean"]) + " a step in the first second of hover against a mean of " +
                    fmt(steps["ibks-sogp"]["mean"]) + " for ibks-sogp)" if "sogp" in c else "")
     gr = []
+    # Least-squares fit of the update quantum, a N² + b N, over the budgets from 32 up: the linear
+    # term is what pulls the growth per doubling below 4.
+    pts = [(n, m4[f"m4-n{n}"]["sogp"].get("quantum_update")) for n in BUDGETS
+           if n >= 32 and f"m4-n{n}" in m4 and m4[f"m4-n{n}"]["sogp"].get("quantum_update")]
+    linear_why = "the O(N) terms (kernel vector: one exp per basis vector; one rsqrt per rotation; the set-up of each row loop) still weigh"
+    if len(pts) >= 2:
+        s11 = sum(n ** 4 for n, _ in pts)
+        s12 = sum(n ** 3 for n, _ in pts)
+        s22 = sum(n ** 2 for n, _ in pts)
+        t1 = sum(n ** 2 * v for n, v in pts)
+        t2 = sum(n * v for n, v in pts)
+        det = s11 * s22 - s12 * s12
+        a = (t1 * s22 - t2 * s12) / det
+        b = (s11 * t2 - s12 * t1) / det
+        share = b * 50 / (a * 2500 + b * 50)
+        linear_why = (f"a linear term: the update quantum fits {a:.1f} N² + {b:.0f} N instructions (N = 32–100), so "
+                      f"{100 * share:.0f} % of it at N = 50 is O(N): the kernel vector (one exp per basis vector), one "
+                      f"rsqrt per rotation and the set-up of each of the seven O(N²) row loops; the cost is O(N²) with "
+                      f"a large linear part, not worse than O(N²)")
     for kind in ("update_worst", "quantum_update", "predict"):
         vals = {n: m4[f"m4-n{n}"]["sogp"][kind] for n in BUDGETS if f"m4-n{n}" in m4}
         for a, b in zip(BUDGETS, BUDGETS[1:]):
@@ -486,8 +505,7 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
                 targets.append({"target": f"SOGP {kind} growth per doubling of N, {a}→{b} (M4)", "value": g,
                                 "limit": TARGET_GROWTH, "unit": "×", "met": ok,
                                 "verdict": "met" if ok else f"{g:.2f}× is outside {TARGET_GROWTH[0]}–{TARGET_GROWTH[1]}×",
-                                "why": "" if ok else "the O(N) terms (kernel vector: one exp per basis vector, "
-                                                     "rotation set-up: one rsqrt per row) still weigh at small N"})
+                                "why": "" if ok else linear_why})
     sogp_rtf = [v for k, v in rtf.items() if k.endswith("-sogp")]
     if sogp_rtf:
         worst_key = min((k for k in rtf if k.endswith("-sogp")), key=lambda k: rtf[k])
