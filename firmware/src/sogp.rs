@@ -69,8 +69,11 @@
 //!   `|y − m| > outlier_sigmas · sqrt(σ0² + σ²)` (sheet §3.3 item 5).
 //! * After an update, the rotation norms, the gain and `μ`, `α`, `diag Q` are checked finite (a
 //!   rotation cannot make a finite factor non-finite); a failure resets the model (empty BV set)
-//!   and returns [`Reject::Numerical`]. In the 10⁶-update drifting stream of the tests this never
-//!   happens.
+//!   and returns [`Reject::Numerical`]. In the 10⁶-update drifting stream of the tests
+//!   (σ0²/σ_f² = 0.0025, ε_tol = 0.01, N = 50, the case where the sheet's f32 recursion diverged)
+//!   this never happens: no reset, `|L Lᵀ − K − δI| ≤ 1.6e-6 k*`, diag Q within 3e-4 of
+//!   `(L Lᵀ)⁻¹`, α within 1e-6 of `Q μ`, every diagonal of `L` ≥ 0.1 (positive definite), every
+//!   posterior variance at the BVs in `[4.6e-7, 0.0021] k*`.
 //! * The kernel uses [`Scalar::exp_neg`]: for f32 the polynomial [`crate::math::exp`] (relative
 //!   error ≤ 1.5e-7), not libm's `expf`, and square roots use [`crate::math::rsqrt`].
 //!
@@ -619,7 +622,8 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
     /// Learn one sample `(x, y)` by (3.3)–(3.8), deletion included.
     ///
     /// Non-finite data and outliers are refused with the model state unchanged (only
-    /// [`Sogp::rejects`] counts them). [`Reject::Numerical`] means the model was reset.
+    /// [`Sogp::rejects`] counts them; a deletion left pending by [`Sogp::update_deferred`] is
+    /// completed first in any case). [`Reject::Numerical`] means the model was reset.
     pub fn update(&mut self, x: &[f32; D], y: f32) -> Result<Update, Reject> {
         match self.update_inner(x, y, Policy::Own)? {
             Update::DeletionPending => self.complete_inner(Policy::Own),
