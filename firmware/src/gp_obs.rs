@@ -42,10 +42,12 @@
 //!    recompute a few entries of one GP's diag Q exactly from its Cholesky factor
 //!    ([`Sogp::refresh_qdiag`]), which bounds the drift of the only recursively kept quantity.
 //!
-//! The SOGP's O(N²) kernels run over the whole budget N whatever the number of basis vectors in
-//! use (inert padding rows, bit-identical results), so a quantum costs the same with 5 vectors
-//! as with 50, and every period does about the same work: the worst period is what the loop is
-//! sized for, and it is close to the mean (see README, Loop timing).
+//! On the flight controller (bare-metal builds, [`crate::sogp::PAD_ROWS`]) the SOGP's O(N²)
+//! kernels run over the whole budget N whatever the number of basis vectors in use (inert
+//! padding rows, bit-identical results), so a quantum costs the same with 5 vectors as with 50,
+//! and every period does about the same work: the worst period is what the loop is sized for,
+//! and it is close to the mean (see README, Loop timing). The SITL skips the padding rows and
+//! gets the same results bit for bit, faster.
 //!
 //! Each axis queues its latest accepted sample `(x_k, y_k)`; a newer one replaces an older one
 //! not yet learned (the freshest data wins). Predictions always use every vector held, the

@@ -360,6 +360,11 @@ pub struct Health {
     pub max_post_ratio: f64,
 }
 
+/// Whether the O(N²) kernels run over the whole budget (constant time) rather than the basis
+/// vectors in use: on bare-metal targets (`target_os = "none"`, the flight controller), not on a
+/// hosted build (the SITL), which gets bit-identical results faster.
+pub const PAD_ROWS: bool = cfg!(target_os = "none");
+
 /// The pending (N+1)-th vector of a full set: row N of `L` and of `M` and its coefficients.
 #[derive(Clone, Copy, Debug)]
 struct Extra<const N: usize, const D: usize, S> {
@@ -472,6 +477,8 @@ pub struct Sogp<const N: usize, const D: usize, S: Scalar = f32> {
     pending: bool,
     /// Next entry of diag Q that [`Sogp::refresh_qdiag`] recomputes.
     qdiag_cursor: usize,
+    /// The O(N²) kernels run over all N rows ([`PAD_ROWS`]).
+    pad_rows: bool,
     /// Active basis vectors in the main storage, `n ≤ N` (the pending one is extra).
     n: usize,
     updates: u32,
@@ -509,6 +516,7 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
             extra: Extra::ZERO,
             pending: false,
             qdiag_cursor: 0,
+            pad_rows: PAD_ROWS,
             n: 0,
             updates: 0,
             resets: 0,
@@ -1024,13 +1032,14 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
     /// `w = L⁻¹ b` over the main rows, where `b` (and so `w`) is zero below row `from`; returns
     /// the pending extra row's entry (0 without one).
     ///
-    /// Constant time: this and the other O(N²) kernels ([`Sogp::backward`], [`Sogp::mt_mul`],
-    /// [`Sogp::kalman`]) run over all N rows of the budget, not just the n in use. The rows
-    /// past n are inert (zero factor rows, unit diagonal of `L`, zero `b`, identity rotations),
-    /// so they add exact zeros and the results are bit-identical to loops over n; the cost of a
-    /// step then does not depend on how full the set is, which is what a 100 Hz slot is sized for.
+    /// Constant time on the target: this and the other O(N²) kernels ([`Sogp::backward`],
+    /// [`Sogp::mt_mul`], [`Sogp::kalman`]) run over [`Sogp::rows`], all N rows of the budget, not
+    /// just the n in use. The rows past n are inert (zero factor rows, unit diagonal of `L`,
+    /// zero `b`, identity rotations), so they add exact zeros and the results are bit-identical
+    /// to loops over n; the cost of a step then does not depend on how full the set is, which is
+    /// what a 100 Hz slot is sized for.
     fn forward(&self, b: &[S; N], b_x: S, from: usize, w: &mut [S; N]) -> S {
-        let n = N;
+        let n = self.rows();
         let from = from.min(n);
         for v in w[..from].iter_mut() {
             *v = S::ZERO;
@@ -1057,7 +1066,7 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
 
     /// `x ← L⁻ᵀ x` in place (the pending extra row's entry in `x_x`).
     fn backward(&self, x: &mut [S; N], x_x: &mut S) {
-        let n = N;
+        let n = self.rows();
         if self.pending {
             let xe = *x_x / self.extra.ld;
             *x_x = xe;
@@ -1077,7 +1086,7 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
 
     /// `v = Mᵀ h`; returns the pending extra column's entry.
     fn mt_mul(&self, h: &[S; N], h_x: S, v: &mut [S; N]) -> S {
-        let n = N;
+        let n = self.rows();
         for x in v[..n].iter_mut() {
             *x = S::ZERO;
         }
@@ -1127,7 +1136,7 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
             return false;
         }
         let scale = nu / a;
-        for i in 0..N {
+        for i in 0..self.rows() {
             let row = &mut self.tri[i][..=i];
             let mut g = S::ZERO;
             for ((m, cj), sj) in row.iter_mut().rev().zip(c[..=i].iter().rev()).zip(s[..=i].iter().rev()) {
@@ -1150,6 +1159,13 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
             ex.mu += g * scale;
         }
         scale.is_finite()
+    }
+
+    /// Rows the O(N²) kernels run over: the whole budget N on a bare-metal target (constant
+    /// time), the n in use on a hosted one (the SITL: faster, and bit-identical, because the
+    /// padding rows add exact zeros; a test checks it).
+    fn rows(&self) -> usize {
+        if self.pad_rows { N } else { self.n.min(N) }
     }
 
     /// `α = Q μ = L⁻ᵀ L⁻¹ μ` (the pending vector included).
@@ -1610,6 +1626,33 @@ mod tests {
         );
         assert!(worst_forced <= 0.01 * sigma_f, "forced-basis f32 off by {worst_forced}");
         assert!(rms32 <= 1.1 * rms64, "own-set f32 RMS {rms32} against f64 {rms64}");
+    }
+
+    #[test]
+    fn constant_time_padding_gives_bit_identical_results() {
+        let mut padded = Sogp::<24, 3>::new(drift_cfg()).expect("valid config");
+        let mut plain = Sogp::<24, 3>::new(drift_cfg()).expect("valid config");
+        padded.pad_rows = true;
+        plain.pad_rows = false;
+        let mut stream = Drift::new();
+        for t in 0..6000u32 {
+            let (x, y, _) = stream.next(t);
+            let (a, b) = (padded.update_deferred(&x, y), plain.update_deferred(&x, y));
+            assert_eq!(a, b, "t {t}");
+            if t % 7 == 0 {
+                assert_eq!(padded.complete_pending(), plain.complete_pending(), "t {t}");
+                padded.refresh_qdiag(3);
+                plain.refresh_qdiag(3);
+            }
+            let (pa, pb) = (padded.predict(&x).expect("finite"), plain.predict(&x).expect("finite"));
+            assert_eq!((pa.mean.to_bits(), pa.var.to_bits()), (pb.mean.to_bits(), pb.var.to_bits()), "t {t}");
+            assert_eq!(state_bits(&padded), state_bits(&plain), "t {t}");
+            if t == 3000 {
+                // From empty again, so the set fills (n < N) a second time.
+                padded.reset();
+                plain.reset();
+            }
+        }
     }
 
     #[test]
