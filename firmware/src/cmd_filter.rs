@@ -35,6 +35,7 @@
 
 use nalgebra::Vector3;
 
+// `sat` cannot panic (`f32::clamp` panics on NaN bounds) and is compare and select, not calls.
 use crate::math::sat;
 
 /// Largest `ω_n h` (h = sub-step length) accepted by [`FilterConfig::validate_for_dt`]: the sheet's
@@ -302,7 +303,7 @@ impl Compensator3 {
             return self.xi;
         }
         for ((xi, &k), &u) in self.xi.iter_mut().zip(k_per_s.iter()).zip(drive.iter()) {
-            let k = k.max(0.0);
+            let k = crate::math::fmax(k, 0.0);
             if !(k.is_finite() && u.is_finite()) {
                 continue;
             }

@@ -6,7 +6,8 @@
 //! `a_d,z = K_Pw e_w + K_Iw ∫e_w dt + K_Dw ė_w`. The cascade forms `f_d = a_d − g e3`.
 //!
 //! Anti-windup: each integral term is bounded (`|K_I ∫| ≤ a_I,max`) and integration is frozen
-//! while the tilt or thrust limit is active, or it would wind up against a limit it cannot move.
+//! while the tilt or thrust limit is active, or it would wind up against a limit it cannot move;
+//! the horizontal one only integrates within [`I_BAND_XY_M`] of the target.
 //!
 //! What the paper got wrong (sheet §2.4): X/Y are called PD but carry an I gain; the gains have
 //! no units; one "X&Y" sign cannot hold for both roll and pitch in NED; the I sign is opposite to
@@ -17,6 +18,9 @@ use nalgebra::Vector3;
 
 use crate::math::sat;
 use crate::pos_ibks::{PosEstimate, PosRef};
+
+/// Horizontal position errors beyond this do not integrate \[m\] (integration band).
+pub const I_BAND_XY_M: f32 = 1.0;
 
 /// PID gains.
 #[derive(Debug, Clone, Copy)]
@@ -80,7 +84,10 @@ impl Pid {
         let w_c = g.kpo_z * e.z + r.vel_ned_m_s.z;
         let e_w = w_c - est.vel_ned_m_s.z;
         if !freeze {
-            let inc = Vector3::new(g.ki_xy * e.x, g.ki_xy * e.y, g.ki_z * e_w) * dt_s;
+            // The horizontal integral only learns near the target (a steady push, wind): during
+            // a move its error is the move itself, and integrating it is windup.
+            let near = |x: f32| if x.abs() <= I_BAND_XY_M { x } else { 0.0 };
+            let inc = Vector3::new(g.ki_xy * near(e.x), g.ki_xy * near(e.y), g.ki_z * e_w) * dt_s;
             if inc.iter().all(|v| v.is_finite()) {
                 self.i_term_m_s2 += inc;
             }
@@ -138,12 +145,20 @@ mod tests {
     #[test]
     fn integrators_are_bounded_and_freeze_while_limited() {
         let mut pid = Pid::new();
-        let r = PosRef { pos_ned_m: Vector3::new(100.0, 0.0, -100.0), ..Default::default() };
+        // Horizontal: 0.8 m off (inside the integration band), vertical far off.
+        let r = PosRef { pos_ned_m: Vector3::new(0.8, 0.0, -100.0), ..Default::default() };
         let est = est_at(Vector3::zeros());
         for _ in 0..100_000 {
             pid.step(&est, &r, &G, false, crate::timing::DT_S);
         }
         assert!((pid.integral_m_s2().x - G.i_max_xy_m_s2).abs() < 1e-5);
+        // Outside the band the horizontal error does not integrate (a move, not a push).
+        let mut far = Pid::new();
+        let r_far = PosRef { pos_ned_m: Vector3::new(100.0, 0.0, 0.0), ..Default::default() };
+        for _ in 0..1000 {
+            far.step(&est, &r_far, &G, false, crate::timing::DT_S);
+        }
+        assert_eq!(far.integral_m_s2().x, 0.0);
         assert!((pid.integral_m_s2().z + G.i_max_z_m_s2).abs() < 1e-5);
         let mut frozen = Pid::new();
         for _ in 0..1000 {

@@ -907,7 +907,8 @@ mod tests {
         assert_close(mean, steady, 2e-3, "steady deflection");
         // Still air, a planar swing through the vertical (β flips by π): the amplitude.
         let alpha: Vec<f64> = t.iter().map(|t| (amp * (w * t).sin()).abs()).collect();
-        let beta: Vec<f64> = t.iter().map(|t| if (w * t).sin() >= 0.0 { 0.0 } else { core::f64::consts::PI }).collect();
+        let beta: Vec<f64> =
+            t.iter().map(|t| if (w * t).sin() >= 0.0 { 0.0 } else { core::f64::consts::PI }).collect();
         let (dev, mean) = tail_swing(&t, &alpha, &beta, RESIDUAL_WINDOW_S).unwrap();
         assert_close(dev, amp, 2e-3, "planar swing");
         assert!(mean < 2e-3, "{mean}");

@@ -19,7 +19,7 @@ use crate::board::SimBoard;
 use crate::log::Row;
 use crate::metrics::{
     ARRIVAL_POS_TOL_M, ARRIVAL_SWING_MAX_RAD, AxisMetrics, AxisTrace, RESIDUAL_WINDOW_S, StepWindow,
-    arrival_time, axis_metrics, tail_swing, tail_peak_to_peak,
+    arrival_time, axis_metrics, tail_peak_to_peak, tail_swing,
 };
 use crate::plant::{Plant, PlantParams};
 use crate::scenario::{Prefilter, SPRAY_PREFILTER_WN, SPRAY_RESIDUAL_KG, ScenarioName};
@@ -415,11 +415,7 @@ fn summarise(
         sim_time_s,
         realtime_factor: if wall_s > 0.0 { sim_time_s / wall_s } else { f64::INFINITY },
         axes: Axes { x: axis(0), y: axis(1), z: axis(2) },
-        swing: Swing {
-            peak_deg: deg(peak),
-            residual_deg: deg(residual),
-            steady_deg: deg(steady),
-        },
+        swing: Swing { peak_deg: deg(peak), residual_deg: deg(residual), steady_deg: deg(steady) },
         sogp: gp.map(|g| SogpSummary {
             budget: GP_BUDGET,
             basis_vectors: g.basis,
