@@ -444,10 +444,20 @@ impl<const N: usize> FlightCore<N> {
         let mut gp_corr = Vector3::zeros();
         let mut gp_eff = Vector3::repeat(1.0);
         let gp_target = self.gp_config().map(|c| c.target);
+        // The GP learns what remains after the swing model (issue: the SOGP on X–Y): the
+        // oscillating part of the cable's pull is the damper's, and cancelling it would cancel
+        // the damping the vehicle gives the pendulum (sheet §3.5). Steady forces (wind, drag, a
+        // steady cable angle) stay in the target.
+        let a0_gp = if g.swing.damping {
+            let p = swing.swing_pull();
+            a0 - Vector3::new(p.x, p.y, 0.0)
+        } else {
+            a0
+        };
         if let (true, Some(gp)) = (g.controller.sogp(), self.gp.as_mut()) {
             match gp_target {
-                Some(GpTarget::Residual) => gp_corr = gp.residual_step(&features, &a0, &at0, train),
-                Some(GpTarget::Effectiveness) => gp_eff = gp.effectiveness_step(&features, &a0, &at0, train),
+                Some(GpTarget::Residual) => gp_corr = gp.residual_step(&features, &a0_gp, &at0, train),
+                Some(GpTarget::Effectiveness) => gp_eff = gp.effectiveness_step(&features, &a0_gp, &at0, train),
                 None => {}
             }
         }

@@ -220,7 +220,7 @@ params! {
     /// SOGP novelty tolerance epsilon_tol, relative to sigma_f^2.
     PLB_GP_EPS: Float = 0.02, unit "", min 1e-6, max 0.9, law;
     /// Horizontal gain k_xy of the residual correction (0: vertical only, see sheet 3.5).
-    PLB_GP_KXY: Float = 0.0, unit "", min 0.0, max 1.0, law;
+    PLB_GP_KXY: Float = 0.5, unit "", min 0.0, max 1.0, law;
     /// Bound of the horizontal GP correction.
     PLB_GP_YMAX_XY: Float = 0.3 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 20.0, law;
     /// Bound of the vertical GP correction.
