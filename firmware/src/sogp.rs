@@ -477,7 +477,8 @@ pub struct Sogp<const N: usize, const D: usize, S: Scalar = f32> {
     pending: bool,
     /// Next entry of diag Q that [`Sogp::refresh_qdiag`] recomputes.
     qdiag_cursor: usize,
-    /// The O(N²) kernels run over all N rows ([`PAD_ROWS`]).
+    /// Tests only: [`PAD_ROWS`] for this model, so both paths can be compared in one build.
+    #[cfg(test)]
     pad_rows: bool,
     /// Active basis vectors in the main storage, `n ≤ N` (the pending one is extra).
     n: usize,
@@ -516,6 +517,7 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
             extra: Extra::ZERO,
             pending: false,
             qdiag_cursor: 0,
+            #[cfg(test)]
             pad_rows: PAD_ROWS,
             n: 0,
             updates: 0,
@@ -1165,7 +1167,13 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
     /// time), the n in use on a hosted one (the SITL: faster, and bit-identical, because the
     /// padding rows add exact zeros; a test checks it).
     fn rows(&self) -> usize {
-        if self.pad_rows { N } else { self.n.min(N) }
+        // A constant outside the tests: a run-time flag would cost the M4 about 10 % (the row
+        // loops' bounds would no longer be known at compile time).
+        #[cfg(test)]
+        let pad = self.pad_rows;
+        #[cfg(not(test))]
+        let pad = PAD_ROWS;
+        if pad { N } else { self.n.min(N) }
     }
 
     /// `α = Q μ = L⁻ᵀ L⁻¹ μ` (the pending vector included).
