@@ -202,8 +202,8 @@ params! {
     PLB_PID_D_Z: Float = 0.0, unit "", min 0.0, max 5.0;
     /// Bound of the horizontal integral term |K_I int e| (anti-windup).
     PLB_PID_IMAX_XY: Float = 2.0, unit "m/s^2", min 0.0, max 20.0;
-    /// Bound of the vertical integral term (anti-windup; 0.8 g covers a payload of 0.8 m_hat).
-    PLB_PID_IMAX_Z: Float = 0.8 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 30.0;
+    /// Bound of the vertical integral term (anti-windup; 1 g covers a payload as heavy as m_hat: 15 kg under 17 kg needs 0.88 g).
+    PLB_PID_IMAX_Z: Float = 1.0 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 30.0;
 
     /// SOGP training target: 0 auto (effectiveness for IBKS, residual otherwise), 1 acceleration residual, 2 control effectiveness.
     PLB_GP_TARGET: Int = 0.0, unit "", min 0.0, max 2.0, law;
@@ -224,7 +224,7 @@ params! {
     /// Bound of the horizontal GP correction.
     PLB_GP_YMAX_XY: Float = 0.3 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 20.0, law;
     /// Bound of the vertical GP correction.
-    PLB_GP_YMAX_Z: Float = 0.8 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 30.0, law;
+    PLB_GP_YMAX_Z: Float = 1.0 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 30.0, law;
     /// Smallest |delta u| accepted for an effectiveness sample (eq. 53 with the absolute value).
     PLB_GP_EPS_U: Float = 0.05, unit "m/s^2", min 1e-4, max 10.0, law;
 
