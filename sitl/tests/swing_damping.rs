@@ -35,12 +35,6 @@ fn decay_rate(controller: Controller, cable_m: f64, payload_kg: f64, damping: bo
     params.set(ParamId::PLB_CTRL, controller.param_value()).expect("controller");
     params.set(ParamId::PLB_SW_L, cable_m as f32).expect("cable");
     params.set(ParamId::PLB_SW_DAMP, if damping { 1.0 } else { 0.0 }).expect("damping");
-    if let Ok(extra) = std::env::var("PLUMB_PARAMS") {
-        for kv in extra.split(',').filter(|s| !s.is_empty()) {
-            let (n, v) = kv.split_once('=').expect("NAME=V");
-            params.set_by_name(n, v.parse().expect("number")).expect("param");
-        }
-    }
     let mut core: Box<FlightCore> = Box::new(FlightCore::new(params));
     core.arm_in_hover();
     let mut board = SimBoard::new(plant, Sensors::new(SensorConfig::default(), 0));
@@ -67,7 +61,7 @@ fn decay_rate(controller: Controller, cable_m: f64, payload_kg: f64, damping: bo
 #[test]
 fn the_damping_takes_energy_out_of_the_pendulum_for_every_law() {
     // Stated rate: the swing energy falls by e at least every 1.5 pendulum periods (amplitude
-    // halves in about 2.1 periods) with damping, over 0.5–2 m cables and 5–15 kg.
+    // halves in about 2.1 periods) with damping, over 0.3–2 m cables and 2–15 kg.
     for controller in [Controller::Pid, Controller::Ibs, Controller::Ibks, Controller::IbksSogp] {
         for (cable_m, payload_kg) in
             [(0.3, 2.0), (0.5, 10.0), (1.0, 5.0), (1.0, 15.0), (2.0, 2.0), (2.0, 15.0)]
@@ -80,13 +74,11 @@ fn the_damping_takes_energy_out_of_the_pendulum_for_every_law() {
                 controller.name(),
                 on * period,
             );
-            if std::env::var("PLUMB_PARAMS").is_err() {
-                assert!(on * period >= 1.0 / 1.5, "{controller:?} L {cable_m}: {on} 1/s");
-                // IBKS damps nothing by itself once the cable is long (its increment cancels the
-                // pull): there the damping must add at least half an e-fold per period.
-                if controller.law() == plumb_firmware::gains::PositionLaw::Ibks && cable_m >= 1.0 {
-                    assert!(on > off + 0.5 / period, "{controller:?} L {cable_m}: {on} vs {off}");
-                }
+            assert!(on * period >= 1.0 / 1.5, "{controller:?} L {cable_m}: {on} 1/s");
+            // IBKS damps nothing by itself once the cable is long (its increment cancels the
+            // pull): there the damping must add at least half an e-fold per period.
+            if controller.law() == plumb_firmware::gains::PositionLaw::Ibks && cable_m >= 1.0 {
+                assert!(on > off + 0.5 / period, "{controller:?} L {cable_m}: {on} vs {off}");
             }
         }
     }
