@@ -32,7 +32,10 @@ use crate::mixer::{Wrench, mix};
 use crate::params::{ParamError, ParamId, Params};
 use crate::pid::Pid;
 use crate::pos_ibks::{PosEstimate, PosRef, PositionIbks};
-use crate::swing::{RefShaper, RefXy, ShaperKind, SwingEstimate, SwingObserver, damping, reference_offset};
+use crate::swing::{
+    CableEstimator, RefShaper, RefXy, ShaperKind, SwingEstimate, SwingGains, SwingObserver, damping,
+    reference_offset,
+};
 use crate::thrust_att::thrust_attitude;
 use crate::timing::{DT_S, PERIOD_US};
 
@@ -166,6 +169,7 @@ pub struct FlightCore<const N: usize = DEFAULT_GP_BUDGET> {
     pid: Pid,
     gp: Option<GpObserver<N>>,
     swing_obs: SwingObserver,
+    cable_est: CableEstimator,
     wrench_hist: [Wrench; WRENCH_HISTORY],
     wrench_head: usize,
     shaper: RefShaper,
@@ -229,6 +233,7 @@ impl<const N: usize> FlightCore<N> {
             pid: Pid::new(),
             gp,
             swing_obs: SwingObserver::new(),
+            cable_est: CableEstimator::new(),
             wrench_hist: [Wrench { thrust_n: 0.0, torque_frd_nm: Vector3::zeros() }; WRENCH_HISTORY],
             wrench_head: 0,
             shaper: RefShaper::new(&Vector2::zeros()),
@@ -431,8 +436,19 @@ impl<const N: usize> FlightCore<N> {
         let residual = a0 - GRAVITY_M_S2 * e3() - at0;
         let airborne =
             w0.thrust_n >= GP_TRAIN_MIN_THRUST_FRACTION * g.mass_kg * GRAVITY_M_S2 && !self.on_ground;
-        self.swing_obs.step(&residual, &a0, &g.swing, airborne, DT_S);
+        let sw = if g.swing.estimate_cable {
+            SwingGains { cable_m: self.cable_est.cable_m(g.swing.cable_m), ..g.swing }
+        } else {
+            g.swing
+        };
+        self.swing_obs.step(&residual, &a0, &sw, airborne, DT_S);
         let swing = *self.swing_obs.estimate();
+        if g.swing.estimate_cable && airborne {
+            let g_eff = clamp(GRAVITY_M_S2 - a0.z, 0.3 * GRAVITY_M_S2, 2.0 * GRAVITY_M_S2);
+            self.cable_est.step(&swing.q_meas, &a0.xy(), g_eff, swing.gate, DT_S);
+        }
+        let mut g = g;
+        g.swing = sw;
         let swing_acc = damping(&swing, &g.swing);
         let mut r = self.shaped_reference(&g);
         let offset = reference_offset(&swing, &g.swing);
@@ -579,6 +595,7 @@ impl<const N: usize> FlightCore<N> {
         self.ibks.reset(&nav.vel_ned_m_s);
         self.shaper.reset(&nav.pos_ned_m.xy(), &nav.vel_ned_m_s.xy());
         self.swing_obs.reset();
+        self.cable_est.reset();
         self.pid.reset();
         self.prev = None;
         self.limited = false;

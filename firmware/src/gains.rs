@@ -239,6 +239,7 @@ impl Gains {
             shaper: ShaperKind::from_param(v(P::PLB_SW_SHAPER)),
             generator: v(P::PLB_SW_GEN) >= 0.5,
             cable_m: v(P::PLB_SW_L),
+            estimate_cable: v(P::PLB_SW_L_EST) >= 0.5,
             k_angle: v(P::PLB_SW_KQ),
             k_rate: v(P::PLB_SW_KR),
             k_offset: v(P::PLB_SW_KOFF),

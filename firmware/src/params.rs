@@ -236,6 +236,8 @@ params! {
     PLB_SW_GEN: Int = 1.0, unit "", min 0.0, max 1.0;
     /// Cable length the swing observer and the shaper assume (suspension point to payload).
     PLB_SW_L: Float = 0.5, unit "m", min 0.1, max 3.0;
+    /// Estimate the cable length online from the swing (blended with PLB_SW_L by how much swing was seen): 0 off, 1 on.
+    PLB_SW_L_EST: Int = 1.0, unit "", min 0.0, max 1.0;
     /// Swing angle gain k_q: moves the vehicle toward the payload's offset.
     PLB_SW_KQ: Float = 0.7, unit "", min -1.0, max 2.0;
     /// Swing rate gain k_r (twice the damping ratio given to an ideal acceleration source).

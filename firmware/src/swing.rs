@@ -11,7 +11,8 @@
 //!    `q̈ = −(g_eff/L) q − a_h/L` (small angles, suspension point accelerating with the
 //!    measured `a_h`, `g_eff = g − a_z`), corrected by `q_m` (a Luenberger observer with poles at
 //!    `PLB_SW_OBS_K · ω₀`), gives the swing rate `q̇` without differencing a noisy signal. `L` is
-//!    the setting `PLB_SW_L`; `ω₀ = √(g/L)`. With no payload (`y_z` below `Y_GATE_LO`) the
+//!    the setting `PLB_SW_L`, corrected online by [`CableEstimator`] from the swing itself
+//!    (`PLB_SW_L_EST`); `ω₀ = √(g/L)`. With no payload (`y_z` below `Y_GATE_LO`) the
 //!    observer and everything it drives fade out. The gate reads the vertical pull y_z (a cable
 //!    pulls down; wind drag on the vehicle pulls sideways).
 //! 2. [`damping`], the swing-rate feedback: `Δa_h = g (k_q q̂ + k_r q̂̇/ω₀)`, added to the
@@ -111,8 +112,11 @@ pub struct SwingGains {
     pub shaper: ShaperKind,
     /// Reference generator on (rate/acceleration limits before the shaper).
     pub generator: bool,
-    /// Cable length the observer and the shaper assume \[m\].
+    /// Cable length the observer and the shaper assume \[m\] (the setting, or the
+    /// [`CableEstimator`]'s blend of it with what the swing shows).
     pub cable_m: f32,
+    /// Estimate the cable length online ([`CableEstimator`]).
+    pub estimate_cable: bool,
     /// Angle gain k_q \[-\].
     pub k_angle: f32,
     /// Rate gain k_r \[-\] (twice the damping ratio it gives an ideal acceleration source).
@@ -236,6 +240,88 @@ impl SwingObserver {
         } else {
             self.reset();
         }
+    }
+}
+
+/// Natural frequency and damping of the state-variable filter of [`CableEstimator`] \[rad/s\]:
+/// above every pendulum it must see (√(g/0.1 m) = 9.9 rad/s), below the noise.
+const SVF_WN: f32 = 12.0;
+const SVF_ZETA: f32 = 0.7;
+/// Memory of the cable-length estimate \[s\] (exponential forgetting).
+const CABLE_MEMORY_S: f32 = 20.0;
+/// Excitation Σu² \[(m/s²)²\] at which the estimate and the setting weigh equally (about one
+/// period of a 4° swing); below it the setting `PLB_SW_L` dominates.
+const CABLE_TRUST: f32 = 50.0;
+
+/// The cable length from the swing itself: least squares on the pendulum `L q̈ = −u`,
+/// `u = g_eff q + a_h`, written as `q̈ = −θ u`, `θ = 1/L` (the noisy second derivative is the
+/// dependent variable, so its noise does not bias θ). Both sides pass the same state-variable
+/// filter (a linear filter commutes with the equation), which gives q̈ without differencing.
+/// The estimate is blended with the setting by how much swing has been seen, so a wrong
+/// `PLB_SW_L` is corrected by the first swing and a still payload keeps the setting.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CableEstimator {
+    /// Per axis: filtered q and its rate.
+    svf_q: [Vector2<f32>; 2],
+    /// Per axis: filtered u and its rate.
+    svf_u: [Vector2<f32>; 2],
+    /// Σ −q̈_f u_f and Σ u_f², forgetting.
+    num: f32,
+    den: f32,
+}
+
+impl CableEstimator {
+    /// Nothing seen yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Forget everything (a new flight, a new payload).
+    pub fn reset(&mut self) {
+        *self = Self::default();
+    }
+
+    /// One period with the measured cable direction `q_meas` (horizontal), the vehicle's
+    /// horizontal acceleration and the pendulum's effective gravity; `gate` 0 holds it.
+    pub fn step(&mut self, q_meas: &Vector2<f32>, a_h: &Vector2<f32>, g_eff: f32, gate: f32, dt_s: f32) {
+        if gate <= 0.0 {
+            return;
+        }
+        let w = SVF_WN;
+        let forget = 1.0 - dt_s / CABLE_MEMORY_S;
+        let (mut num, mut den) = (self.num * forget, self.den * forget);
+        for axis in 0..2 {
+            let (qm, u_in) = (q_meas[axis], g_eff * q_meas[axis] + a_h[axis]);
+            let (Some(sq), Some(su)) = (self.svf_q.get_mut(axis), self.svf_u.get_mut(axis)) else {
+                continue;
+            };
+            let q_dd = w * w * (qm - sq.x) - 2.0 * SVF_ZETA * w * sq.y;
+            sq.y += dt_s * q_dd;
+            sq.x += dt_s * sq.y;
+            let u_dd = w * w * (u_in - su.x) - 2.0 * SVF_ZETA * w * su.y;
+            su.y += dt_s * u_dd;
+            su.x += dt_s * su.y;
+            num -= gate * q_dd * su.x;
+            den += gate * su.x * su.x;
+        }
+        if num.is_finite() && den.is_finite() {
+            self.num = num;
+            self.den = den;
+        } else {
+            self.reset();
+        }
+    }
+
+    /// The cable length to fly with \[m\]: the estimate weighed against `setting_m` by the
+    /// excitation seen, within the parameter's range.
+    pub fn cable_m(&self, setting_m: f32) -> f32 {
+        if !(self.den > 0.0 && self.num > 0.0) {
+            return setting_m;
+        }
+        let l_hat = clamp(self.den / self.num, 0.1, 3.0);
+        let c = self.den / (self.den + CABLE_TRUST);
+        let l = c * l_hat + (1.0 - c) * setting_m;
+        if l.is_finite() { l } else { setting_m }
     }
 }
 
@@ -395,6 +481,7 @@ mod tests {
             shaper: ShaperKind::Zvd,
             generator: false,
             cable_m: l,
+            estimate_cable: false,
             k_angle: 0.0,
             k_rate: 0.6,
             obs_factor: 2.0,
@@ -485,6 +572,30 @@ mod tests {
         let (q, r) = observe(0.0, 0.5);
         println!("L setting 50 % short: {q:.4}, {r:.4}");
         assert!(q < 0.06 && r < 0.7, "L off: {q} {r}");
+    }
+
+    #[test]
+    fn cable_length_is_estimated_from_the_swing() {
+        // A 1.5 m pendulum swinging under a weaving vehicle, the setting 50 % off either way.
+        for (l, setting) in [(1.5f64, 0.75f32), (1.5, 2.25), (0.3, 0.15), (0.5, 0.75)] {
+            let mut est = CableEstimator::new();
+            assert_eq!(est.cable_m(setting), setting, "nothing seen: the setting");
+            let (mut th, mut w) = (0.2f64, 0.0f64);
+            for k in 0..3000 {
+                let t = k as f64 * DT as f64;
+                let a = 0.8 * (0.9 * t).sin();
+                for _ in 0..10 {
+                    let (t2, w2) = pendulum(th, w, a, l, DT as f64 / 10.0);
+                    th = t2;
+                    w = w2;
+                }
+                let q = Vector2::new(th.sin() as f32, 0.0);
+                est.step(&q, &Vector2::new(a as f32, 0.0), GRAVITY_M_S2, 1.0, DT);
+            }
+            let got = est.cable_m(setting);
+            println!("L {l} m, setting {setting} m: estimate {got:.3} m");
+            assert!((got as f64 - l).abs() < 0.08 * l, "L {l}: {got} (setting {setting})");
+        }
     }
 
     #[test]
