@@ -252,6 +252,9 @@ const CABLE_MEMORY_S: f32 = 20.0;
 /// Excitation Σu² \[(m/s²)²\] at which the estimate and the setting weigh equally (about one
 /// period of a 4° swing); below it the setting `PLB_SW_L` dominates.
 const CABLE_TRUST: f32 = 50.0;
+/// Time constant of the high-pass in front of the estimator \[s\] (below the slowest
+/// pendulum: 2π/√(g/3 m) = 3.5 s period).
+const HIGH_PASS_S: f32 = 3.0;
 
 /// The cable length from the swing itself: least squares on the pendulum `L q̈ = −u`,
 /// `u = g_eff q + a_h`, written as `q̈ = −θ u`, `θ = 1/L` (the noisy second derivative is the
@@ -265,6 +268,10 @@ pub struct CableEstimator {
     svf_q: [Vector2<f32>; 2],
     /// Per axis: filtered u and its rate.
     svf_u: [Vector2<f32>; 2],
+    /// Slow means of q and of the acceleration, removed first (steady wind drag, steady
+    /// cable angles: not pendulum motion, and they would bias θ).
+    q_mean: Vector2<f32>,
+    a_mean: Vector2<f32>,
     /// Σ −q̈_f u_f and Σ u_f², forgetting.
     num: f32,
     den: f32,
@@ -289,6 +296,11 @@ impl CableEstimator {
         }
         let w = SVF_WN;
         let forget = 1.0 - dt_s / CABLE_MEMORY_S;
+        // High-pass both sides alike (a linear filter keeps the equation): τ = HIGH_PASS_S.
+        let k = dt_s / (HIGH_PASS_S + dt_s);
+        self.q_mean += (q_meas - self.q_mean) * k;
+        self.a_mean += (a_h - self.a_mean) * k;
+        let (q_meas, a_h) = (q_meas - self.q_mean, a_h - self.a_mean);
         let (mut num, mut den) = (self.num * forget, self.den * forget);
         for axis in 0..2 {
             let (qm, u_in) = (q_meas[axis], g_eff * q_meas[axis] + a_h[axis]);
