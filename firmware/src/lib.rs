@@ -42,6 +42,7 @@ pub mod sogp;
 pub mod thrust_att;
 pub mod tick;
 pub mod timing;
+pub mod ulog;
 
 #[cfg(test)]
 mod flight_tests;

@@ -448,6 +448,11 @@ impl<const N: usize> Autopilot<N> {
     pub fn altitude_m(&self) -> f32 {
         self.vehicle.last_sample.map_or(0.0, |n| -(n.pos_ned_m.dot(&e3())))
     }
+
+    /// The last navigation sample the core accepted: what the telemetry reports (for logs).
+    pub fn last_sample(&self) -> Option<&NavSample> {
+        self.vehicle.last_sample.as_ref()
+    }
 }
 
 /// The autopilot as the board tick runs it; links by their index in [`Link::ALL`].

@@ -2,6 +2,7 @@
 //! lockstep runner around the flight core, the paper's scenarios, metrics, logs and plots.
 
 pub mod board;
+pub mod flightlog;
 pub mod ground;
 pub mod log;
 pub mod metrics;

@@ -93,9 +93,65 @@ impl Row {
     }
 }
 
+/// The CSV's metadata header: `#` lines (pandas `comment='#'`, numpy `comments='#'`) naming
+/// the program, scenario, controller, seed and every parameter.
+pub fn csv_metadata(meta: &crate::flightlog::LogMeta, params: &plumb_firmware::Params) -> String {
+    use plumb_firmware::params::{PARAM_TABLE, ParamId};
+    let mut text = format!(
+        "# plumb-sitl {}\n# scenario: {}\n# controller: {}\n# seed: {}\n# units: SI, NED world frame, FRD body frame, radians\n",
+        env!("CARGO_PKG_VERSION"),
+        meta.scenario,
+        meta.controller,
+        meta.seed
+    );
+    let list: Vec<String> = ParamId::ALL
+        .iter()
+        .zip(PARAM_TABLE)
+        .map(|(&id, i)| format!("{}={}", i.name, params.get(id)))
+        .collect();
+    text.push_str(&format!("# params: {}\n", list.join(" ")));
+    text
+}
+
+/// `v` with `sig` significant digits, shortest form, and never `-0`.
+pub fn fmt_sig(v: f64, sig: usize) -> String {
+    if v == 0.0 {
+        return "0".into();
+    }
+    if !v.is_finite() {
+        return v.to_string();
+    }
+    let digits = sig as i32 - 1 - v.abs().log10().floor() as i32;
+    let text = if digits > 0 { format!("{:.*}", digits as usize, v) } else { format!("{v:.0}") };
+    let text =
+        if text.contains('.') { text.trim_end_matches('0').trim_end_matches('.').to_string() } else { text };
+    if text == "-0" { "0".into() } else { text }
+}
+
+/// Significant digits of the CSV files: f32-level, far below the sensors' noise.
+pub const CSV_SIGNIFICANT_DIGITS: usize = 7;
+
+impl Row {
+    /// The row as one CSV line with [`CSV_SIGNIFICANT_DIGITS`] (what `--out` writes; the golden
+    /// trajectory keeps [`Row::csv_line`]'s exact round trip).
+    pub fn csv_line_compact(&self) -> String {
+        self.values().iter().map(|&v| fmt_sig(v, CSV_SIGNIFICANT_DIGITS)).collect::<Vec<_>>().join(",")
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn compact_values_keep_seven_digits_and_drop_negative_zero() {
+        assert_eq!(fmt_sig(-0.0, 7), "0");
+        assert_eq!(fmt_sig(-1e-12, 7), "-0.000000000001");
+        assert_eq!(fmt_sig(0.1 + 0.2, 7), "0.3");
+        assert_eq!(fmt_sig(123456789.0, 7), "123456789");
+        assert_eq!(fmt_sig(-1.234567891, 7), "-1.234568");
+        assert_eq!(fmt_sig(5.0, 7), "5");
+    }
 
     #[test]
     fn header_and_line_have_the_same_number_of_columns() {

@@ -11,7 +11,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::{Parser, Subcommand, ValueEnum};
 use plumb_firmware::Controller;
-use plumb_sitl::log::csv_header;
+use plumb_firmware::Params;
+use plumb_firmware::params::ParamId;
+use plumb_sitl::flightlog::{LogMeta, write_run_ulog};
+use plumb_sitl::log::{csv_header, csv_metadata};
 use plumb_sitl::plot;
 use plumb_sitl::report::{compare_table, run_summary};
 use plumb_sitl::runner::{RunOutput, RunSpec, run};
@@ -92,9 +95,12 @@ struct ServeArgs {
     /// Sensor model
     #[arg(long, value_enum, default_value_t = SensorPreset::Ideal)]
     sensors: SensorPreset,
-    /// Write the per-step CSV log into this directory (flushed at Ctrl-C)
+    /// Write the per-step CSV log and one ULog per arming (as PX4) into this directory
     #[arg(long)]
     log: Option<PathBuf>,
+    /// Write every MAVLink frame sent and received into this tlog (mavlogdump.py, MAVExplorer)
+    #[arg(long)]
+    tlog: Option<PathBuf>,
     /// Stop after this much simulated time [s] (default: run until Ctrl-C)
     #[arg(long)]
     duration: Option<f64>,
@@ -189,13 +195,29 @@ fn writable_dir(dir: &Path) -> Result<(), String> {
     Ok(())
 }
 
-fn write_csv(path: &Path, out: &RunOutput) -> Result<(), String> {
+/// The core's parameters of a run (as the runner sets them).
+fn run_params(s: &RunSpec) -> Result<Params, String> {
+    let mut params = Params::new();
+    params.set(ParamId::PLB_CTRL, s.controller.param_value()).map_err(|e| format!("PLB_CTRL: {e:?}"))?;
+    for (id, v) in &s.params {
+        params.set(*id, *v).map_err(|e| format!("{} = {v}: {e:?}", id.info().name))?;
+    }
+    Ok(params)
+}
+
+fn log_meta(s: &RunSpec) -> LogMeta {
+    LogMeta { scenario: s.scenario.name().into(), controller: s.controller.name().into(), seed: s.seed }
+}
+
+fn write_csv(path: &Path, s: &RunSpec, out: &RunOutput) -> Result<(), String> {
     let f = std::fs::File::create(path).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     let mut w = std::io::BufWriter::new(f);
+    let params = run_params(s)?;
     let mut emit = || -> std::io::Result<()> {
+        write!(w, "{}", csv_metadata(&log_meta(s), &params))?;
         writeln!(w, "{}", csv_header())?;
         for r in &out.rows {
-            writeln!(w, "{}", r.csv_line())?;
+            writeln!(w, "{}", r.csv_line_compact())?;
         }
         w.flush()
     };
@@ -258,7 +280,14 @@ fn execute(cli: Cli) -> Result<(), String> {
             let s = spec(scenario, controller, &vehicle);
             let result = run(&s).map_err(|e| e.to_string())?;
             if let Some(dir) = &out {
-                write_csv(&dir.join(format!("{}-{}.csv", scenario.name(), s.controller.name())), &result)?;
+                let stem = format!("{}-{}", scenario.name(), s.controller.name());
+                write_csv(&dir.join(format!("{stem}.csv")), &s, &result)?;
+                write_run_ulog(
+                    &dir.join(format!("{stem}.ulg")),
+                    &result.rows,
+                    &log_meta(&s),
+                    &run_params(&s)?,
+                )?;
                 let title = format!("{} / {}", scenario.name(), s.controller.name());
                 plot::single_run(dir, &title, s.controller.name(), &result.rows)
                     .map_err(|e| e.to_string())?;
@@ -286,7 +315,7 @@ fn execute(cli: Cli) -> Result<(), String> {
                 let s = spec(scenario, c, &vehicle);
                 let r = run(&s).map_err(|e| e.to_string())?;
                 if let Some(dir) = &out {
-                    write_csv(&dir.join(format!("{}-{}.csv", scenario.name(), c.name())), &r)?;
+                    write_csv(&dir.join(format!("{}-{}.csv", scenario.name(), c.name())), &s, &r)?;
                 }
                 results.push(r);
                 bar.inc(1);
@@ -306,8 +335,7 @@ fn execute(cli: Cli) -> Result<(), String> {
     }
 }
 
-/// PX4's default home (Zurich), as `PX4_HOME_LAT/LON/ALT`.
-const DEFAULT_HOME: (f64, f64, f32) = (47.397742, 8.545594, 488.0);
+use plumb_sitl::serve::DEFAULT_HOME;
 
 fn parse_home(arg: Option<&str>) -> Result<(f64, f64, f32), String> {
     let text = match arg {
@@ -366,6 +394,7 @@ fn serve_mode(a: &ServeArgs) -> Result<(), String> {
         wind_ned_m_s: parse_wind(a.wind.as_deref())?,
         sensors: a.sensors.into(),
         log_dir: a.log.clone(),
+        tlog: a.tlog.clone(),
         duration_s: a.duration,
         status_line: std::io::stdout().is_terminal(),
     };

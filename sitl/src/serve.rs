@@ -20,12 +20,16 @@ use plumb_firmware::params::ParamId;
 use plumb_firmware::tick::BoardLoop;
 use plumb_firmware::timing::PERIOD_US;
 use plumb_firmware::{Controller, Params};
-use plumb_hal::{Clock, Instant};
+use plumb_hal::{ByteLink, Clock, ErrorKind, Instant};
 use plumb_mavlink::{Autopilot, Home};
 
 use crate::board::SimBoard;
+use crate::flightlog::{
+    Estimate, FlightLog, LogFrame, LogMeta, Tlog, px4_nav_state, split_frames, statustext, unix_now_us,
+    utc_from_unix,
+};
 use crate::ground::Ground;
-use crate::log::{Row, csv_header};
+use crate::log::{Row, csv_header, csv_metadata};
 use crate::pacer::{HostClock, LatenessStats, Pacer};
 use crate::plant::{Plant, PlantParams};
 use crate::runner::{GP_BUDGET, PERIOD_S, log_row, v3};
@@ -41,6 +45,12 @@ pub const GCS_REMOTE: u16 = 14550;
 pub const API_LOCAL_BASE: u16 = 14580;
 /// Base of the API link's remote port (MAVSDK's default 14540).
 pub const API_REMOTE_BASE: u16 = 14540;
+
+/// PX4's default home (Zurich), as `PX4_HOME_LAT/LON/ALT`.
+pub const DEFAULT_HOME: (f64, f64, f32) = (47.397742, 8.545594, 488.0);
+
+/// Ticks per ULog record in serve mode: 50 Hz, PX4's rate for its estimator topics.
+const ULOG_EVERY_TICKS: u64 = 2;
 
 /// Wall time between two refreshes of the status line \[µs\].
 const STATUS_PERIOD_US: u64 = 500_000;
@@ -65,8 +75,10 @@ pub struct ServeConfig {
     pub wind_ned_m_s: [f64; 3],
     /// Sensor model.
     pub sensors: SensorConfig,
-    /// Directory for the per-step CSV log.
+    /// Directory for the per-step CSV log and one ULog per arming.
     pub log_dir: Option<PathBuf>,
+    /// File for the tlog of every MAVLink frame sent and received.
+    pub tlog: Option<PathBuf>,
     /// Stop after this much simulated time \[s\] (None: until Ctrl-C).
     pub duration_s: Option<f64>,
     /// Print the live status line.
@@ -142,7 +154,20 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
             format!("cannot bind UDP port {local}: {e} (is another plumb-sitl on --instance {i}?)")
         })
     };
-    let mut links = [bind(GCS_LOCAL_BASE + i, GCS_REMOTE)?, bind(API_LOCAL_BASE + i, API_REMOTE_BASE + i)?];
+    let tap = cfg.tlog.is_some() || cfg.log_dir.is_some();
+    let mut links = [
+        Tapped::new(bind(GCS_LOCAL_BASE + i, GCS_REMOTE)?, tap),
+        Tapped::new(bind(API_LOCAL_BASE + i, API_REMOTE_BASE + i)?, tap),
+    ];
+    let mut tlog = cfg.tlog.as_deref().map(Tlog::create).transpose()?;
+    let unix_start_us = unix_now_us();
+    let meta = LogMeta {
+        scenario: format!("serve instance {i}"),
+        controller: cfg.controller.name().into(),
+        seed: 0,
+    };
+    let mut ulog: Option<FlightLog> = None;
+    let mut ulogs_written = 0u32;
     let mut log = match &cfg.log_dir {
         Some(dir) => {
             std::fs::create_dir_all(dir)
@@ -151,7 +176,16 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
             let f =
                 std::fs::File::create(&path).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
             let mut w = std::io::BufWriter::new(f);
-            writeln!(w, "{}", csv_header()).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+            let meta = LogMeta {
+                scenario: format!("serve instance {i}"),
+                controller: cfg.controller.name().into(),
+                seed: 0,
+            };
+            let mut p = Params::new();
+            p.set(ParamId::PLB_CTRL, cfg.controller.param_value()).map_err(|e| format!("PLB_CTRL: {e:?}"))?;
+            write!(w, "{}", csv_metadata(&meta, &p))
+                .and_then(|()| writeln!(w, "{}", csv_header()))
+                .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
             Some(w)
         }
         None => None,
@@ -182,11 +216,46 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
         let now = Instant::from_micros(k * PERIOD_US);
         board.set_time(now);
         let out = board_loop.tick(&mut board, &mut links, &mut *ap, now);
+        let t_us = now.as_micros();
+        let mut texts = Vec::new();
+        for (li, link) in links.iter_mut().enumerate() {
+            for (sent, bytes) in link.taken.drain(..) {
+                if let Some(t) = tlog.as_mut() {
+                    t.record(unix_start_us + t_us, &bytes);
+                }
+                // Every link carries the same STATUSTEXTs: the GCS link's are the log's.
+                if sent && li == 0 {
+                    texts.extend(split_frames(&bytes).into_iter().filter_map(statustext));
+                }
+            }
+        }
+        let sp = v3(&ap.navigator().setpoint().pos.pos_ned_m);
+        let row: Row = log_row(now.as_secs_f64(), &board, sp, sp, &out);
         if let Some(w) = log.as_mut() {
-            let sp = v3(&ap.navigator().setpoint().pos.pos_ned_m);
-            let row: Row = log_row(now.as_secs_f64(), &board, sp, sp, &out);
             // A full disk must not stop the vehicle: the log is best effort.
-            let _ = writeln!(w, "{}", row.csv_line());
+            let _ = writeln!(w, "{}", row.csv_line_compact());
+        }
+        if let Some(dir) = &cfg.log_dir {
+            let armed = ap.navigator().is_armed();
+            if armed && ulog.is_none() {
+                ulogs_written += 1;
+                let (y, mo, d, h, mi, se) = utc_from_unix((unix_start_us + t_us) / 1_000_000);
+                let name =
+                    format!("{y:04}-{mo:02}-{d:02}_{h:02}_{mi:02}_{se:02}_i{i}_{ulogs_written:03}.ulg");
+                ulog = Some(FlightLog::create(&dir.join(name), t_us, &meta, ap.core().params())?);
+            }
+            if let Some(l) = ulog.as_mut() {
+                l.params(ap.core().params());
+                for (severity, text) in &texts {
+                    l.text(*severity, t_us, text);
+                }
+                if k.is_multiple_of(ULOG_EVERY_TICKS) || !armed {
+                    l.frame(&serve_frame(t_us, row, &ap, cfg, board.status.battery));
+                }
+            }
+            if !armed && let Some(l) = ulog.take() {
+                l.finish()?;
+            }
         }
         board.advance(PLANT_SUBSTEPS, PERIOD_S / PLANT_SUBSTEPS as f64);
         if cfg.status_line && pacer.clock().now().micros_since(last_status) >= STATUS_PERIOD_US {
@@ -209,8 +278,83 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     if let Some(mut w) = log {
         w.flush().map_err(|e| format!("cannot flush the log: {e}"))?;
     }
+    if let Some(l) = ulog {
+        l.finish()?;
+    }
+    if let Some(t) = tlog.as_mut() {
+        t.flush().map_err(|e| format!("cannot flush the tlog: {e}"))?;
+    }
     if cfg.status_line {
         println!();
     }
     Ok(ServeSummary { sim_time_s: Instant::from_micros(k * PERIOD_US).as_secs_f64(), timing: pacer.stats() })
+}
+
+/// What the ULog shows of one serve tick: the autopilot's estimate (as its telemetry) and the
+/// plant's truth.
+fn serve_frame(
+    t_us: u64,
+    row: Row,
+    ap: &Autopilot<GP_BUDGET>,
+    cfg: &ServeConfig,
+    battery: Option<plumb_hal::BatteryStatus>,
+) -> LogFrame {
+    let est = ap.last_sample().map_or(
+        Estimate {
+            pos_ned_m: row.pos_ned_m.map(|v| v as f32),
+            vel_ned_m_s: row.vel_ned_m_s.map(|v| v as f32),
+            q_frd_to_ned: nalgebra::UnitQuaternion::identity(),
+        },
+        |n| Estimate {
+            pos_ned_m: n.pos_ned_m.into(),
+            vel_ned_m_s: n.vel_ned_m_s.into(),
+            q_frd_to_ned: n.q_frd_to_ned,
+        },
+    );
+    let g = ap.home().local_to_global(est.pos_ned_m);
+    LogFrame {
+        t_us,
+        row,
+        est,
+        home: cfg.home,
+        global: (f64::from(g.lat_e7) * 1e-7, f64::from(g.lon_e7) * 1e-7, g.alt_amsl_m),
+        armed: ap.navigator().is_armed(),
+        nav_state: px4_nav_state(ap.navigator().mode()),
+        system_id: system_id(cfg.instance),
+        battery,
+    }
+}
+
+/// A link whose traffic is also kept for the tlog and the ULog's messages (`tap` on).
+#[derive(Debug)]
+struct Tapped {
+    link: UdpLink,
+    tap: bool,
+    /// (sent, bytes) since the last drain.
+    taken: Vec<(bool, Vec<u8>)>,
+}
+
+impl Tapped {
+    fn new(link: UdpLink, tap: bool) -> Self {
+        Self { link, tap, taken: Vec::new() }
+    }
+}
+
+impl ByteLink for Tapped {
+    type Error = ErrorKind;
+
+    fn read(&mut self, buf: &mut [u8]) -> Result<usize, ErrorKind> {
+        let n = self.link.read(buf)?;
+        if self.tap && n > 0 {
+            self.taken.push((false, buf.get(..n).unwrap_or(&[]).to_vec()));
+        }
+        Ok(n)
+    }
+
+    fn write(&mut self, bytes: &[u8]) -> Result<usize, ErrorKind> {
+        if self.tap {
+            self.taken.push((true, bytes.to_vec()));
+        }
+        self.link.write(bytes)
+    }
 }
