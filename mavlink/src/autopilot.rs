@@ -449,6 +449,11 @@ impl<const N: usize> Autopilot<N> {
         self.vehicle.last_sample.map_or(0.0, |n| -(n.pos_ned_m.dot(&e3())))
     }
 
+    /// Give SYSTEM_TIME the Unix time at boot \[µs\] (a GPS or RTC time; the SITL's host clock).
+    pub fn set_unix_time_at_boot_us(&mut self, us: u64) {
+        self.endpoint.cfg.unix_time_at_boot_us = us;
+    }
+
     /// The last navigation sample the core accepted: what the telemetry reports (for logs).
     pub fn last_sample(&self) -> Option<&NavSample> {
         self.vehicle.last_sample.as_ref()

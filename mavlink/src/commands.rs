@@ -36,6 +36,10 @@ pub const CMD_REQUEST_MESSAGE: u16 = 512;
 pub const CMD_REQUEST_PROTOCOL_VERSION: u16 = 519;
 /// MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES.
 pub const CMD_REQUEST_AUTOPILOT_CAPABILITIES: u16 = 520;
+/// MAV_CMD_DO_LAND_START (MAVProxy's `land`).
+pub const CMD_DO_LAND_START: u16 = 189;
+/// MAV_CMD_GET_HOME_POSITION (deprecated for REQUEST_MESSAGE(242), still sent by MAVProxy and old QGC).
+pub const CMD_GET_HOME_POSITION: u16 = 410;
 /// ARM_DISARM param2 that forces arming or disarming.
 pub const ARM_FORCE_MAGIC: f32 = 21196.0;
 
@@ -115,6 +119,15 @@ impl Endpoint {
                 follow_up = msg_id;
                 outcome
             }
+            CMD_GET_HOME_POSITION => {
+                let (outcome, msg_id) =
+                    request_message(mav::HOME_POSITION_DATA::ID as f32, vehicle.telemetry().home.is_some());
+                follow_up = msg_id;
+                outcome
+            }
+            // Plumb's missions have no landing sequence yet: land where the vehicle is (PX4
+            // would jump to the mission's DO_LAND_START item).
+            CMD_DO_LAND_START => vehicle.land(),
             CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
                 follow_up = Some(mav::AUTOPILOT_VERSION_DATA::ID);
                 Outcome::ACCEPTED

@@ -12,6 +12,7 @@
 use crate::frame::{
     Frame, FrameReader, FrameWriter, MAX_PAYLOAD_LEN, MAX_TX_FRAME_LEN, ReaderStats, v2_frame_len,
 };
+use crate::services;
 use crate::streams::{self, Emit, STREAM_COUNT, STREAMS, Snapshot};
 use crate::vehicle::{
     Event, MissionList, MissionState, OffboardSetpoint, StatusText, Vehicle, VehicleStatus,
@@ -44,6 +45,9 @@ pub struct Config {
     pub product_id: u16,
     /// AUTOPILOT_VERSION uid (unique per vehicle).
     pub uid: u64,
+    /// Unix time at boot \[µs\] for SYSTEM_TIME (0: unknown, as MAVLink's 0; a board with a
+    /// GPS or RTC time sets it).
+    pub unix_time_at_boot_us: u64,
 }
 
 impl Config {
@@ -55,6 +59,7 @@ impl Config {
             vendor_id: 0,
             product_id: 0,
             uid: system_id as u64,
+            unix_time_at_boot_us: 0,
         }
     }
 }
@@ -153,6 +158,7 @@ fn serialize_sent(msg: &MavMessage, payload: &mut [u8; MAX_PAYLOAD_LEN]) -> Opti
         PARAM_VALUE => PARAM_VALUE_DATA,
         PARAM_ERROR => PARAM_ERROR_DATA,
         PING => PING_DATA,
+        SYSTEM_TIME => SYSTEM_TIME_DATA,
     )
 }
 
@@ -514,6 +520,8 @@ impl Endpoint {
                     self.count_ignored(link);
                 }
             }
+            services::FTP_ID => self.on_ftp(link, src, frame.payload()),
+            services::TIMESYNC_ID => self.on_timesync(link, src, frame.payload(), now),
             _ => match wire::decode_handled(frame) {
                 Some(Ok(msg)) => self.on_message(link, src, &msg, wire::mission_type(frame), now, vehicle),
                 Some(Err(_)) => bump(&mut self.link_mut(link).stats.parse_errors),

@@ -47,7 +47,7 @@
 //!
 //! # Known limits
 //!
-//! No message signing, FTP, PARAM_EXT, SET_ATTITUDE_TARGET, geofence or rally points; one
+//! No message signing, FTP (every request gets a NAK at once), PARAM_EXT, SET_ATTITUDE_TARGET, geofence or rally points; one
 //! mission upload at a time; STATUSTEXT is cut at 50 bytes (not chunked).
 #![no_std]
 // Nothing on the loop path may panic: no unwrap/expect/panic!, no unchecked indexing (tests may).
@@ -69,6 +69,7 @@ mod mission;
 mod offboard;
 mod params;
 pub mod px4;
+mod services;
 mod streams;
 mod vehicle;
 mod wire;

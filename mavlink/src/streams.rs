@@ -26,7 +26,7 @@ const fn every(msg_id: u32, interval_us: u32) -> StreamDefault {
 }
 
 /// Number of streams in [`STREAMS`].
-pub const STREAM_COUNT: usize = 13;
+pub const STREAM_COUNT: usize = 14;
 
 /// Name of the NAMED_VALUE_FLOAT carrying the swing angle α \[rad\].
 pub const NAME_SWING_ALPHA: &str = "SWING_A";
@@ -53,6 +53,8 @@ pub const STREAMS: [StreamDefault; STREAM_COUNT] = [
     every(MISSION_CURRENT_DATA::ID, 1_000_000),
     // α, β and mass: three NAMED_VALUE_FLOATs per period.
     every(NAMED_VALUE_FLOAT_DATA::ID, 200_000),
+    // PX4 streams it at 1 Hz; MAVSDK's unix_epoch_time reads it.
+    every(SYSTEM_TIME_DATA::ID, 1_000_000),
 ];
 
 /// Index of `msg_id` in [`STREAMS`].
@@ -120,6 +122,13 @@ pub(crate) fn build(msg_id: u32, s: &Snapshot, emit: &mut impl FnMut(Emit<'_>)) 
     let t = &s.telem;
     let msg = match msg_id {
         HEARTBEAT_DATA::ID => heartbeat(&s.status),
+        SYSTEM_TIME_DATA::ID => MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
+            time_unix_usec: match s.cfg.unix_time_at_boot_us {
+                0 => 0,
+                boot => boot.saturating_add(s.now_us),
+            },
+            time_boot_ms: s.time_boot_ms(),
+        }),
         SYS_STATUS_DATA::ID => sys_status(t, s.rx_errors),
         EXTENDED_SYS_STATE_DATA::ID => extended_sys_state(s.status.landed),
         ATTITUDE_DATA::ID => {

@@ -195,6 +195,7 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     params.set(ParamId::PLB_CTRL, cfg.controller.param_value()).map_err(|e| format!("PLB_CTRL: {e:?}"))?;
     let home = Home::from_degrees(lat, lon, alt);
     let mut ap: Box<Autopilot<GP_BUDGET>> = Box::new(Autopilot::new(params, system_id(i), home));
+    ap.set_unix_time_at_boot_us(unix_start_us);
 
     // On the ground at home, motors stopped.
     let mut initial = Plant::hover_state(&cfg.plant, false);

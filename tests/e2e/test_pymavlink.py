@@ -322,3 +322,29 @@ def test_offboard_follows_setpoints_falls_back_to_hold_and_controller_switches_o
     link.wait_mode(PX4_MAIN_AUTO, PX4_SUB_LOITER, timeout_s=link.v.wall_seconds(5))
     lp = link.recv("LOCAL_POSITION_NED", 2)
     assert abs(lp.x - target[0]) < 0.5 and abs(-lp.z - TAKEOFF_ALT_M) < ALT_TOL_M
+
+
+def test_ftp_gets_a_nak_at_once_and_timesync_system_time_home_and_land_start_answer(vehicle_factory):
+    link = Link(vehicle_factory())
+    m = link.m
+    # FTP OpenFileRO "@PARAM/param.pck" (MAVProxy's parameter download): NAK FileNotFound.
+    path = b"@PARAM/param.pck"
+    ftp = bytearray(251)
+    ftp[0:2] = (7).to_bytes(2, "little")
+    ftp[3], ftp[4] = 4, len(path)
+    ftp[12 : 12 + len(path)] = path
+    m.mav.file_transfer_protocol_send(0, link.v.sysid, 1, list(ftp))
+    reply = link.recv("FILE_TRANSFER_PROTOCOL", 5)
+    assert reply is not None, "no FTP reply"
+    p = bytes(reply.payload)
+    assert int.from_bytes(p[0:2], "little") == 8 and p[3] == 129 and p[5] == 4 and p[12] == 10  # NAK, FileNotFound
+    # TIMESYNC: tc1 = the vehicle's boot time [ns], ts1 echoed.
+    m.mav.timesync_send(0, 123456789)
+    ts = link.recv("TIMESYNC", 5, cond=lambda t: t.ts1 == 123456789)
+    assert ts is not None and ts.tc1 > 0
+    st = link.recv("SYSTEM_TIME", 5)
+    assert st is not None and st.time_boot_ms > 0 and st.time_unix_usec > 1_600_000_000 * 10**6
+    assert link.command(410) == M.MAV_RESULT_ACCEPTED  # MAV_CMD_GET_HOME_POSITION
+    assert link.recv("HOME_POSITION", 5) is not None
+    # DO_LAND_START (MAVProxy's `land`): known, refused on the ground, not UNSUPPORTED.
+    assert link.command(189) != M.MAV_RESULT_UNSUPPORTED
