@@ -232,6 +232,12 @@ params! {
     MIS_TAKEOFF_ALT: Float = 2.5, unit "m", min 0.5, max 500.0;
     /// RTL return altitude above home: RTL first climbs to it if lower.
     RTL_RETURN_ALT: Float = 60.0, unit "m", min 0.0, max 150.0;
+    /// Half-angle of PX4's RTL cone over home: RTL climbs only to the cone's height at the
+    /// vehicle's distance (at least 2 NAV_ACC_RAD, at most RTL_RETURN_ALT); 0: always
+    /// RTL_RETURN_ALT.
+    RTL_CONE_ANG: Int = 45.0, unit "deg", min 0.0, max 90.0;
+    /// RTL comes down over home to this altitude at the mission speeds before it lands.
+    RTL_DESCEND_ALT: Float = 30.0, unit "m", min 2.0, max 100.0;
     /// Auto-disarm this long after landing is detected (0 or less: off).
     COM_DISARM_LAND: Float = 2.0, unit "s", min -1.0, max 20.0;
     /// Auto-disarm this long after arming if the vehicle never takes off (0 or less: off).

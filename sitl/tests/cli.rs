@@ -89,9 +89,13 @@ fn run_out_writes_the_step_log_and_the_plots() {
         sitl(&["run", "--scenario", "payload-step-y", "--controller", "ibs", "--out", dir.to_str().unwrap()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let csv = std::fs::read_to_string(dir.join("payload-step-y-ibs.csv")).unwrap();
-    // A header and one row per 10 ms of the 16 s run.
-    assert_eq!(csv.lines().count(), 1 + 1600);
-    assert!(csv.lines().next().unwrap().contains("alpha_rad"));
+    // `#` metadata lines, a header and one row per 10 ms of the 16 s run.
+    let meta = csv.lines().take_while(|l| l.starts_with('#')).count();
+    assert!(csv.contains("# controller: ibs\n") && csv.contains("PLB_CTRL=2"), "{}", &csv[..300]);
+    assert_eq!(csv.lines().count(), meta + 1 + 1600);
+    assert!(csv.lines().nth(meta).unwrap().contains("alpha_rad"));
+    let ulog = std::fs::read(dir.join("payload-step-y-ibs.ulg")).unwrap();
+    assert!(ulog.starts_with(b"ULog\x01\x12\x35"));
     for png in ["position.png", "attitude.png", "motors.png", "swing.png"] {
         let bytes = std::fs::read(dir.join(png)).unwrap();
         assert!(bytes.starts_with(b"\x89PNG") && bytes.len() > 10_000, "{png}");

@@ -17,6 +17,10 @@ pub struct NavConfig {
     pub takeoff_alt_m: f32,
     /// RTL return altitude \[m\] (`RTL_RETURN_ALT`).
     pub rtl_return_alt_m: f32,
+    /// Half-angle of the RTL cone \[rad\] (`RTL_CONE_ANG`); `None`: no cone (0).
+    pub rtl_cone_half_angle_rad: Option<f32>,
+    /// Altitude over home RTL comes down to before landing \[m\] (`RTL_DESCEND_ALT`).
+    pub rtl_descend_alt_m: f32,
     /// Auto-disarm delay after landing \[µs\]; `None`: off (`COM_DISARM_LAND` ≤ 0).
     pub disarm_land_us: Option<u64>,
     /// Auto-disarm delay when armed without taking off \[µs\]; `None`: off (`COM_DISARM_PRFLT` ≤ 0).
@@ -88,6 +92,10 @@ impl NavConfig {
         NavConfig {
             takeoff_alt_m: v(P::MIS_TAKEOFF_ALT),
             rtl_return_alt_m: v(P::RTL_RETURN_ALT),
+            // PX4 constrains the half-angle to 1..89° (`rtl.cpp`); 90° leaves the 2 NAV_ACC_RAD floor.
+            rtl_cone_half_angle_rad: (v(P::RTL_CONE_ANG) > 0.0)
+                .then(|| crate::math::clamp(v(P::RTL_CONE_ANG), 1.0, 89.0) * deg),
+            rtl_descend_alt_m: v(P::RTL_DESCEND_ALT),
             disarm_land_us: delay_us(v(P::COM_DISARM_LAND)),
             disarm_preflight_us: delay_us(v(P::COM_DISARM_PRFLT)),
             offboard_loss_us: secs_to_us(v(P::COM_OF_LOSS_T)),

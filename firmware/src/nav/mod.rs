@@ -23,7 +23,7 @@
 //! | Hold | brake to the stop point and hold it; or fly to a reposition point | idle |
 //! | Takeoff | climb to the takeoff altitude, then Hold | take off |
 //! | Mission | fly the items in order; after the last, loiter (state COMPLETE) | take off first, unless the item is Land |
-//! | RTL | climb to `RTL_RETURN_ALT` if lower, fly home, land | idle |
+//! | RTL | climb to the `RTL_CONE_ANG` cone (at most `RTL_RETURN_ALT`) if lower, fly home, down to `RTL_DESCEND_ALT`, land | idle |
 //! | Land | descend here at the landing speeds | idle |
 //! | Offboard | follow the setpoints | take off if a setpoint is above |
 //!

@@ -321,6 +321,44 @@ fn rtl_climbs_returns_lands_and_disarms() {
 }
 
 #[test]
+fn rtl_from_16_m_away_at_8_m_climbs_only_to_the_cone_and_lands_at_home() {
+    // PX4 defaults: RTL_RETURN_ALT 60 m, RTL_CONE_ANG 45°: the cone is 16 m high 16 m out.
+    let mut sim = Sim::with_params(&[]);
+    sim.airborne_at(8.0);
+    assert_eq!(sim.nav.reposition(Vector3::new(16.0, 0.0, -8.0), None), Ok(()));
+    sim.run_for(20.0);
+    assert!((sim.p.xy().norm() - 16.0).abs() < 0.1);
+    let cone_alt_m = 16.0 / (45.0f32).to_radians().tan();
+    assert_eq!(sim.nav.set_mode(FlightMode::Rtl, sim.now()), Ok(()));
+    let mut max_alt: f32 = 0.0;
+    let out = sim.run_until(120.0, |s, _| {
+        max_alt = max_alt.max(s.alt_m());
+        !s.nav.is_armed()
+    });
+    assert!(out.is_some(), "RTL did not end disarmed");
+    assert!(max_alt <= cone_alt_m + 0.2 && max_alt > cone_alt_m - 0.5, "climbed to {max_alt} m");
+    assert!(sim.p.xy().norm() < 0.1);
+}
+
+#[test]
+fn rtl_from_high_up_comes_down_to_the_descend_altitude_before_landing() {
+    let mut sim = Sim::with_params(&[(ParamId::RTL_DESCEND_ALT, 5.0)]);
+    sim.airborne_at(12.0);
+    assert_eq!(sim.nav.set_mode(FlightMode::Rtl, sim.now()), Ok(()));
+    // Over home, at 12 m: down to 5 m in the Return phase, then the landing.
+    let mut saw_landing_above: Option<f32> = None;
+    let out = sim.run_until(120.0, |s, o| {
+        if o.landed_state == LandedState::Landing && saw_landing_above.is_none() {
+            saw_landing_above = Some(s.alt_m());
+        }
+        !s.nav.is_armed()
+    });
+    assert!(out.is_some());
+    let at = saw_landing_above.expect("no landing phase");
+    assert!(at < 5.0 + 0.8, "landing started at {at} m");
+}
+
+#[test]
 fn rtl_above_the_return_altitude_returns_at_the_current_altitude() {
     let mut sim = Sim::with_params(&[(ParamId::RTL_RETURN_ALT, 3.0)]);
     sim.airborne_at(6.0);
@@ -631,8 +669,11 @@ fn offboard_trajectory_with_feed_forward_is_passed_through() {
 
 #[test]
 fn repeated_mode_requests_do_not_restart_the_mode() {
-    let mut sim = Sim::with_params(&[(ParamId::RTL_RETURN_ALT, 8.0)]);
+    // Away from home (over home RTL does not climb) and without the cone: RTL climbs to 8 m.
+    let mut sim = Sim::with_params(&[(ParamId::RTL_RETURN_ALT, 8.0), (ParamId::RTL_CONE_ANG, 0.0)]);
     sim.airborne_at(3.0);
+    assert_eq!(sim.nav.reposition(Vector3::new(10.0, 0.0, -3.0), None), Ok(()));
+    sim.run_for(15.0);
     assert_eq!(sim.nav.set_mode(FlightMode::Rtl, sim.now()), Ok(()));
     sim.run_for(3.0);
     let alt = sim.alt_m();

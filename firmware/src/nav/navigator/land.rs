@@ -59,6 +59,22 @@ impl Navigator {
         (Guidance::Shaped(target, lim), phase)
     }
 
+    /// The altitude over home RTL returns at from `dist_m` away, PX4's
+    /// `calculate_return_alt_from_cone_half_angle`: within NAV_ACC_RAD twice the distance;
+    /// else the cone's height `d / tan(half-angle)`, at most RTL_RETURN_ALT and at least
+    /// 2 NAV_ACC_RAD (so it does not skim the ground). The caller keeps the current altitude if higher.
+    pub(super) fn rtl_return_alt_m(&self, dist_m: f32) -> f32 {
+        let c = &self.cfg;
+        if dist_m <= c.accept_radius_m {
+            return 2.0 * dist_m;
+        }
+        let alt = match c.rtl_cone_half_angle_rad {
+            Some(a) => (dist_m / libm::tanf(a)).min(c.rtl_return_alt_m),
+            None => c.rtl_return_alt_m,
+        };
+        alt.max(2.0 * c.accept_radius_m)
+    }
+
     pub(super) fn rtl_step(&mut self, phase: RtlPhase, vs: &VehicleState) -> Guidance {
         let auto = self.cfg.auto_limits(self.cruise_speed_m_s());
         let home = self.home_ned_m.unwrap_or(Vector3::new(vs.pos_ned_m.x, vs.pos_ned_m.y, 0.0));
@@ -70,7 +86,7 @@ impl Navigator {
             }
             let stop = self.shaper.stop_point(&auto);
             // Return at the higher of the current and the return altitude (as PX4).
-            let z_ret = stop.z.min(home.z - self.cfg.rtl_return_alt_m);
+            let z_ret = stop.z.min(home.z - self.rtl_return_alt_m((stop - home).xy().norm()));
             phase = if stop.z - z_ret > self.cfg.alt_accept_m {
                 RtlPhase::Climb { target: Vector3::new(stop.x, stop.y, z_ret) }
             } else {
@@ -86,6 +102,15 @@ impl Navigator {
             }
         }
         if let RtlPhase::Return { target } = phase {
+            let descend_z = home.z - self.cfg.rtl_descend_alt_m;
+            if Self::xy_reached(&target, vs, self.cfg.accept_radius_m)
+                && vs.pos_ned_m.z < descend_z - self.cfg.alt_accept_m
+            {
+                // Above RTL_DESCEND_ALT over home: come down to it at the auto speeds first (PX4).
+                let target = Vector3::new(home.x, home.y, descend_z);
+                self.mode = ModeState::Rtl(RtlPhase::Return { target });
+                return Guidance::Shaped(ShaperTarget::Position(target), auto);
+            }
             if Self::xy_reached(&target, vs, self.cfg.accept_radius_m) {
                 phase = RtlPhase::Land(LandPhase::Start { ne: Some(home.xy()) });
             } else {
