@@ -348,3 +348,37 @@ def test_ftp_gets_a_nak_at_once_and_timesync_system_time_home_and_land_start_ans
     assert link.recv("HOME_POSITION", 5) is not None
     # DO_LAND_START (MAVProxy's `land`): known, refused on the ground, not UNSUPPORTED.
     assert link.command(189) != M.MAV_RESULT_UNSUPPORTED
+
+
+def test_rtl_from_16_m_away_at_8_m_climbs_no_higher_than_the_cone_and_lands_home(vehicle_factory):
+    # RTL_CONE_ANG 45° (PX4's default): 16 m out the cone is 16 m high, well below RTL_RETURN_ALT 60 m.
+    link = Link(vehicle_factory())
+    gp = link.recv("GLOBAL_POSITION_INT", 10)
+    assert link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    nan = float("nan")
+    assert link.command(M.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, 8.0) == M.MAV_RESULT_ACCEPTED
+    wait_for(lambda: abs(link.altitude_m() - 8.0) < ALT_TOL_M, link.v.wall_seconds(40), "8 m")
+    north_e7 = int(round(16.0 / 111_195.0 * 1e7))
+    m = link.m
+    m.mav.command_int_send(link.v.sysid, 1, 6, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 1, 0, nan, gp.lat + north_e7, gp.lon, 8.0)
+    wait_for(
+        lambda: (lp := link.recv("LOCAL_POSITION_NED", 5)) and abs(lp.x - 16.0) < 0.3 and abs(lp.vx) < 0.1,
+        link.v.wall_seconds(60),
+        "16 m north",
+    )
+    assert link.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == M.MAV_RESULT_ACCEPTED
+    max_alt, last = 0.0, None
+    end = time.monotonic() + link.v.wall_seconds(120)
+    while time.monotonic() < end:
+        msg = link.recv(["LOCAL_POSITION_NED", "HEARTBEAT"], 5)
+        if msg is None:
+            continue
+        if msg.get_type() == "LOCAL_POSITION_NED":
+            max_alt, last = max(max_alt, -msg.z), msg
+        elif not msg.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED:
+            break
+    else:
+        raise AssertionError("RTL did not end disarmed")
+    cone_alt_m = 16.0 / math.tan(math.radians(45.0))
+    assert 8.0 + 1.0 < max_alt <= cone_alt_m + 0.3, f"climbed to {max_alt:.2f} m"
+    assert math.hypot(last.x, last.y) < 0.5, f"landed {math.hypot(last.x, last.y):.2f} m from home"
