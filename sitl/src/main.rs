@@ -71,7 +71,7 @@ struct Cli {
 /// Options of serve mode (no subcommand).
 #[derive(clap::Args, Debug)]
 struct ServeArgs {
-    /// PX4 instance i: GCS link on UDP 18570+i → 14550, API link on 14580+i → 14540+i, system id i+1 (0..9)
+    /// PX4 instance i: GCS link on UDP 18570+i → 14550, API link on 14580+i → 14540+i (14549 past 9), system id i+1 (0..243)
     #[arg(long, default_value_t = 0)]
     instance: u16,
     /// Simulated seconds per wall second (e.g. 5 runs five times faster than real time)
@@ -340,14 +340,33 @@ use plumb_sitl::serve::DEFAULT_HOME;
 fn parse_home(arg: Option<&str>) -> Result<(f64, f64, f32), String> {
     let text = match arg {
         Some(t) => t.to_string(),
-        None => match (
-            std::env::var("PX4_HOME_LAT"),
-            std::env::var("PX4_HOME_LON"),
-            std::env::var("PX4_HOME_ALT"),
-        ) {
-            (Ok(a), Ok(b), c) => format!("{a},{b},{}", c.unwrap_or_else(|_| DEFAULT_HOME.2.to_string())),
-            _ => return Ok(DEFAULT_HOME),
-        },
+        None => {
+            let var = |name: &str| match std::env::var(name) {
+                Ok(v) => Ok(Some(v)),
+                Err(std::env::VarError::NotPresent) => Ok(None),
+                Err(_) => Err(format!("{name}: not valid text")),
+            };
+            let (lat, lon, alt) = (var("PX4_HOME_LAT")?, var("PX4_HOME_LON")?, var("PX4_HOME_ALT")?);
+            if lat.is_none() && lon.is_none() && alt.is_none() {
+                return Ok(DEFAULT_HOME);
+            }
+            // Each variable on its own, as PX4 reads them: a missing one keeps the default.
+            let num = |name: &str, v: Option<String>, default: f64| -> Result<f64, String> {
+                match v {
+                    None => Ok(default),
+                    Some(t) => t
+                        .trim()
+                        .parse::<f64>()
+                        .ok()
+                        .filter(|x| x.is_finite())
+                        .ok_or_else(|| format!("{name}={t:?}: expected a number")),
+                }
+            };
+            let la = num("PX4_HOME_LAT", lat, DEFAULT_HOME.0)?;
+            let lo = num("PX4_HOME_LON", lon, DEFAULT_HOME.1)?;
+            let al = num("PX4_HOME_ALT", alt, f64::from(DEFAULT_HOME.2))?;
+            format!("{la},{lo},{al}")
+        }
     };
     let bad = || {
         format!("--home {text:?}: expected LAT,LON,ALT in degrees and metres, e.g. 47.397742,8.545594,488")
@@ -362,7 +381,7 @@ fn parse_home(arg: Option<&str>) -> Result<(f64, f64, f32), String> {
 
 fn parse_wind(arg: Option<&str>) -> Result<[f64; 3], String> {
     let Some(text) = arg else { return Ok([0.0; 3]) };
-    let bad = || format!("--wind {text:?}: expected SPEED[,FROM] in m/s and degrees, e.g. 3,270");
+    let bad = || format!("--wind {text:?}: expected SPEED[,FROM] in m/s and degrees 0..360, e.g. 3,270");
     let parts: Vec<f64> =
         text.split(',').map(|p| p.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| bad())?;
     let (speed, from_deg) = match parts.as_slice() {
@@ -370,7 +389,7 @@ fn parse_wind(arg: Option<&str>) -> Result<[f64; 3], String> {
         [s, d] => (*s, *d),
         _ => return Err(bad()),
     };
-    if !(speed.is_finite() && speed >= 0.0 && from_deg.is_finite()) {
+    if !(speed.is_finite() && speed >= 0.0 && from_deg.is_finite() && (0.0..=360.0).contains(&from_deg)) {
         return Err(bad());
     }
     // The air moves toward the opposite of where it comes from.
@@ -398,6 +417,7 @@ fn serve_mode(a: &ServeArgs) -> Result<(), String> {
         duration_s: a.duration,
         status_line: std::io::stdout().is_terminal(),
     };
+    cfg.validate()?;
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))

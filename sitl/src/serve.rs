@@ -94,6 +94,72 @@ pub struct ServeSummary {
     pub timing: LatenessStats,
 }
 
+/// Largest instance: system ids are 1..=254 and MAVSDK/QGC keep 245 and 255 for themselves,
+/// so i + 1 ≤ 244 keeps clear of both.
+pub const INSTANCE_MAX: u16 = 243;
+
+/// Where the API link of instance `i` sends: 14540+i, capped at 14549 as PX4 does for i > 9.
+pub fn api_remote_port(instance: u16) -> u16 {
+    API_REMOTE_BASE + instance.min(9)
+}
+
+/// Payloads a 17 kg quadrotor with 4 × 132 N of thrust could lift at all \[kg\].
+pub const PAYLOAD_MAX_KG: f64 = 30.0;
+/// Longest cable \[m\] (and shortest: a cable shorter than the arm is not a slung payload).
+pub const CABLE_RANGE_M: (f64, f64) = (0.05, 20.0);
+/// Strongest steady wind accepted \[m/s\] (PX4's SIM_WIND_SPD tops out near storm force).
+pub const WIND_MAX_M_S: f64 = 30.0;
+/// Home altitudes on Earth \[m AMSL\]: the Dead Sea shore to above Everest.
+pub const HOME_ALT_RANGE_M: (f32, f32) = (-500.0, 9000.0);
+/// Fastest speed factor (`--speed`).
+pub const SPEED_MAX: f64 = 1000.0;
+
+impl ServeConfig {
+    /// Check every figure before anything is printed or bound: one line saying which and why.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.speed.is_finite() && self.speed > 0.0 && self.speed <= SPEED_MAX) {
+            return Err(format!(
+                "--speed {}: must be in (0, {SPEED_MAX}] simulated seconds per second",
+                self.speed
+            ));
+        }
+        let (lat, lon, alt) = self.home;
+        if !(lat.is_finite() && lon.is_finite() && lat.abs() <= 90.0 && lon.abs() <= 180.0) {
+            return Err(format!("home {lat},{lon}: latitude must be within ±90°, longitude within ±180°"));
+        }
+        if !(alt.is_finite() && (HOME_ALT_RANGE_M.0..=HOME_ALT_RANGE_M.1).contains(&alt)) {
+            return Err(format!(
+                "home altitude {alt} m: must be within {} to {} m AMSL",
+                HOME_ALT_RANGE_M.0, HOME_ALT_RANGE_M.1
+            ));
+        }
+        let kg = self.plant.payload_kg;
+        if !(kg.is_finite() && (0.0..=PAYLOAD_MAX_KG).contains(&kg)) {
+            return Err(format!("--payload-kg {kg}: must be within 0 to {PAYLOAD_MAX_KG} kg"));
+        }
+        let l = self.plant.cable_m;
+        if !(l.is_finite() && (CABLE_RANGE_M.0..=CABLE_RANGE_M.1).contains(&l)) {
+            return Err(format!(
+                "--cable-m {l}: must be within {} to {} m",
+                CABLE_RANGE_M.0, CABLE_RANGE_M.1
+            ));
+        }
+        let w = self.wind_ned_m_s;
+        let speed = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
+        if !(speed.is_finite() && speed <= WIND_MAX_M_S) {
+            return Err(format!("--wind {speed:.1} m/s: at most {WIND_MAX_M_S} m/s"));
+        }
+        if self.instance > INSTANCE_MAX {
+            return Err(format!(
+                "--instance {}: 0 to {INSTANCE_MAX} (system id i+1 must stay below MAVSDK's 245)",
+                self.instance
+            ));
+        }
+        self.plant.validate().map_err(|e| e.to_string())?;
+        self.sensors.validate()
+    }
+}
+
 /// The system id of instance `i` (PX4: i + 1).
 pub fn system_id(instance: u16) -> u8 {
     u8::try_from(instance + 1).unwrap_or(u8::MAX)
@@ -111,8 +177,8 @@ pub fn banner(cfg: &ServeConfig) -> String {
         "plumb-sitl: instance {i} (system id {sid}), {ctrl}, payload {kg} kg on {l} m, speed {sp}x, home {la:.6},{lo:.6},{al}\n\
          \x20 QGroundControl  listens on UDP {gcs} by default (vehicle link {gl})\n\
          \x20 MAVProxy        mavproxy.py --master=udpin:0.0.0.0:{gcs}\n\
-         \x20 MAVSDK          udpin://0.0.0.0:{api} (vehicle link {al2})\n\
-         \x20 pymavlink       mavutil.mavlink_connection('udpin:0.0.0.0:{api}')\n\
+         \x20 MAVSDK          udpin://0.0.0.0:{api_remote} (vehicle link {al2})\n\
+         \x20 pymavlink       mavutil.mavlink_connection('udpin:0.0.0.0:{api_remote}')\n\
          \x20 Ctrl-C stops the vehicle.",
         sid = system_id(i),
         ctrl = cfg.controller.name(),
@@ -124,31 +190,16 @@ pub fn banner(cfg: &ServeConfig) -> String {
         al = cfg.home.2,
         gcs = GCS_REMOTE,
         gl = GCS_LOCAL_BASE + i,
-        api = API_REMOTE_BASE + i,
         al2 = API_LOCAL_BASE + i,
+        api_remote = api_remote_port(i),
     )
 }
 
 /// Run the vehicle until `stop` is set (Ctrl-C) or the duration has passed.
 pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, String> {
-    if !(cfg.speed.is_finite() && cfg.speed > 0.0) {
-        return Err(format!(
-            "--speed {}: must be a positive number of simulated seconds per second",
-            cfg.speed
-        ));
-    }
+    cfg.validate()?;
     let (lat, lon, alt) = cfg.home;
-    if !(lat.is_finite() && lon.is_finite() && alt.is_finite() && lat.abs() <= 90.0 && lon.abs() <= 180.0) {
-        return Err(format!(
-            "--home {lat},{lon},{alt}: latitude must be within ±90°, longitude within ±180°"
-        ));
-    }
-    cfg.plant.validate().map_err(|e| e.to_string())?;
-    cfg.sensors.validate()?;
     let i = cfg.instance;
-    if i > 9 {
-        return Err(format!("--instance {i}: PX4's layout allows 0 to 9 (API port 14540+i ≤ 14549)"));
-    }
     let bind = |local: u16, remote: u16| {
         UdpLink::bind(addr(local, true), addr(remote, false)).map_err(|e| {
             format!("cannot bind UDP port {local}: {e} (is another plumb-sitl on --instance {i}?)")
@@ -157,7 +208,7 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     let tap = cfg.tlog.is_some() || cfg.log_dir.is_some();
     let mut links = [
         Tapped::new(bind(GCS_LOCAL_BASE + i, GCS_REMOTE)?, tap),
-        Tapped::new(bind(API_LOCAL_BASE + i, API_REMOTE_BASE + i)?, tap),
+        Tapped::new(bind(API_LOCAL_BASE + i, api_remote_port(i))?, tap),
     ];
     let mut tlog = cfg.tlog.as_deref().map(Tlog::create).transpose()?;
     let unix_start_us = unix_now_us();

@@ -102,3 +102,33 @@ fn run_out_writes_the_step_log_and_the_plots() {
     }
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn serve_refuses_implausible_figures_in_one_line_before_printing_or_binding_anything() {
+    /// Arguments, environment variables and what the error must name.
+    type Case<'a> = (&'a [&'a str], &'a [(&'a str, &'a str)], &'a str);
+    let cases: [Case; 7] = [
+        (&["--payload-kg", "1e9"], &[], "--payload-kg"),
+        (&["--payload-kg", "-1"], &[], "--payload-kg"),
+        (&["--wind", "100,720"], &[], "--wind"),
+        (&["--wind", "100,90"], &[], "--wind"),
+        (&["--speed", "0"], &[], "--speed"),
+        (&["--instance", "300"], &[], "--instance"),
+        (&[], &[("PX4_HOME_LAT", "garbage")], "PX4_HOME_LAT"),
+    ];
+    for (args, env, what) in cases {
+        let out = Command::new(env!("CARGO_BIN_EXE_plumb-sitl"))
+            .args(args)
+            .env_remove("PX4_HOME_LAT")
+            .env_remove("PX4_HOME_LON")
+            .env_remove("PX4_HOME_ALT")
+            .envs(env.iter().copied())
+            .output()
+            .expect("binary runs");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} {env:?} accepted");
+        assert!(out.stdout.is_empty(), "{args:?}: printed {}", String::from_utf8_lossy(&out.stdout));
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains(what), "{args:?}: {err}");
+    }
+}
