@@ -32,6 +32,24 @@ fn controller_parser() -> impl clap::builder::TypedValueParser<Value = Controlle
     .map(|s: String| Controller::from_name(&s).unwrap_or(Controller::IbksSogp))
 }
 
+/// Figure file formats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum PlotFormat {
+    /// Bitmap
+    Png,
+    /// Vector (scales, and a browser shows it)
+    Svg,
+}
+
+impl PlotFormat {
+    fn ext(self) -> &'static str {
+        match self {
+            PlotFormat::Png => "png",
+            PlotFormat::Svg => "svg",
+        }
+    }
+}
+
 /// Sensor presets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum SensorPreset {
@@ -147,9 +165,12 @@ enum Command {
         /// Print exactly one JSON object on stdout
         #[arg(long)]
         json: bool,
-        /// Write the per-step CSV log and plots into this directory
+        /// Write the per-step CSV log, the ULog and plots into this directory
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Figure format
+        #[arg(long, value_enum, default_value_t = PlotFormat::Png)]
+        format: PlotFormat,
         #[command(flatten)]
         vehicle: VehicleArgs,
     },
@@ -162,6 +183,9 @@ enum Command {
         /// Write the logs and plots into this directory
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Figure format
+        #[arg(long, value_enum, default_value_t = PlotFormat::Png)]
+        format: PlotFormat,
         /// Print one JSON array of the six summaries instead of the table
         #[arg(long)]
         json: bool,
@@ -226,23 +250,27 @@ fn write_csv(path: &Path, s: &RunSpec, out: &RunOutput) -> Result<(), String> {
 
 /// The paper's figures for a comparison: position against command (Fig. 8/9), swing and mass
 /// (Fig. 14), and the X–Y path for spraying (Fig. 11).
-fn compare_plots(dir: &Path, scenario: ScenarioName, results: &[RunOutput]) -> Result<(), String> {
+fn compare_plots(dir: &Path, scenario: ScenarioName, ext: &str, results: &[RunOutput]) -> Result<(), String> {
     let series: Vec<plot::Series> =
         results.iter().map(|r| plot::Series { label: r.summary.controller, rows: &r.rows }).collect();
     let name = scenario.name();
     let e = |e: plot::PlotError| e.to_string();
     plot::position_vs_command(
-        &dir.join(format!("{name}-position.png")),
+        &dir.join(format!("{name}-compare-position.{ext}")),
         &format!("{name}: position"),
         &series,
     )
     .map_err(e)?;
     if scenario.payload_kg() > 0.0 {
-        plot::swing_and_mass(&dir.join(format!("{name}-swing.png")), &format!("{name}: payload"), &series)
-            .map_err(e)?;
+        plot::swing_and_mass(
+            &dir.join(format!("{name}-compare-swing.{ext}")),
+            &format!("{name}: payload"),
+            &series,
+        )
+        .map_err(e)?;
     }
     if scenario.smoothed() {
-        plot::xy_path(&dir.join(format!("{name}-xy.png")), &format!("{name}: X-Y path"), &series)
+        plot::xy_path(&dir.join(format!("{name}-compare-xy.{ext}")), &format!("{name}: X-Y path"), &series)
             .map_err(e)?;
     }
     Ok(())
@@ -273,7 +301,7 @@ fn execute(cli: Cli) -> Result<(), String> {
             }
             Ok(())
         }
-        Some(Command::Run { scenario, controller, json, out, vehicle }) => {
+        Some(Command::Run { scenario, controller, json, out, format, vehicle }) => {
             if let Some(dir) = &out {
                 writable_dir(dir)?;
             }
@@ -289,7 +317,7 @@ fn execute(cli: Cli) -> Result<(), String> {
                     &run_params(&s)?,
                 )?;
                 let title = format!("{} / {}", scenario.name(), s.controller.name());
-                plot::single_run(dir, &title, s.controller.name(), &result.rows)
+                plot::single_run(dir, &stem, format.ext(), &title, s.controller.name(), &result.rows)
                     .map_err(|e| e.to_string())?;
             }
             if json {
@@ -300,7 +328,7 @@ fn execute(cli: Cli) -> Result<(), String> {
             }
             Ok(())
         }
-        Some(Command::Compare { scenario, out, json, vehicle }) => {
+        Some(Command::Compare { scenario, out, json, format, vehicle }) => {
             if let Some(dir) = &out {
                 writable_dir(dir)?;
             }
@@ -322,7 +350,7 @@ fn execute(cli: Cli) -> Result<(), String> {
             }
             bar.finish_and_clear();
             if let Some(dir) = &out {
-                compare_plots(dir, scenario, &results)?;
+                compare_plots(dir, scenario, format.ext(), &results)?;
             }
             let summaries: Vec<_> = results.iter().map(|r| r.summary.clone()).collect();
             if json {

@@ -116,22 +116,31 @@ pub fn xy_path(path: &Path, title: &str, runs: &[Series]) -> Result<(), PlotErro
     render(path, &xy_figure(title, runs))
 }
 
-/// For a single run (`run --out DIR`): writes `position.png` (as [`position_vs_command`], one
-/// series), `attitude.png` (roll/pitch/yaw and their commands, deg), `motors.png` (the 4 motor
-/// commands, and below them the 4 rotor speeds) and `swing.png` (α, β, mass) into `dir`, creating
-/// `dir` if needed; returns the paths written.
-pub fn single_run(dir: &Path, title: &str, label: &str, rows: &[Row]) -> Result<Vec<PathBuf>, PlotError> {
+/// For a single run (`run --out DIR`): writes `<stem>-position.<ext>` (as
+/// [`position_vs_command`], one series), `<stem>-attitude.<ext>` (roll/pitch/yaw and their
+/// commands, deg), `<stem>-motors.<ext>` (the 4 motor commands, and below them the 4 rotor
+/// speeds) and `<stem>-swing.<ext>` (α, β, mass) into `dir`, creating `dir` if needed; returns
+/// the paths written. `stem` names the run (`<scenario>-<controller>`, so a second run into the
+/// same directory does not replace the first's figures), `ext` is `png` or `svg`.
+pub fn single_run(
+    dir: &Path,
+    stem: &str,
+    ext: &str,
+    title: &str,
+    label: &str,
+    rows: &[Row],
+) -> Result<Vec<PathBuf>, PlotError> {
     std::fs::create_dir_all(dir).map_err(|source| PlotError::Io { path: dir.to_path_buf(), source })?;
     let runs = [Series { label, rows }];
     let figures = [
-        ("position.png", position_figure(title, &runs)),
-        ("attitude.png", attitude_figure(title, label, rows)),
-        ("motors.png", motors_figure(title, rows)),
-        ("swing.png", swing_figure(title, &runs)),
+        ("position", position_figure(title, &runs)),
+        ("attitude", attitude_figure(title, label, rows)),
+        ("motors", motors_figure(title, rows)),
+        ("swing", swing_figure(title, &runs)),
     ];
     let mut written = Vec::with_capacity(figures.len());
     for (name, fig) in &figures {
-        let path = dir.join(name);
+        let path = dir.join(format!("{stem}-{name}.{ext}"));
         render(&path, fig)?;
         written.push(path);
     }
@@ -904,10 +913,19 @@ mod tests {
     fn single_run_writes_four_pngs() {
         let dir = scratch("single").join("out");
         let rows = synthetic(1, 20.0);
-        let paths = single_run(&dir, "step-x / pid-sogp", "pid-sogp", &rows).unwrap();
+        let paths =
+            single_run(&dir, "step-x-pid-sogp", "png", "step-x / pid-sogp", "pid-sogp", &rows).unwrap();
         let names: Vec<_> =
             paths.iter().map(|p| p.file_name().unwrap().to_string_lossy().into_owned()).collect();
-        assert_eq!(names, ["position.png", "attitude.png", "motors.png", "swing.png"]);
+        assert_eq!(
+            names,
+            [
+                "step-x-pid-sogp-position.png",
+                "step-x-pid-sogp-attitude.png",
+                "step-x-pid-sogp-motors.png",
+                "step-x-pid-sogp-swing.png"
+            ]
+        );
         for p in &paths {
             assert_eq!(p.parent(), Some(dir.as_path()));
             assert_png(p);
@@ -934,7 +952,7 @@ mod tests {
         let dir = scratch("unwritable");
         let file = dir.join("file");
         std::fs::write(&file, b"x").unwrap();
-        let err = single_run(&file.join("out"), "t", "pid", &runs[0]).unwrap_err();
+        let err = single_run(&file.join("out"), "t", "png", "t", "pid", &runs[0]).unwrap_err();
         assert!(matches!(err, PlotError::Io { .. }), "{err:?}");
         assert!(err.to_string().contains("file"));
         done(&dir);
@@ -957,7 +975,7 @@ mod tests {
             xy_path(&p, "empty", runs).unwrap();
             assert_png(&p);
         }
-        let paths = single_run(&dir.join("single"), "empty", "pid", &[]).unwrap();
+        let paths = single_run(&dir.join("single"), "empty", "svg", "empty", "pid", &[]).unwrap();
         assert_eq!(paths.len(), 4);
         assert!(!position_figure("e", &empty).has_data());
         done(&dir);
@@ -991,8 +1009,8 @@ mod tests {
         position_vs_command(&dir.join("p.png"), "odd", &runs).unwrap();
         swing_and_mass(&dir.join("s.png"), "odd", &runs).unwrap();
         xy_path(&dir.join("x.png"), "odd", &runs).unwrap();
-        single_run(&dir.join("one"), "odd", "", &single).unwrap();
-        single_run(&dir.join("nan"), "odd", "x", &all_nan).unwrap();
+        single_run(&dir.join("one"), "odd", "png", "odd", "", &single).unwrap();
+        single_run(&dir.join("nan"), "odd", "png", "odd", "x", &all_nan).unwrap();
         for f in ["p.png", "s.png", "x.png"] {
             assert_png(&dir.join(f));
         }

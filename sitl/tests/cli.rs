@@ -96,8 +96,8 @@ fn run_out_writes_the_step_log_and_the_plots() {
     assert!(csv.lines().nth(meta).unwrap().contains("alpha_rad"));
     let ulog = std::fs::read(dir.join("payload-step-y-ibs.ulg")).unwrap();
     assert!(ulog.starts_with(b"ULog\x01\x12\x35"));
-    for png in ["position.png", "attitude.png", "motors.png", "swing.png"] {
-        let bytes = std::fs::read(dir.join(png)).unwrap();
+    for png in ["position", "attitude", "motors", "swing"].map(|f| format!("payload-step-y-ibs-{f}.png")) {
+        let bytes = std::fs::read(dir.join(&png)).unwrap();
         assert!(bytes.starts_with(b"\x89PNG") && bytes.len() > 10_000, "{png}");
     }
     let _ = std::fs::remove_dir_all(dir);
