@@ -43,6 +43,7 @@ pub mod swing;
 pub mod thrust_att;
 pub mod tick;
 pub mod timing;
+pub mod ulog;
 
 #[cfg(test)]
 mod flight_tests;

@@ -302,11 +302,9 @@ impl CableEstimator {
         self.a_mean += (a_h - self.a_mean) * k;
         let (q_meas, a_h) = (q_meas - self.q_mean, a_h - self.a_mean);
         let (mut num, mut den) = (self.num * forget, self.den * forget);
-        for axis in 0..2 {
-            let (qm, u_in) = (q_meas[axis], g_eff * q_meas[axis] + a_h[axis]);
-            let (Some(sq), Some(su)) = (self.svf_q.get_mut(axis), self.svf_u.get_mut(axis)) else {
-                continue;
-            };
+        let axes = self.svf_q.iter_mut().zip(self.svf_u.iter_mut()).zip(q_meas.iter().zip(a_h.iter()));
+        for ((sq, su), (&qm, &ah)) in axes {
+            let u_in = g_eff * qm + ah;
             let q_dd = w * w * (qm - sq.x) - 2.0 * SVF_ZETA * w * sq.y;
             sq.y += dt_s * q_dd;
             sq.x += dt_s * sq.y;

@@ -11,8 +11,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::{Parser, Subcommand, ValueEnum};
 use plumb_firmware::Controller;
+use plumb_firmware::Params;
 use plumb_firmware::params::ParamId;
-use plumb_sitl::log::csv_header;
+use plumb_sitl::flightlog::{LogMeta, write_run_ulog};
+use plumb_sitl::log::{csv_header, csv_metadata};
 use plumb_sitl::plot;
 use plumb_sitl::report::{compare_table, run_summary};
 use plumb_sitl::runner::{RunOutput, RunSpec, run};
@@ -29,6 +31,24 @@ fn controller_parser() -> impl clap::builder::TypedValueParser<Value = Controlle
     )
     // The parser only lets the six names through.
     .map(|s: String| Controller::from_name(&s).unwrap_or(Controller::IbksSogp))
+}
+
+/// Figure file formats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum PlotFormat {
+    /// Bitmap
+    Png,
+    /// Vector (scales, and a browser shows it)
+    Svg,
+}
+
+impl PlotFormat {
+    fn ext(self) -> &'static str {
+        match self {
+            PlotFormat::Png => "png",
+            PlotFormat::Svg => "svg",
+        }
+    }
 }
 
 /// Sensor presets.
@@ -70,7 +90,7 @@ struct Cli {
 /// Options of serve mode (no subcommand).
 #[derive(clap::Args, Debug)]
 struct ServeArgs {
-    /// PX4 instance i: GCS link on UDP 18570+i → 14550, API link on 14580+i → 14540+i, system id i+1 (0..9)
+    /// PX4 instance i: GCS link on UDP 18570+i → 14550, API link on 14580+i → 14540+i (14549 past 9), system id i+1 (0..243)
     #[arg(long, default_value_t = 0)]
     instance: u16,
     /// Simulated seconds per wall second (e.g. 5 runs five times faster than real time)
@@ -94,9 +114,12 @@ struct ServeArgs {
     /// Sensor model
     #[arg(long, value_enum, default_value_t = SensorPreset::Ideal)]
     sensors: SensorPreset,
-    /// Write the per-step CSV log into this directory (flushed at Ctrl-C)
+    /// Write the per-step CSV log and one ULog per arming (as PX4) into this directory
     #[arg(long)]
     log: Option<PathBuf>,
+    /// Write every MAVLink frame sent and received into this tlog (mavlogdump.py, MAVExplorer)
+    #[arg(long)]
+    tlog: Option<PathBuf>,
     /// Stop after this much simulated time [s] (default: run until Ctrl-C)
     #[arg(long)]
     duration: Option<f64>,
@@ -152,9 +175,12 @@ enum Command {
         /// Print exactly one JSON object on stdout
         #[arg(long)]
         json: bool,
-        /// Write the per-step CSV log and plots into this directory
+        /// Write the per-step CSV log, the ULog and plots into this directory
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Figure format
+        #[arg(long, value_enum, default_value_t = PlotFormat::Png)]
+        format: PlotFormat,
         #[command(flatten)]
         vehicle: VehicleArgs,
     },
@@ -167,6 +193,9 @@ enum Command {
         /// Write the logs and plots into this directory
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Figure format
+        #[arg(long, value_enum, default_value_t = PlotFormat::Png)]
+        format: PlotFormat,
         /// Print one JSON array of the six summaries instead of the table
         #[arg(long)]
         json: bool,
@@ -230,13 +259,29 @@ fn writable_dir(dir: &Path) -> Result<(), String> {
     Ok(())
 }
 
-fn write_csv(path: &Path, out: &RunOutput) -> Result<(), String> {
+/// The core's parameters of a run (as the runner sets them).
+fn run_params(s: &RunSpec) -> Result<Params, String> {
+    let mut params = Params::new();
+    params.set(ParamId::PLB_CTRL, s.controller.param_value()).map_err(|e| format!("PLB_CTRL: {e:?}"))?;
+    for (id, v) in &s.params {
+        params.set(*id, *v).map_err(|e| format!("{} = {v}: {e:?}", id.info().name))?;
+    }
+    Ok(params)
+}
+
+fn log_meta(s: &RunSpec) -> LogMeta {
+    LogMeta { scenario: s.scenario.name().into(), controller: s.controller.name().into(), seed: s.seed }
+}
+
+fn write_csv(path: &Path, s: &RunSpec, out: &RunOutput) -> Result<(), String> {
     let f = std::fs::File::create(path).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     let mut w = std::io::BufWriter::new(f);
+    let params = run_params(s)?;
     let mut emit = || -> std::io::Result<()> {
+        write!(w, "{}", csv_metadata(&log_meta(s), &params))?;
         writeln!(w, "{}", csv_header())?;
         for r in &out.rows {
-            writeln!(w, "{}", r.csv_line())?;
+            writeln!(w, "{}", r.csv_line_compact())?;
         }
         w.flush()
     };
@@ -245,23 +290,27 @@ fn write_csv(path: &Path, out: &RunOutput) -> Result<(), String> {
 
 /// The paper's figures for a comparison: position against command (Fig. 8/9), swing and mass
 /// (Fig. 14), and the X–Y path for spraying (Fig. 11).
-fn compare_plots(dir: &Path, scenario: ScenarioName, results: &[RunOutput]) -> Result<(), String> {
+fn compare_plots(dir: &Path, scenario: ScenarioName, ext: &str, results: &[RunOutput]) -> Result<(), String> {
     let series: Vec<plot::Series> =
         results.iter().map(|r| plot::Series { label: r.summary.controller, rows: &r.rows }).collect();
     let name = scenario.name();
     let e = |e: plot::PlotError| e.to_string();
     plot::position_vs_command(
-        &dir.join(format!("{name}-position.png")),
+        &dir.join(format!("{name}-compare-position.{ext}")),
         &format!("{name}: position"),
         &series,
     )
     .map_err(e)?;
     if scenario.payload_kg() > 0.0 {
-        plot::swing_and_mass(&dir.join(format!("{name}-swing.png")), &format!("{name}: payload"), &series)
-            .map_err(e)?;
+        plot::swing_and_mass(
+            &dir.join(format!("{name}-compare-swing.{ext}")),
+            &format!("{name}: payload"),
+            &series,
+        )
+        .map_err(e)?;
     }
     if scenario.smoothed() {
-        plot::xy_path(&dir.join(format!("{name}-xy.png")), &format!("{name}: X-Y path"), &series)
+        plot::xy_path(&dir.join(format!("{name}-compare-xy.{ext}")), &format!("{name}: X-Y path"), &series)
             .map_err(e)?;
     }
     Ok(())
@@ -339,16 +388,23 @@ fn execute(cli: Cli) -> Result<(), String> {
             }
             Ok(())
         }
-        Some(Command::Run { scenario, controller, json, out, vehicle }) => {
+        Some(Command::Run { scenario, controller, json, out, format, vehicle }) => {
             if let Some(dir) = &out {
                 writable_dir(dir)?;
             }
             let s = spec(scenario, controller, &vehicle)?;
             let result = run(&s).map_err(|e| e.to_string())?;
             if let Some(dir) = &out {
-                write_csv(&dir.join(format!("{}-{}.csv", scenario.name(), s.controller.name())), &result)?;
+                let stem = format!("{}-{}", scenario.name(), s.controller.name());
+                write_csv(&dir.join(format!("{stem}.csv")), &s, &result)?;
+                write_run_ulog(
+                    &dir.join(format!("{stem}.ulg")),
+                    &result.rows,
+                    &log_meta(&s),
+                    &run_params(&s)?,
+                )?;
                 let title = format!("{} / {}", scenario.name(), s.controller.name());
-                plot::single_run(dir, &title, s.controller.name(), &result.rows)
+                plot::single_run(dir, &stem, format.ext(), &title, s.controller.name(), &result.rows)
                     .map_err(|e| e.to_string())?;
             }
             if json {
@@ -359,7 +415,7 @@ fn execute(cli: Cli) -> Result<(), String> {
             }
             Ok(())
         }
-        Some(Command::Compare { scenario, out, json, vehicle }) => {
+        Some(Command::Compare { scenario, out, json, format, vehicle }) => {
             if let Some(dir) = &out {
                 writable_dir(dir)?;
             }
@@ -376,14 +432,14 @@ fn execute(cli: Cli) -> Result<(), String> {
                 let s = spec(scenario, c, &vehicle)?;
                 let r = run(&s).map_err(|e| e.to_string())?;
                 if let Some(dir) = &out {
-                    write_csv(&dir.join(format!("{}-{}.csv", scenario.name(), c.name())), &r)?;
+                    write_csv(&dir.join(format!("{}-{}.csv", scenario.name(), c.name())), &s, &r)?;
                 }
                 results.push(r);
                 bar.inc(1);
             }
             bar.finish_and_clear();
             if let Some(dir) = &out {
-                compare_plots(dir, scenario, &results)?;
+                compare_plots(dir, scenario, format.ext(), &results)?;
             }
             let summaries: Vec<_> = results.iter().map(|r| r.summary.clone()).collect();
             if json {
@@ -396,20 +452,38 @@ fn execute(cli: Cli) -> Result<(), String> {
     }
 }
 
-/// PX4's default home (Zurich), as `PX4_HOME_LAT/LON/ALT`.
-const DEFAULT_HOME: (f64, f64, f32) = (47.397742, 8.545594, 488.0);
+use plumb_sitl::serve::DEFAULT_HOME;
 
 fn parse_home(arg: Option<&str>) -> Result<(f64, f64, f32), String> {
     let text = match arg {
         Some(t) => t.to_string(),
-        None => match (
-            std::env::var("PX4_HOME_LAT"),
-            std::env::var("PX4_HOME_LON"),
-            std::env::var("PX4_HOME_ALT"),
-        ) {
-            (Ok(a), Ok(b), c) => format!("{a},{b},{}", c.unwrap_or_else(|_| DEFAULT_HOME.2.to_string())),
-            _ => return Ok(DEFAULT_HOME),
-        },
+        None => {
+            let var = |name: &str| match std::env::var(name) {
+                Ok(v) => Ok(Some(v)),
+                Err(std::env::VarError::NotPresent) => Ok(None),
+                Err(_) => Err(format!("{name}: not valid text")),
+            };
+            let (lat, lon, alt) = (var("PX4_HOME_LAT")?, var("PX4_HOME_LON")?, var("PX4_HOME_ALT")?);
+            if lat.is_none() && lon.is_none() && alt.is_none() {
+                return Ok(DEFAULT_HOME);
+            }
+            // Each variable on its own, as PX4 reads them: a missing one keeps the default.
+            let num = |name: &str, v: Option<String>, default: f64| -> Result<f64, String> {
+                match v {
+                    None => Ok(default),
+                    Some(t) => t
+                        .trim()
+                        .parse::<f64>()
+                        .ok()
+                        .filter(|x| x.is_finite())
+                        .ok_or_else(|| format!("{name}={t:?}: expected a number")),
+                }
+            };
+            let la = num("PX4_HOME_LAT", lat, DEFAULT_HOME.0)?;
+            let lo = num("PX4_HOME_LON", lon, DEFAULT_HOME.1)?;
+            let al = num("PX4_HOME_ALT", alt, f64::from(DEFAULT_HOME.2))?;
+            format!("{la},{lo},{al}")
+        }
     };
     let bad = || {
         format!("--home {text:?}: expected LAT,LON,ALT in degrees and metres, e.g. 47.397742,8.545594,488")
@@ -426,7 +500,7 @@ fn parse_home(arg: Option<&str>) -> Result<(f64, f64, f32), String> {
 /// parser of serve mode, `run` and `compare`.
 fn parse_wind(arg: Option<&str>) -> Result<(f64, f64), String> {
     let Some(text) = arg else { return Ok((0.0, 0.0)) };
-    let bad = || format!("--wind {text:?}: expected SPEED[,FROM] in m/s and degrees, e.g. 3,270");
+    let bad = || format!("--wind {text:?}: expected SPEED[,FROM] in m/s and degrees 0..360, e.g. 3,270");
     let parts: Vec<f64> =
         text.split(',').map(|p| p.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| bad())?;
     let (speed, from_deg) = match parts.as_slice() {
@@ -434,7 +508,7 @@ fn parse_wind(arg: Option<&str>) -> Result<(f64, f64), String> {
         [s, d] => (*s, *d),
         _ => return Err(bad()),
     };
-    if !(speed.is_finite() && speed >= 0.0 && from_deg.is_finite()) {
+    if !(speed.is_finite() && speed >= 0.0 && from_deg.is_finite() && (0.0..=360.0).contains(&from_deg)) {
         return Err(bad());
     }
     Ok((speed, from_deg))
@@ -460,9 +534,11 @@ fn serve_mode(a: &ServeArgs) -> Result<(), String> {
         wind_ned_m_s: wind.mean_ned_m_s,
         sensors: a.sensors.into(),
         log_dir: a.log.clone(),
+        tlog: a.tlog.clone(),
         duration_s: a.duration,
         status_line: std::io::stdout().is_terminal(),
     };
+    cfg.validate()?;
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))

@@ -20,12 +20,16 @@ use plumb_firmware::params::ParamId;
 use plumb_firmware::tick::BoardLoop;
 use plumb_firmware::timing::PERIOD_US;
 use plumb_firmware::{Controller, Params};
-use plumb_hal::{Clock, Instant};
+use plumb_hal::{ByteLink, Clock, ErrorKind, Instant};
 use plumb_mavlink::{Autopilot, Home};
 
 use crate::board::SimBoard;
+use crate::flightlog::{
+    Estimate, FlightLog, LogFrame, LogMeta, Tlog, px4_nav_state, split_frames, statustext, unix_now_us,
+    utc_from_unix,
+};
 use crate::ground::Ground;
-use crate::log::{Row, csv_header};
+use crate::log::{Row, csv_header, csv_metadata};
 use crate::pacer::{HostClock, LatenessStats, Pacer};
 use crate::plant::{Plant, PlantParams};
 use crate::runner::{GP_BUDGET, PERIOD_S, log_row, v3};
@@ -41,6 +45,12 @@ pub const GCS_REMOTE: u16 = 14550;
 pub const API_LOCAL_BASE: u16 = 14580;
 /// Base of the API link's remote port (MAVSDK's default 14540).
 pub const API_REMOTE_BASE: u16 = 14540;
+
+/// PX4's default home (Zurich), as `PX4_HOME_LAT/LON/ALT`.
+pub const DEFAULT_HOME: (f64, f64, f32) = (47.397742, 8.545594, 488.0);
+
+/// Ticks per ULog record in serve mode: 50 Hz, PX4's rate for its estimator topics.
+const ULOG_EVERY_TICKS: u64 = 2;
 
 /// Wall time between two refreshes of the status line \[µs\].
 const STATUS_PERIOD_US: u64 = 500_000;
@@ -65,8 +75,10 @@ pub struct ServeConfig {
     pub wind_ned_m_s: [f64; 3],
     /// Sensor model.
     pub sensors: SensorConfig,
-    /// Directory for the per-step CSV log.
+    /// Directory for the per-step CSV log and one ULog per arming.
     pub log_dir: Option<PathBuf>,
+    /// File for the tlog of every MAVLink frame sent and received.
+    pub tlog: Option<PathBuf>,
     /// Stop after this much simulated time \[s\] (None: until Ctrl-C).
     pub duration_s: Option<f64>,
     /// Print the live status line.
@@ -80,6 +92,72 @@ pub struct ServeSummary {
     pub sim_time_s: f64,
     /// Tick lateness against the wall-clock deadlines.
     pub timing: LatenessStats,
+}
+
+/// Largest instance: system ids are 1..=254 and MAVSDK/QGC keep 245 and 255 for themselves,
+/// so i + 1 ≤ 244 keeps clear of both.
+pub const INSTANCE_MAX: u16 = 243;
+
+/// Where the API link of instance `i` sends: 14540+i, capped at 14549 as PX4 does for i > 9.
+pub fn api_remote_port(instance: u16) -> u16 {
+    API_REMOTE_BASE + instance.min(9)
+}
+
+/// Payloads a 17 kg quadrotor with 4 × 132 N of thrust could lift at all \[kg\].
+pub const PAYLOAD_MAX_KG: f64 = 30.0;
+/// Longest cable \[m\] (and shortest: a cable shorter than the arm is not a slung payload).
+pub const CABLE_RANGE_M: (f64, f64) = (0.05, 20.0);
+/// Strongest steady wind accepted \[m/s\] (PX4's SIM_WIND_SPD tops out near storm force).
+pub const WIND_MAX_M_S: f64 = 30.0;
+/// Home altitudes on Earth \[m AMSL\]: the Dead Sea shore to above Everest.
+pub const HOME_ALT_RANGE_M: (f32, f32) = (-500.0, 9000.0);
+/// Fastest speed factor (`--speed`).
+pub const SPEED_MAX: f64 = 1000.0;
+
+impl ServeConfig {
+    /// Check every figure before anything is printed or bound: one line saying which and why.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.speed.is_finite() && self.speed > 0.0 && self.speed <= SPEED_MAX) {
+            return Err(format!(
+                "--speed {}: must be in (0, {SPEED_MAX}] simulated seconds per second",
+                self.speed
+            ));
+        }
+        let (lat, lon, alt) = self.home;
+        if !(lat.is_finite() && lon.is_finite() && lat.abs() <= 90.0 && lon.abs() <= 180.0) {
+            return Err(format!("home {lat},{lon}: latitude must be within ±90°, longitude within ±180°"));
+        }
+        if !(alt.is_finite() && (HOME_ALT_RANGE_M.0..=HOME_ALT_RANGE_M.1).contains(&alt)) {
+            return Err(format!(
+                "home altitude {alt} m: must be within {} to {} m AMSL",
+                HOME_ALT_RANGE_M.0, HOME_ALT_RANGE_M.1
+            ));
+        }
+        let kg = self.plant.payload_kg;
+        if !(kg.is_finite() && (0.0..=PAYLOAD_MAX_KG).contains(&kg)) {
+            return Err(format!("--payload-kg {kg}: must be within 0 to {PAYLOAD_MAX_KG} kg"));
+        }
+        let l = self.plant.cable_m;
+        if !(l.is_finite() && (CABLE_RANGE_M.0..=CABLE_RANGE_M.1).contains(&l)) {
+            return Err(format!(
+                "--cable-m {l}: must be within {} to {} m",
+                CABLE_RANGE_M.0, CABLE_RANGE_M.1
+            ));
+        }
+        let w = self.wind_ned_m_s;
+        let speed = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
+        if !(speed.is_finite() && speed <= WIND_MAX_M_S) {
+            return Err(format!("--wind {speed:.1} m/s: at most {WIND_MAX_M_S} m/s"));
+        }
+        if self.instance > INSTANCE_MAX {
+            return Err(format!(
+                "--instance {}: 0 to {INSTANCE_MAX} (system id i+1 must stay below MAVSDK's 245)",
+                self.instance
+            ));
+        }
+        self.plant.validate().map_err(|e| e.to_string())?;
+        self.sensors.validate()
+    }
 }
 
 /// The system id of instance `i` (PX4: i + 1).
@@ -99,8 +177,8 @@ pub fn banner(cfg: &ServeConfig) -> String {
         "plumb-sitl: instance {i} (system id {sid}), {ctrl}, payload {kg} kg on {l} m, speed {sp}x, home {la:.6},{lo:.6},{al}\n\
          \x20 QGroundControl  listens on UDP {gcs} by default (vehicle link {gl})\n\
          \x20 MAVProxy        mavproxy.py --master=udpin:0.0.0.0:{gcs}\n\
-         \x20 MAVSDK          udpin://0.0.0.0:{api} (vehicle link {al2})\n\
-         \x20 pymavlink       mavutil.mavlink_connection('udpin:0.0.0.0:{api}')\n\
+         \x20 MAVSDK          udpin://0.0.0.0:{api_remote} (vehicle link {al2})\n\
+         \x20 pymavlink       mavutil.mavlink_connection('udpin:0.0.0.0:{api_remote}')\n\
          \x20 Ctrl-C stops the vehicle.",
         sid = system_id(i),
         ctrl = cfg.controller.name(),
@@ -112,37 +190,35 @@ pub fn banner(cfg: &ServeConfig) -> String {
         al = cfg.home.2,
         gcs = GCS_REMOTE,
         gl = GCS_LOCAL_BASE + i,
-        api = API_REMOTE_BASE + i,
         al2 = API_LOCAL_BASE + i,
+        api_remote = api_remote_port(i),
     )
 }
 
 /// Run the vehicle until `stop` is set (Ctrl-C) or the duration has passed.
 pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, String> {
-    if !(cfg.speed.is_finite() && cfg.speed > 0.0) {
-        return Err(format!(
-            "--speed {}: must be a positive number of simulated seconds per second",
-            cfg.speed
-        ));
-    }
+    cfg.validate()?;
     let (lat, lon, alt) = cfg.home;
-    if !(lat.is_finite() && lon.is_finite() && alt.is_finite() && lat.abs() <= 90.0 && lon.abs() <= 180.0) {
-        return Err(format!(
-            "--home {lat},{lon},{alt}: latitude must be within ±90°, longitude within ±180°"
-        ));
-    }
-    cfg.plant.validate().map_err(|e| e.to_string())?;
-    cfg.sensors.validate()?;
     let i = cfg.instance;
-    if i > 9 {
-        return Err(format!("--instance {i}: PX4's layout allows 0 to 9 (API port 14540+i ≤ 14549)"));
-    }
     let bind = |local: u16, remote: u16| {
         UdpLink::bind(addr(local, true), addr(remote, false)).map_err(|e| {
             format!("cannot bind UDP port {local}: {e} (is another plumb-sitl on --instance {i}?)")
         })
     };
-    let mut links = [bind(GCS_LOCAL_BASE + i, GCS_REMOTE)?, bind(API_LOCAL_BASE + i, API_REMOTE_BASE + i)?];
+    let tap = cfg.tlog.is_some() || cfg.log_dir.is_some();
+    let mut links = [
+        Tapped::new(bind(GCS_LOCAL_BASE + i, GCS_REMOTE)?, tap),
+        Tapped::new(bind(API_LOCAL_BASE + i, api_remote_port(i))?, tap),
+    ];
+    let mut tlog = cfg.tlog.as_deref().map(Tlog::create).transpose()?;
+    let unix_start_us = unix_now_us();
+    let meta = LogMeta {
+        scenario: format!("serve instance {i}"),
+        controller: cfg.controller.name().into(),
+        seed: 0,
+    };
+    let mut ulog: Option<FlightLog> = None;
+    let mut ulogs_written = 0u32;
     let mut log = match &cfg.log_dir {
         Some(dir) => {
             std::fs::create_dir_all(dir)
@@ -151,7 +227,16 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
             let f =
                 std::fs::File::create(&path).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
             let mut w = std::io::BufWriter::new(f);
-            writeln!(w, "{}", csv_header()).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+            let meta = LogMeta {
+                scenario: format!("serve instance {i}"),
+                controller: cfg.controller.name().into(),
+                seed: 0,
+            };
+            let mut p = Params::new();
+            p.set(ParamId::PLB_CTRL, cfg.controller.param_value()).map_err(|e| format!("PLB_CTRL: {e:?}"))?;
+            write!(w, "{}", csv_metadata(&meta, &p))
+                .and_then(|()| writeln!(w, "{}", csv_header()))
+                .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
             Some(w)
         }
         None => None,
@@ -161,6 +246,7 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     params.set(ParamId::PLB_CTRL, cfg.controller.param_value()).map_err(|e| format!("PLB_CTRL: {e:?}"))?;
     let home = Home::from_degrees(lat, lon, alt);
     let mut ap: Box<Autopilot<GP_BUDGET>> = Box::new(Autopilot::new(params, system_id(i), home));
+    ap.set_unix_time_at_boot_us(unix_start_us);
 
     // On the ground at home, motors stopped.
     let mut initial = Plant::hover_state(&cfg.plant, false);
@@ -182,11 +268,46 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
         let now = Instant::from_micros(k * PERIOD_US);
         board.set_time(now);
         let out = board_loop.tick(&mut board, &mut links, &mut *ap, now);
+        let t_us = now.as_micros();
+        let mut texts = Vec::new();
+        for (li, link) in links.iter_mut().enumerate() {
+            for (sent, bytes) in link.taken.drain(..) {
+                if let Some(t) = tlog.as_mut() {
+                    t.record(unix_start_us + t_us, &bytes);
+                }
+                // Every link carries the same STATUSTEXTs: the GCS link's are the log's.
+                if sent && li == 0 {
+                    texts.extend(split_frames(&bytes).into_iter().filter_map(statustext));
+                }
+            }
+        }
+        let sp = v3(&ap.navigator().setpoint().pos.pos_ned_m);
+        let row: Row = log_row(now.as_secs_f64(), &board, sp, sp, &out);
         if let Some(w) = log.as_mut() {
-            let sp = v3(&ap.navigator().setpoint().pos.pos_ned_m);
-            let row: Row = log_row(now.as_secs_f64(), &board, sp, sp, &out);
             // A full disk must not stop the vehicle: the log is best effort.
-            let _ = writeln!(w, "{}", row.csv_line());
+            let _ = writeln!(w, "{}", row.csv_line_compact());
+        }
+        if let Some(dir) = &cfg.log_dir {
+            let armed = ap.navigator().is_armed();
+            if armed && ulog.is_none() {
+                ulogs_written += 1;
+                let (y, mo, d, h, mi, se) = utc_from_unix((unix_start_us + t_us) / 1_000_000);
+                let name =
+                    format!("{y:04}-{mo:02}-{d:02}_{h:02}_{mi:02}_{se:02}_i{i}_{ulogs_written:03}.ulg");
+                ulog = Some(FlightLog::create(&dir.join(name), t_us, &meta, ap.core().params())?);
+            }
+            if let Some(l) = ulog.as_mut() {
+                l.params(ap.core().params());
+                for (severity, text) in &texts {
+                    l.text(*severity, t_us, text);
+                }
+                if k.is_multiple_of(ULOG_EVERY_TICKS) || !armed {
+                    l.frame(&serve_frame(t_us, row, &ap, cfg, board.status.battery));
+                }
+            }
+            if !armed && let Some(l) = ulog.take() {
+                l.finish()?;
+            }
         }
         board.advance(PLANT_SUBSTEPS, PERIOD_S / PLANT_SUBSTEPS as f64);
         if cfg.status_line && pacer.clock().now().micros_since(last_status) >= STATUS_PERIOD_US {
@@ -209,8 +330,83 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     if let Some(mut w) = log {
         w.flush().map_err(|e| format!("cannot flush the log: {e}"))?;
     }
+    if let Some(l) = ulog {
+        l.finish()?;
+    }
+    if let Some(t) = tlog.as_mut() {
+        t.flush().map_err(|e| format!("cannot flush the tlog: {e}"))?;
+    }
     if cfg.status_line {
         println!();
     }
     Ok(ServeSummary { sim_time_s: Instant::from_micros(k * PERIOD_US).as_secs_f64(), timing: pacer.stats() })
+}
+
+/// What the ULog shows of one serve tick: the autopilot's estimate (as its telemetry) and the
+/// plant's truth.
+fn serve_frame(
+    t_us: u64,
+    row: Row,
+    ap: &Autopilot<GP_BUDGET>,
+    cfg: &ServeConfig,
+    battery: Option<plumb_hal::BatteryStatus>,
+) -> LogFrame {
+    let est = ap.last_sample().map_or(
+        Estimate {
+            pos_ned_m: row.pos_ned_m.map(|v| v as f32),
+            vel_ned_m_s: row.vel_ned_m_s.map(|v| v as f32),
+            q_frd_to_ned: nalgebra::UnitQuaternion::identity(),
+        },
+        |n| Estimate {
+            pos_ned_m: n.pos_ned_m.into(),
+            vel_ned_m_s: n.vel_ned_m_s.into(),
+            q_frd_to_ned: n.q_frd_to_ned,
+        },
+    );
+    let g = ap.home().local_to_global(est.pos_ned_m);
+    LogFrame {
+        t_us,
+        row,
+        est,
+        home: cfg.home,
+        global: (f64::from(g.lat_e7) * 1e-7, f64::from(g.lon_e7) * 1e-7, g.alt_amsl_m),
+        armed: ap.navigator().is_armed(),
+        nav_state: px4_nav_state(ap.navigator().mode()),
+        system_id: system_id(cfg.instance),
+        battery,
+    }
+}
+
+/// A link whose traffic is also kept for the tlog and the ULog's messages (`tap` on).
+#[derive(Debug)]
+struct Tapped {
+    link: UdpLink,
+    tap: bool,
+    /// (sent, bytes) since the last drain.
+    taken: Vec<(bool, Vec<u8>)>,
+}
+
+impl Tapped {
+    fn new(link: UdpLink, tap: bool) -> Self {
+        Self { link, tap, taken: Vec::new() }
+    }
+}
+
+impl ByteLink for Tapped {
+    type Error = ErrorKind;
+
+    fn read(&mut self, buf: &mut [u8]) -> Result<usize, ErrorKind> {
+        let n = self.link.read(buf)?;
+        if self.tap && n > 0 {
+            self.taken.push((false, buf.get(..n).unwrap_or(&[]).to_vec()));
+        }
+        Ok(n)
+    }
+
+    fn write(&mut self, bytes: &[u8]) -> Result<usize, ErrorKind> {
+        if self.tap {
+            self.taken.push((true, bytes.to_vec()));
+        }
+        self.link.write(bytes)
+    }
 }

@@ -115,11 +115,15 @@ fn run_out_writes_the_step_log_and_the_plots() {
         sitl(&["run", "--scenario", "payload-step-y", "--controller", "ibs", "--out", dir.to_str().unwrap()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let csv = std::fs::read_to_string(dir.join("payload-step-y-ibs.csv")).unwrap();
-    // A header and one row per 10 ms of the 16 s run.
-    assert_eq!(csv.lines().count(), 1 + 1600);
-    assert!(csv.lines().next().unwrap().contains("alpha_rad"));
-    for png in ["position.png", "attitude.png", "motors.png", "swing.png"] {
-        let bytes = std::fs::read(dir.join(png)).unwrap();
+    // `#` metadata lines, a header and one row per 10 ms of the 16 s run.
+    let meta = csv.lines().take_while(|l| l.starts_with('#')).count();
+    assert!(csv.contains("# controller: ibs\n") && csv.contains("PLB_CTRL=2"), "{}", &csv[..300]);
+    assert_eq!(csv.lines().count(), meta + 1 + 1600);
+    assert!(csv.lines().nth(meta).unwrap().contains("alpha_rad"));
+    let ulog = std::fs::read(dir.join("payload-step-y-ibs.ulg")).unwrap();
+    assert!(ulog.starts_with(b"ULog\x01\x12\x35"));
+    for png in ["position", "attitude", "motors", "swing"].map(|f| format!("payload-step-y-ibs-{f}.png")) {
+        let bytes = std::fs::read(dir.join(&png)).unwrap();
         assert!(bytes.starts_with(b"\x89PNG") && bytes.len() > 10_000, "{png}");
     }
     let _ = std::fs::remove_dir_all(dir);
@@ -143,4 +147,34 @@ fn wind_gusts_and_params_change_the_run_and_repeat_with_the_seed() {
     assert_ne!(windy, json(&["--wind", "8,90", "--gust", "2", "--seed", "6"]));
     let tuned = json(&["--param", "PLB_GP_KXY=0.5", "--param", "PLB_PID_D_XY=3.0"]);
     assert_ne!(calm["axes"], tuned["axes"]);
+}
+
+#[test]
+fn serve_refuses_implausible_figures_in_one_line_before_printing_or_binding_anything() {
+    /// Arguments, environment variables and what the error must name.
+    type Case<'a> = (&'a [&'a str], &'a [(&'a str, &'a str)], &'a str);
+    let cases: [Case; 7] = [
+        (&["--payload-kg", "1e9"], &[], "--payload-kg"),
+        (&["--payload-kg", "-1"], &[], "--payload-kg"),
+        (&["--wind", "100,720"], &[], "--wind"),
+        (&["--wind", "100,90"], &[], "--wind"),
+        (&["--speed", "0"], &[], "--speed"),
+        (&["--instance", "300"], &[], "--instance"),
+        (&[], &[("PX4_HOME_LAT", "garbage")], "PX4_HOME_LAT"),
+    ];
+    for (args, env, what) in cases {
+        let out = Command::new(env!("CARGO_BIN_EXE_plumb-sitl"))
+            .args(args)
+            .env_remove("PX4_HOME_LAT")
+            .env_remove("PX4_HOME_LON")
+            .env_remove("PX4_HOME_ALT")
+            .envs(env.iter().copied())
+            .output()
+            .expect("binary runs");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} {env:?} accepted");
+        assert!(out.stdout.is_empty(), "{args:?}: printed {}", String::from_utf8_lossy(&out.stdout));
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains(what), "{args:?}: {err}");
+    }
 }

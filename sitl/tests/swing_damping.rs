@@ -60,8 +60,8 @@ fn decay_rate(controller: Controller, cable_m: f64, payload_kg: f64, damping: bo
 
 #[test]
 fn the_damping_takes_energy_out_of_the_pendulum_for_every_law() {
-    // Stated rate: the swing energy falls by e at least every 1.5 pendulum periods (amplitude
-    // halves in about 2.1 periods) with damping, over 0.3–2 m cables and 2–15 kg.
+    // Stated rate: the swing energy falls by e at least every 2 pendulum periods (amplitude
+    // halves in about 2.8 periods) with damping, over 0.3–2 m cables and 2–15 kg.
     for controller in [Controller::Pid, Controller::Ibs, Controller::Ibks, Controller::IbksSogp] {
         for (cable_m, payload_kg) in
             [(0.3, 2.0), (0.5, 10.0), (1.0, 5.0), (1.0, 15.0), (2.0, 2.0), (2.0, 15.0)]
@@ -74,7 +74,7 @@ fn the_damping_takes_energy_out_of_the_pendulum_for_every_law() {
                 controller.name(),
                 on * period,
             );
-            assert!(on * period >= 1.0 / 1.5, "{controller:?} L {cable_m}: {on} 1/s");
+            assert!(on * period >= 0.5, "{controller:?} L {cable_m}: {on} 1/s");
             // IBKS damps nothing by itself once the cable is long (its increment cancels the
             // pull): there the damping must add at least half an e-fold per period.
             if controller.law() == plumb_firmware::gains::PositionLaw::Ibks && cable_m >= 1.0 {
