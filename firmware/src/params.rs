@@ -40,6 +40,23 @@ pub struct ParamInfo {
     /// settings): marked `law` in the table. The new law starts from empty integrators and
     /// filters, so the autopilot allows it only disarmed or hovering.
     pub rebuilds_law: bool,
+    /// When the value may change: [`ChangeWhen::Always`] unless the row is marked `law` or
+    /// `hover` ([`ChangeWhen::SteadyHover`]) or `disarmed` ([`ChangeWhen::Disarmed`]).
+    pub change: ChangeWhen,
+}
+
+/// When a parameter may change (issue 11: a value that is harmless on the ground can bring the
+/// vehicle down in the air). The autopilot enforces it for every source of a change.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChangeWhen {
+    /// Any time (mission speeds, failsafe timeouts, land-detector thresholds).
+    Always,
+    /// Disarmed, or armed in a steady hover (Hold, in the air, slow, fresh estimate): gains and
+    /// limits of the laws in force, whose change is a step the law must absorb.
+    SteadyHover,
+    /// Only disarmed: the airframe and the model the laws are built on (mass, inertia, rotor
+    /// constants and limits), which the controller cannot re-identify in flight.
+    Disarmed,
 }
 
 /// Why a parameter could not be set.
@@ -63,6 +80,12 @@ pub const PARAM_NAME_MAX: usize = 16;
 macro_rules! params {
     (@law) => { false };
     (@law law) => { true };
+    (@law $other:ident) => { false };
+    // A row without a mark may change any time, so rows added elsewhere need no new column.
+    (@when) => { ChangeWhen::Always };
+    (@when law) => { ChangeWhen::SteadyHover };
+    (@when hover) => { ChangeWhen::SteadyHover };
+    (@when disarmed) => { ChangeWhen::Disarmed };
     ($( $(#[doc = $doc:literal])+ $name:ident : $kind:ident = $default:expr, unit $unit:literal, min $min:expr, max $max:expr $(, $law:ident)?; )+) => {
         /// Identifier of one parameter; its discriminant is its index in [`PARAM_TABLE`].
         #[allow(non_camel_case_types)]
@@ -85,6 +108,7 @@ macro_rules! params {
             default: $default,
             description: concat!($($doc),+),
             rebuilds_law: params!(@law $($law)?),
+            change: params!(@when $($law)?),
         }, )+ ];
 
         // Names fit MAVLink's 16-byte param_id, and every default lies in its range.
@@ -99,111 +123,111 @@ params! {
     /// Controller configuration: 0 PID, 1 PID+SOGP, 2 IBS, 3 IBS+SOGP, 4 IBKS, 5 IBKS+SOGP.
     PLB_CTRL: Int = 5.0, unit "", min 0.0, max 5.0, law;
     /// Vehicle mass the controllers assume (m_hat; the paper tunes without the payload).
-    PLB_MASS: Float = 17.0, unit "kg", min 0.5, max 200.0;
+    PLB_MASS: Float = 17.0, unit "kg", min 0.5, max 200.0, disarmed;
     /// Vehicle inertia about body x.
-    PLB_IXX: Float = 2.2, unit "kg m^2", min 0.001, max 100.0;
+    PLB_IXX: Float = 2.2, unit "kg m^2", min 0.001, max 100.0, disarmed;
     /// Vehicle inertia about body y.
-    PLB_IYY: Float = 2.2, unit "kg m^2", min 0.001, max 100.0;
+    PLB_IYY: Float = 2.2, unit "kg m^2", min 0.001, max 100.0, disarmed;
     /// Vehicle inertia about body z.
-    PLB_IZZ: Float = 4.0, unit "kg m^2", min 0.001, max 100.0;
+    PLB_IZZ: Float = 4.0, unit "kg m^2", min 0.001, max 100.0, disarmed;
     /// Rotor offset from the body axes, d = L_arm / sqrt(2) (quad-X).
-    PLB_ARM_D: Float = 0.629, unit "m", min 0.05, max 5.0;
+    PLB_ARM_D: Float = 0.629, unit "m", min 0.05, max 5.0, disarmed;
     /// Rotor thrust coefficient k_f (f = k_f omega^2).
-    PLB_KF: Float = 1.046e-3, unit "N s^2/rad^2", min 1e-7, max 1.0;
+    PLB_KF: Float = 1.046e-3, unit "N s^2/rad^2", min 1e-7, max 1.0, disarmed;
     /// Rotor torque-to-thrust ratio c_m = k_m / k_f.
-    PLB_CM: Float = 0.035, unit "m", min 0.001, max 0.5;
+    PLB_CM: Float = 0.035, unit "m", min 0.001, max 0.5, disarmed;
     /// Smallest thrust of one rotor while armed (idle).
-    PLB_FMIN: Float = 6.6, unit "N", min 0.0, max 1000.0;
+    PLB_FMIN: Float = 6.6, unit "N", min 0.0, max 1000.0, disarmed;
     /// Largest thrust of one rotor.
-    PLB_FMAX: Float = 132.4, unit "N", min 0.1, max 2000.0;
+    PLB_FMAX: Float = 132.4, unit "N", min 0.1, max 2000.0, disarmed;
     /// Rotor speed time constant of the motor model used to estimate the achieved u0.
-    PLB_MOT_TAU: Float = 0.05, unit "s", min 0.0, max 1.0;
+    PLB_MOT_TAU: Float = 0.05, unit "s", min 0.0, max 1.0, disarmed;
     /// Delay between a motor command and its effect, in control periods, for the u0 estimate.
-    PLB_MOT_DELAY: Int = 0.0, unit "periods", min 0.0, max 4.0;
+    PLB_MOT_DELAY: Int = 0.0, unit "periods", min 0.0, max 4.0, disarmed;
 
     /// Attitude error gain K_eta, roll and pitch.
-    PLB_ATT_KE_RP: Float = 5.0, unit "1/s", min 0.1, max 50.0;
+    PLB_ATT_KE_RP: Float = 5.0, unit "1/s", min 0.1, max 50.0, hover;
     /// Attitude error gain K_eta, yaw.
-    PLB_ATT_KE_Y: Float = 2.0, unit "1/s", min 0.1, max 50.0;
+    PLB_ATT_KE_Y: Float = 2.0, unit "1/s", min 0.1, max 50.0, hover;
     /// Body-rate error gain K_omega, roll and pitch.
-    PLB_ATT_KW_RP: Float = 12.0, unit "1/s", min 0.1, max 200.0;
+    PLB_ATT_KW_RP: Float = 12.0, unit "1/s", min 0.1, max 200.0, hover;
     /// Body-rate error gain K_omega, yaw.
-    PLB_ATT_KW_Y: Float = 6.0, unit "1/s", min 0.1, max 200.0;
+    PLB_ATT_KW_Y: Float = 6.0, unit "1/s", min 0.1, max 200.0, hover;
     /// Angle command filter natural frequency.
-    PLB_ATT_WN: Float = 12.0, unit "rad/s", min 1.0, max 60.0;
+    PLB_ATT_WN: Float = 12.0, unit "rad/s", min 1.0, max 60.0, hover;
     /// Angle command filter damping ratio.
-    PLB_ATT_ZETA: Float = 0.9, unit "", min 0.3, max 2.0;
+    PLB_ATT_ZETA: Float = 0.9, unit "", min 0.3, max 2.0, hover;
     /// Maximum tilt per axis (roll, pitch): the angle command filter's magnitude limit.
-    MPC_TILTMAX_AIR: Float = 30.0, unit "deg", min 5.0, max 60.0;
+    MPC_TILTMAX_AIR: Float = 30.0, unit "deg", min 5.0, max 60.0, hover;
     /// Margin of the tilt command inside MPC_TILTMAX_AIR, for the body's overshoot of a rate-limited attitude command.
-    PLB_TILT_MARGIN: Float = 1.5, unit "deg", min 0.0, max 10.0;
+    PLB_TILT_MARGIN: Float = 1.5, unit "deg", min 0.0, max 10.0, hover;
     /// Angle command filter rate limit, roll and pitch.
-    PLB_ATT_RATE_RP: Float = 60.0, unit "deg/s", min 5.0, max 720.0;
+    PLB_ATT_RATE_RP: Float = 60.0, unit "deg/s", min 5.0, max 720.0, hover;
     /// Angle command filter rate limit, yaw.
-    PLB_ATT_RATE_Y: Float = 45.0, unit "deg/s", min 5.0, max 720.0;
+    PLB_ATT_RATE_Y: Float = 45.0, unit "deg/s", min 5.0, max 720.0, hover;
     /// Body-rate command filter natural frequency.
-    PLB_RATE_WN: Float = 50.0, unit "rad/s", min 1.0, max 150.0;
+    PLB_RATE_WN: Float = 50.0, unit "rad/s", min 1.0, max 150.0, hover;
     /// Body-rate command filter damping ratio.
-    PLB_RATE_ZETA: Float = 0.9, unit "", min 0.3, max 2.0;
+    PLB_RATE_ZETA: Float = 0.9, unit "", min 0.3, max 2.0, hover;
     /// Body-rate command limit, roll and pitch.
-    PLB_RATE_MAX_RP: Float = 3.0, unit "rad/s", min 0.1, max 20.0;
+    PLB_RATE_MAX_RP: Float = 3.0, unit "rad/s", min 0.1, max 20.0, hover;
     /// Body-rate command limit, yaw.
-    PLB_RATE_MAX_Y: Float = 1.0, unit "rad/s", min 0.1, max 20.0;
+    PLB_RATE_MAX_Y: Float = 1.0, unit "rad/s", min 0.1, max 20.0, hover;
     /// Body angular acceleration limit of the rate command filter, roll and pitch.
-    PLB_RACC_MAX_RP: Float = 20.0, unit "rad/s^2", min 0.5, max 500.0;
+    PLB_RACC_MAX_RP: Float = 20.0, unit "rad/s^2", min 0.5, max 500.0, hover;
     /// Body angular acceleration limit of the rate command filter, yaw.
-    PLB_RACC_MAX_Y: Float = 5.0, unit "rad/s^2", min 0.5, max 500.0;
+    PLB_RACC_MAX_Y: Float = 5.0, unit "rad/s^2", min 0.5, max 500.0, hover;
 
     /// Position IBKS position gain K_p, horizontal.
-    PLB_IBKS_KP_XY: Float = 1.0, unit "1/s", min 0.05, max 20.0;
+    PLB_IBKS_KP_XY: Float = 1.0, unit "1/s", min 0.05, max 20.0, hover;
     /// Position IBKS position gain K_p, vertical.
-    PLB_IBKS_KP_Z: Float = 1.5, unit "1/s", min 0.05, max 20.0;
+    PLB_IBKS_KP_Z: Float = 1.5, unit "1/s", min 0.05, max 20.0, hover;
     /// Position IBKS velocity gain K_v, horizontal.
-    PLB_IBKS_KV_XY: Float = 2.5, unit "1/s", min 0.05, max 50.0;
+    PLB_IBKS_KV_XY: Float = 2.5, unit "1/s", min 0.05, max 50.0, hover;
     /// Position IBKS velocity gain K_v, vertical.
-    PLB_IBKS_KV_Z: Float = 3.0, unit "1/s", min 0.05, max 50.0;
+    PLB_IBKS_KV_Z: Float = 3.0, unit "1/s", min 0.05, max 50.0, hover;
     /// Position IBKS weight Gamma of the compensated position error in the velocity step.
-    PLB_IBKS_GAMMA: Float = 1.0, unit "1/s^2", min 0.0, max 20.0;
+    PLB_IBKS_GAMMA: Float = 1.0, unit "1/s^2", min 0.0, max 20.0, hover;
     /// Velocity command filter natural frequency.
-    PLB_VEL_WN: Float = 8.0, unit "rad/s", min 0.5, max 60.0;
+    PLB_VEL_WN: Float = 8.0, unit "rad/s", min 0.5, max 60.0, hover;
     /// Velocity command filter damping ratio.
-    PLB_VEL_ZETA: Float = 1.0, unit "", min 0.3, max 2.0;
+    PLB_VEL_ZETA: Float = 1.0, unit "", min 0.3, max 2.0, hover;
     /// Horizontal velocity limit of the IBKS velocity command filter.
-    MPC_XY_VEL_MAX: Float = 2.5, unit "m/s", min 0.1, max 20.0;
+    MPC_XY_VEL_MAX: Float = 2.5, unit "m/s", min 0.1, max 20.0, hover;
     /// Vertical velocity limit of the IBKS velocity command filter.
-    PLB_VZ_MAX: Float = 3.0, unit "m/s", min 0.1, max 10.0;
+    PLB_VZ_MAX: Float = 3.0, unit "m/s", min 0.1, max 10.0, hover;
     /// Horizontal acceleration limit of the IBKS velocity command filter.
-    PLB_ACC_XY_MAX: Float = 3.0, unit "m/s^2", min 0.1, max 20.0;
+    PLB_ACC_XY_MAX: Float = 3.0, unit "m/s^2", min 0.1, max 20.0, hover;
     /// Vertical acceleration limit of the IBKS velocity command filter.
-    PLB_ACC_Z_MAX: Float = 5.0, unit "m/s^2", min 0.1, max 20.0;
+    PLB_ACC_Z_MAX: Float = 5.0, unit "m/s^2", min 0.1, max 20.0, hover;
 
     /// IBS position gain k_p, horizontal.
-    PLB_IBS_KP_XY: Float = 1.0, unit "1/s", min 0.05, max 20.0;
+    PLB_IBS_KP_XY: Float = 1.0, unit "1/s", min 0.05, max 20.0, hover;
     /// IBS position gain k_p, vertical.
-    PLB_IBS_KP_Z: Float = 1.5, unit "1/s", min 0.05, max 20.0;
+    PLB_IBS_KP_Z: Float = 1.5, unit "1/s", min 0.05, max 20.0, hover;
     /// IBS velocity-error gain k_s, horizontal.
-    PLB_IBS_KS_XY: Float = 2.0, unit "1/s", min 0.05, max 50.0;
+    PLB_IBS_KS_XY: Float = 2.0, unit "1/s", min 0.05, max 50.0, hover;
     /// IBS velocity-error gain k_s, vertical.
-    PLB_IBS_KS_Z: Float = 3.0, unit "1/s", min 0.05, max 50.0;
+    PLB_IBS_KS_Z: Float = 3.0, unit "1/s", min 0.05, max 50.0, hover;
 
     /// PID proportional gain K_P, horizontal (acceleration per metre).
-    PLB_PID_P_XY: Float = 2.4, unit "1/s^2", min 0.0, max 50.0;
+    PLB_PID_P_XY: Float = 2.4, unit "1/s^2", min 0.0, max 50.0, hover;
     /// PID integral gain K_I, horizontal.
-    PLB_PID_I_XY: Float = 0.0, unit "1/s^3", min 0.0, max 20.0;
+    PLB_PID_I_XY: Float = 0.0, unit "1/s^3", min 0.0, max 20.0, hover;
     /// PID derivative gain K_D, horizontal (on the velocity error).
-    PLB_PID_D_XY: Float = 2.6, unit "1/s", min 0.0, max 50.0;
+    PLB_PID_D_XY: Float = 2.6, unit "1/s", min 0.0, max 50.0, hover;
     /// P-PID outer position gain K_Po, vertical (Table 1).
-    PLB_PID_PO_Z: Float = 1.61057, unit "1/s", min 0.0, max 20.0;
+    PLB_PID_PO_Z: Float = 1.61057, unit "1/s", min 0.0, max 20.0, hover;
     /// P-PID inner velocity proportional gain K_Pw, vertical (Table 1).
-    PLB_PID_P_Z: Float = 3.11757, unit "1/s", min 0.0, max 50.0;
+    PLB_PID_P_Z: Float = 3.11757, unit "1/s", min 0.0, max 50.0, hover;
     /// P-PID inner velocity integral gain K_Iw, vertical (Table 1).
-    PLB_PID_I_Z: Float = 0.4174, unit "1/s^2", min 0.0, max 20.0;
+    PLB_PID_I_Z: Float = 0.4174, unit "1/s^2", min 0.0, max 20.0, hover;
     /// P-PID inner velocity derivative gain K_Dw, vertical (Table 1: 0).
-    PLB_PID_D_Z: Float = 0.0, unit "", min 0.0, max 5.0;
+    PLB_PID_D_Z: Float = 0.0, unit "", min 0.0, max 5.0, hover;
     /// Bound of the horizontal integral term |K_I int e| (anti-windup).
-    PLB_PID_IMAX_XY: Float = 2.0, unit "m/s^2", min 0.0, max 20.0;
+    PLB_PID_IMAX_XY: Float = 2.0, unit "m/s^2", min 0.0, max 20.0, hover;
     /// Bound of the vertical integral term (anti-windup; 0.8 g covers a payload of 0.8 m_hat).
-    PLB_PID_IMAX_Z: Float = 0.8 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 30.0;
+    PLB_PID_IMAX_Z: Float = 0.8 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 30.0, hover;
 
     /// SOGP training target: 0 auto (effectiveness for IBKS, residual otherwise), 1 acceleration residual, 2 control effectiveness.
     PLB_GP_TARGET: Int = 0.0, unit "", min 0.0, max 2.0, law;
@@ -261,7 +285,7 @@ params! {
     /// Downward acceleration of the navigator's path.
     MPC_ACC_DOWN_MAX: Float = 1.0, unit "m/s^2", min 0.1, max 15.0;
     /// Natural frequency of the navigator's setpoint filter (damping 1); its lag is 2/wn seconds.
-    PLB_NAV_WN: Float = 2.0, unit "rad/s", min 0.2, max 10.0;
+    PLB_NAV_WN: Float = 2.0, unit "rad/s", min 0.2, max 10.0, hover;
     /// Default horizontal acceptance radius of a waypoint.
     NAV_ACC_RAD: Float = 2.0, unit "m", min 0.05, max 200.0;
     /// Vertical acceptance of a waypoint, takeoff or altitude.
@@ -271,7 +295,7 @@ params! {
     /// Land detector: largest horizontal speed on the ground.
     LNDMC_XY_VEL_MAX: Float = 1.5, unit "m/s", min 0.1, max 5.0;
     /// Land detector: low thrust, as a fraction of the hover thrust of PLB_MASS.
-    LNDMC_LOW_T_THR: Float = 0.3, unit "", min 0.05, max 0.9;
+    LNDMC_LOW_T_THR: Float = 0.3, unit "", min 0.05, max 0.9, hover;
     /// Land detector: how long the ground evidence must last before landing is declared.
     LNDMC_TRIG_TIME: Float = 1.0, unit "s", min 0.1, max 10.0;
 }
@@ -414,6 +438,32 @@ mod tests {
         assert_eq!(p.set(ParamId::PLB_CTRL, 6.0), Err(ParamError::OutOfRange));
         assert_eq!(p.set_by_name("PLB_CTRL", 2.0), Ok(ParamId::PLB_CTRL));
         assert_eq!(p.set_by_name("NO_SUCH_PARAM", 1.0), Err(ParamError::UnknownName));
+    }
+
+    #[test]
+    fn airframe_and_model_parameters_change_only_disarmed_and_law_ones_in_a_steady_hover() {
+        const AIRFRAME: [&str; 11] = [
+            "PLB_MASS",
+            "PLB_IXX",
+            "PLB_IYY",
+            "PLB_IZZ",
+            "PLB_ARM_D",
+            "PLB_KF",
+            "PLB_CM",
+            "PLB_FMIN",
+            "PLB_FMAX",
+            "PLB_MOT_TAU",
+            "PLB_MOT_DELAY",
+        ];
+        for info in PARAM_TABLE {
+            if AIRFRAME.contains(&info.name) {
+                assert_eq!(info.change, ChangeWhen::Disarmed, "{}", info.name);
+            } else if info.rebuilds_law {
+                assert_eq!(info.change, ChangeWhen::SteadyHover, "{}", info.name);
+            }
+        }
+        assert_eq!(ParamId::MIS_TAKEOFF_ALT.info().change, ChangeWhen::Always);
+        assert_eq!(ParamId::PLB_ATT_WN.info().change, ChangeWhen::SteadyHover);
     }
 
     #[test]

@@ -23,8 +23,12 @@ pub const MAX_READS_PER_TICK: usize = 64;
 pub trait Stack {
     /// A tick starts at `now`.
     fn begin(&mut self, now: Instant);
-    /// Bytes received on link `link` (the index in the board's link slice).
-    fn receive(&mut self, _link: usize, _bytes: &[u8]) {}
+    /// Bytes received on link `link` (the index in the board's link slice): one read, which on
+    /// a datagram link is one datagram. Returns true if they held a complete, valid (and, with
+    /// signing, authenticated) frame, so that the link may reply to their sender.
+    fn receive(&mut self, _link: usize, _bytes: &[u8]) -> bool {
+        false
+    }
     /// One control period with what the board read.
     fn step(&mut self, readings: &Readings) -> Outputs;
     /// What is due on the links now, to `sink(link, bytes)`.
@@ -86,7 +90,11 @@ impl<const RX: usize> BoardLoop<RX> {
             for _ in 0..MAX_READS_PER_TICK {
                 match link.read(&mut self.rx) {
                     Ok(0) => break,
-                    Ok(n) => stack.receive(i, self.rx.get(..n).unwrap_or(&[])),
+                    Ok(n) => {
+                        if stack.receive(i, self.rx.get(..n).unwrap_or(&[])) {
+                            link.accept_sender();
+                        }
+                    }
                     Err(_) => {
                         self.stats.link_errors += 1;
                         break;

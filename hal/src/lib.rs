@@ -300,6 +300,10 @@ pub trait ByteLink {
     fn read(&mut self, buf: &mut [u8]) -> Result<usize, Self::Error>;
     /// Queue `bytes` for sending; returns how many were taken (fewer when the link is full).
     fn write(&mut self, bytes: &[u8]) -> Result<usize, Self::Error>;
+    /// The last read held a complete, valid (and, with signing, authenticated) frame: a link
+    /// with several possible senders (UDP) may now reply to its sender. A point-to-point link
+    /// (a UART) has nothing to do. Called by the tick, never for noise.
+    fn accept_sender(&mut self) {}
 }
 
 /// Persistent parameter storage, addressed by the parameter's index in the core's table.

@@ -21,14 +21,14 @@ use plumb_firmware::nav::{
     self, FlightMode, ItemError, LandedState, NavConfig, NavEvent, NavRefusal, Navigator, OffboardSetpoint,
     VehicleState,
 };
-use plumb_firmware::params::{PARAM_COUNT, ParamError, ParamId, Params};
+use plumb_firmware::params::{ChangeWhen, PARAM_COUNT, ParamError, ParamId, Params};
 use plumb_firmware::tick::Stack;
 use plumb_hal::{GpsFix, GpsStatus, Instant, MOTOR_COUNT, NavSample, Readings, SensorHealth};
 
 use crate::geo::check_lat_lon;
 use crate::{
-    self as mav, Endpoint, Event, EventQueue, Home, Link, MissionCommand, MissionError, MissionList, Outcome,
-    Px4Mode, Reposition, Severity, SpeedKind, StatusText, Vehicle, VehicleStatus,
+    self as mav, Endpoint, Event, EventQueue, Framing, Home, Link, MissionCommand, MissionError, MissionList,
+    Outcome, Px4Mode, Reposition, Severity, SpeedKind, StatusText, Vehicle, VehicleStatus,
 };
 
 /// `PLB_CTRL` may change while armed only in Hold below this speed \[m/s\].
@@ -232,6 +232,21 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
                 above_home
             }
         });
+        // PX4 (Takeoff::set_takeoff_position): in the air, a takeoff never goes down. A NaN
+        // altitude is MIS_TAKEOFF_ALT, which a hover at 5 m would otherwise descend to.
+        let here_m = self.last_sample.filter(|_| !self.navigator.is_landed()).map(|n| -n.pos_ned_m.z);
+        let alt = match (alt, here_m) {
+            (target, Some(here)) if here.is_finite() => {
+                let target = target.unwrap_or(self.core.params().get(ParamId::MIS_TAKEOFF_ALT));
+                if target < here {
+                    self.text(Severity::Notice, "Takeoff: already higher than takeoff altitude");
+                    Some(here)
+                } else {
+                    Some(target)
+                }
+            }
+            (target, _) => target,
+        };
         outcome(self.navigator.takeoff(alt))
     }
 
@@ -297,14 +312,19 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
 
     fn param_set(&mut self, index: u16, value: f32) -> Result<(), mav::ParamSetError> {
         let id = ParamId::from_index(usize::from(index)).ok_or(mav::ParamSetError::DoesNotExist)?;
-        // The controller configuration and the GP's settings change the law in force: only while
-        // disarmed or hovering in Hold (see the module doc).
-        if id.info().rebuilds_law
-            && self.core.params().get(id) != value
-            && self.navigator.is_armed()
-            && !self.hovering()
-        {
-            self.text(Severity::Warning, "Param: change the controller disarmed or hovering in Hold");
+        // The table says when each value may change (issue 11: PLB_FMAX=0.1 in a hover dropped
+        // the vehicle): airframe and model only disarmed, the laws' gains and limits disarmed or
+        // in a steady hover in Hold. An unchanged value is always accepted (QGC re-sends).
+        let armed = self.navigator.is_armed();
+        let refusal = match id.info().change {
+            _ if !armed || self.core.params().get(id) == value => None,
+            ChangeWhen::Always => None,
+            ChangeWhen::SteadyHover if self.hovering() => None,
+            ChangeWhen::SteadyHover => Some("Param: change it disarmed or hovering in Hold"),
+            ChangeWhen::Disarmed => Some("Param: airframe values change only disarmed"),
+        };
+        if let Some(why) = refusal {
+            self.text(Severity::Warning, why);
             return Err(mav::ParamSetError::PermissionDenied);
         }
         self.core.set_param(id, value).map_err(|e| match e {
@@ -444,6 +464,12 @@ impl<const N: usize> Autopilot<N> {
         &self.endpoint
     }
 
+    /// How `link` delivers bytes: UDP links are [`Framing::Datagram`] (each datagram parsed on
+    /// its own).
+    pub fn set_framing(&mut self, link: Link, framing: Framing) {
+        self.endpoint.set_framing(link, framing);
+    }
+
     /// Altitude above home of the last sample \[m\].
     pub fn altitude_m(&self) -> f32 {
         self.vehicle.last_sample.map_or(0.0, |n| -(n.pos_ned_m.dot(&e3())))
@@ -458,10 +484,10 @@ impl<const N: usize> Stack for Autopilot<N> {
         self.vehicle.now = now;
     }
 
-    fn receive(&mut self, link: usize, bytes: &[u8]) {
-        if let Some(&l) = Link::ALL.get(link) {
-            self.endpoint.handle(l, bytes, self.vehicle.now, &mut self.vehicle);
-        }
+    fn receive(&mut self, link: usize, bytes: &[u8]) -> bool {
+        Link::ALL
+            .get(link)
+            .is_some_and(|&l| self.endpoint.handle(l, bytes, self.vehicle.now, &mut self.vehicle))
     }
 
     /// One control period: the navigator, then the core.
@@ -566,5 +592,90 @@ mod tests {
         assert!(!ap.navigator().is_landed());
         assert_eq!(ap.vehicle.param_set(idx, 4.0), Err(mav::ParamSetError::PermissionDenied));
         assert_eq!(ap.core().params().get(ParamId::PLB_CTRL), 0.0);
+    }
+
+    /// A hover as the test samples give it: a slow climb (below SWITCH_MAX_SPEED_M_S) keeps the
+    /// land detector (LNDMC_Z_VEL_MAX) from seeing the samples' zero thrust as a landing.
+    const HOVER_M_S: Vector3<f32> = Vector3::new(0.0, 0.0, -0.3);
+
+    /// Armed, taken off and flying `vel` at `alt_m` above home for 2 s of samples, in Hold.
+    fn airborne(alt_m: f32, vel: Vector3<f32>) -> (Autopilot<8>, Instant) {
+        let (mut ap, now) = ready();
+        assert_eq!(ap.vehicle.arm(true, false).result, CmdResult::Accepted);
+        assert_eq!(ap.vehicle.takeoff(None).result, CmdResult::Accepted);
+        let mut s = NavSample::at_rest(now, GRAVITY_M_S2);
+        s.pos_ned_m.z = -alt_m;
+        s.vel_ned_m_s = vel;
+        let mut t = now;
+        for k in 0..200 {
+            t = t.add_micros(PERIOD_US);
+            s.t_valid = t;
+            ap.begin(t);
+            if k == 100 {
+                assert_eq!(ap.vehicle.set_mode(Px4Mode::AutoLoiter).result, CmdResult::Accepted);
+            }
+            ap.step(&Readings::nav(s));
+        }
+        assert!(!ap.navigator().is_landed());
+        (ap, t)
+    }
+
+    #[test]
+    fn airframe_parameters_are_refused_in_flight_and_gains_only_in_a_steady_hover() {
+        // Issue 11.1: PLB_FMAX=0.1, PLB_FMIN=1000 and PLB_MASS=200 in a hover were accepted.
+        let (mut ap, _) = airborne(5.0, HOVER_M_S);
+        assert_eq!(ap.navigator().mode(), FlightMode::Hold);
+        for (id, v) in [(ParamId::PLB_FMAX, 0.1), (ParamId::PLB_FMIN, 1000.0), (ParamId::PLB_MASS, 200.0)] {
+            let old = ap.core().params().get(id);
+            assert_eq!(ap.vehicle.param_set(id.index() as u16, v), Err(mav::ParamSetError::PermissionDenied));
+            assert_eq!(ap.core().params().get(id), old, "{id:?}");
+        }
+        // A refusal says why.
+        let said_why = core::iter::from_fn(|| ap.vehicle.next_event())
+            .any(|e| matches!(e, Event::StatusText(t) if t.text.contains("disarmed")));
+        assert!(said_why);
+        // Gains in a steady hover: accepted; any-time values: accepted.
+        assert_eq!(ap.vehicle.param_set(ParamId::PLB_ATT_WN.index() as u16, 10.0), Ok(()));
+        assert_eq!(ap.vehicle.param_set(ParamId::MPC_XY_CRUISE.index() as u16, 3.0), Ok(()));
+        // Moving: gains refused, any-time values still accepted.
+        let (mut ap, _) = airborne(5.0, Vector3::new(2.0, 0.0, HOVER_M_S.z));
+        let wn = ParamId::PLB_ATT_WN.index() as u16;
+        assert_eq!(ap.vehicle.param_set(wn, 10.0), Err(mav::ParamSetError::PermissionDenied));
+        assert_eq!(ap.vehicle.param_set(ParamId::MPC_XY_CRUISE.index() as u16, 3.0), Ok(()));
+        // Disarmed: everything within range.
+        let (mut ap, _) = ready();
+        assert_eq!(ap.vehicle.param_set(ParamId::PLB_MASS.index() as u16, 20.0), Ok(()));
+    }
+
+    #[test]
+    fn a_nan_takeoff_while_hovering_does_not_descend() {
+        // Issue 11.6: a NaN takeoff at 5 m went down to MIS_TAKEOFF_ALT (2.5 m).
+        let (mut ap, mut t) = airborne(5.0, HOVER_M_S);
+        let mut s = NavSample::at_rest(t, GRAVITY_M_S2);
+        s.pos_ned_m.z = -5.0;
+        s.vel_ned_m_s = HOVER_M_S;
+        let mut fly = |ap: &mut Autopilot<8>, ticks: usize| {
+            for _ in 0..ticks {
+                t = t.add_micros(PERIOD_US);
+                s.t_valid = t;
+                ap.begin(t);
+                ap.step(&Readings::nav(s));
+            }
+            -ap.navigator().setpoint().pos.pos_ned_m.z
+        };
+        // Reposition to 5 m above home, the vehicle (the samples) already there.
+        let to_5_m = Reposition {
+            north_east_m: None,
+            down_m: Some(-5.0),
+            yaw_rad: None,
+            ground_speed_m_s: None,
+            change_mode: true,
+        };
+        assert_eq!(ap.vehicle.reposition(&to_5_m).result, CmdResult::Accepted);
+        let before = fly(&mut ap, 1500);
+        assert!((before - 5.0).abs() < 0.1, "hold at {before} m");
+        assert_eq!(ap.vehicle.takeoff(None).result, CmdResult::Accepted);
+        let after = fly(&mut ap, 1000);
+        assert!(after > 4.9, "the setpoint went down to {after} m");
     }
 }

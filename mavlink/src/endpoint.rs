@@ -17,7 +17,8 @@ use crate::vehicle::{
     Event, MissionList, MissionState, OffboardSetpoint, StatusText, Vehicle, VehicleStatus,
 };
 use crate::{
-    COMP_ID, EVENTS_PER_POLL, LINK_COUNT, OUTBOX_BYTES, mission::Upload, offboard, params::ParamCursor, wire,
+    COMP_ID, EVENTS_PER_POLL, LINK_COUNT, OUTBOX_BYTES, REPLY_BYTES, REPLY_PEERS, REPLY_QUOTA_BYTES,
+    mission::Upload, offboard, params::ParamCursor, wire,
 };
 use mavlink::dialects::common::{self as mav, MavMessage};
 use mavlink::{MavlinkVersion, MessageData};
@@ -81,6 +82,17 @@ impl Link {
     }
 }
 
+/// How a link delivers bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Framing {
+    /// A byte stream (UART, TCP): a frame may span several reads.
+    #[default]
+    Stream,
+    /// Datagrams (UDP): each read is one datagram, parsed on its own; a frame never spans two,
+    /// so whatever is left over at the end of a datagram is dropped.
+    Datagram,
+}
+
 /// A MAVLink sender: system and component id.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Peer {
@@ -109,6 +121,9 @@ pub struct LinkStats {
     pub tx_bytes: u32,
     /// Frames dropped because the outbox was full.
     pub tx_dropped: u32,
+    /// Replies (ACKs, mission protocol, parameter answers) dropped because their sender used
+    /// up its share of the reply queue in one tick ([`crate::REPLY_QUOTA_BYTES`]).
+    pub reply_dropped: u32,
 }
 
 pub(crate) fn bump(counter: &mut u32) {
@@ -168,11 +183,36 @@ const HEARTBEAT_SLOT: usize = streams::slot(mav::HEARTBEAT_DATA::ID);
 const EXTENDED_SYS_STATE_SLOT: usize = streams::slot(mav::EXTENDED_SYS_STATE_DATA::ID);
 const MISSION_CURRENT_SLOT: usize = streams::slot(mav::MISSION_CURRENT_DATA::ID);
 
+/// Message ids a client waits on: they go to the reply queue, never behind the streams.
+const REPLY_IDS: [u32; 7] = [
+    wire::COMMAND_ACK_ID,
+    mav::MISSION_ACK_DATA::ID,
+    mav::MISSION_COUNT_DATA::ID,
+    mav::MISSION_REQUEST_INT_DATA::ID,
+    mav::MISSION_ITEM_INT_DATA::ID,
+    mav::PARAM_VALUE_DATA::ID,
+    mav::PARAM_ERROR_DATA::ID,
+];
+
+/// Parameters whose pending reads a link holds as bits (more are answered at once).
+pub(crate) const PARAM_READ_BITS: usize = 256;
+
 /// Per-link state: framing, sequence numbers, outbox, stream rates and the parameter list.
 pub(crate) struct LinkState {
     reader: FrameReader,
+    framing: Framing,
     writer: FrameWriter,
     outbox: heapless::Vec<u8, OUTBOX_BYTES>,
+    /// Replies a client waits on, flushed before the outbox: streams never crowd them out.
+    replies: heapless::Vec<u8, REPLY_BYTES>,
+    /// The sender of the frame being handled: its replies are charged to its quota.
+    reply_src: Option<Peer>,
+    /// Reply bytes queued per sender since the last flush; senders past the table share the
+    /// last bucket.
+    reply_use: [(Option<Peer>, u16); REPLY_PEERS],
+    /// PARAM_REQUEST_READs pending, one bit per parameter index: a burst of reads costs at
+    /// most one answer per parameter, whoever asked.
+    pub(crate) param_reads: [u32; PARAM_READ_BITS / 32],
     pub(crate) streams: [Slot; STREAM_COUNT],
     pub(crate) param_cursor: Option<ParamCursor>,
     peer: Option<(Peer, Instant)>,
@@ -191,8 +231,13 @@ impl LinkState {
         }
         Self {
             reader: FrameReader::new(),
+            framing: Framing::Stream,
             writer: FrameWriter::new(system_id, COMP_ID),
             outbox: heapless::Vec::new(),
+            replies: heapless::Vec::new(),
+            reply_src: None,
+            reply_use: [(None, 0); REPLY_PEERS],
+            param_reads: [0; PARAM_READ_BITS / 32],
             streams,
             param_cursor: None,
             peer: None,
@@ -205,6 +250,7 @@ impl LinkState {
                 tx_frames: 0,
                 tx_bytes: 0,
                 tx_dropped: 0,
+                reply_dropped: 0,
             },
         }
     }
@@ -223,10 +269,54 @@ impl LinkState {
     /// Queue a raw payload.
     pub(crate) fn push_raw(&mut self, msg_id: u32, extra_crc: u8, payload: &[u8]) {
         let mut buf = [0u8; MAX_TX_FRAME_LEN];
+        let reply = REPLY_IDS.contains(&msg_id);
+        if reply && !self.charge_reply(V2_MAX_OVERHEAD + payload.len()) {
+            return bump(&mut self.stats.reply_dropped);
+        }
         match self.writer.encode_raw(msg_id, extra_crc, payload, &mut buf) {
-            Some(n) if let Some(frame) = buf.get(..n) => self.push_frame(frame),
+            Some(n) if let Some(frame) = buf.get(..n) => {
+                if !reply {
+                    self.push_frame(frame)
+                } else if self.replies.extend_from_slice(frame).is_ok() {
+                    bump(&mut self.stats.tx_frames);
+                    self.stats.tx_bytes = self.stats.tx_bytes.saturating_add(frame.len() as u32);
+                } else {
+                    bump(&mut self.stats.reply_dropped);
+                }
+            }
             _ => bump(&mut self.stats.tx_dropped),
         }
+    }
+
+    /// Charge `n` reply bytes to the sender being answered; false if that exceeds its share.
+    /// Replies to nobody in particular (broadcast ACKs of finished commands) are not charged.
+    fn charge_reply(&mut self, n: usize) -> bool {
+        let Some(src) = self.reply_src else { return true };
+        // The first share is the ground station's (the last HEARTBEAT sender on this link),
+        // whoever else floods in the same tick; the others go first come, first served, and
+        // the senders past the table share the last one.
+        let gcs = self.peer.map(|(p, _)| p);
+        let slot = if gcs == Some(src) {
+            0
+        } else {
+            match self.reply_use.iter().skip(1).position(|(p, _)| *p == Some(src)) {
+                Some(i) => i + 1,
+                None => match self.reply_use.iter().skip(1).position(|(p, _)| p.is_none()) {
+                    Some(i) if i + 2 < REPLY_PEERS => i + 1,
+                    _ => REPLY_PEERS - 1,
+                },
+            }
+        };
+        let Some(entry) = self.reply_use.get_mut(slot) else { return false };
+        if entry.0.is_none() && slot > 0 && slot + 1 < REPLY_PEERS {
+            entry.0 = Some(src);
+        }
+        let used = usize::from(entry.1) + n;
+        if used > REPLY_QUOTA_BYTES {
+            return false;
+        }
+        entry.1 = used as u16;
+        true
     }
 
     fn push_frame(&mut self, frame: &[u8]) {
@@ -275,9 +365,13 @@ impl LinkState {
     }
 }
 
+/// A v2 frame's bytes besides its payload (header, CRC), for charging a reply before encoding.
+const V2_MAX_OVERHEAD: usize = crate::frame::V2_HEADER_LEN + crate::frame::CRC_LEN;
+
 /// The vehicle-side MAVLink endpoint for [`LINK_COUNT`] links.
 ///
-/// Budget: about 7.5 KiB, mostly the per-link outbox ([`OUTBOX_BYTES`]) and receive buffer
+/// Budget: about 12 KiB, mostly the per-link outbox ([`OUTBOX_BYTES`]), reply queue
+/// ([`REPLY_BYTES`]) and receive buffer
 /// (280 B) and the mission upload staging list ([`crate::MISSION_CAPACITY`] × 32 B); no heap.
 /// `new` is `const`, so the firmware can hold it in a `static`.
 pub struct Endpoint {
@@ -342,20 +436,40 @@ impl Endpoint {
         streams::stream_index(msg_id).and_then(|i| self.link(link).streams.get(i)?.interval_us)
     }
 
+    /// How `link` delivers bytes (default [`Framing::Stream`]; UDP links are
+    /// [`Framing::Datagram`]).
+    pub fn set_framing(&mut self, link: Link, framing: Framing) {
+        let l = self.link_mut(link);
+        l.framing = framing;
+        l.reader.discard();
+    }
+
     /// True while a mission upload is in progress.
     pub fn upload_in_progress(&self) -> bool {
         self.upload.is_some()
     }
 
-    /// Take bytes received on `link` (any chunking; several frames or noise are fine). Replies
-    /// are queued and go out on the next [`poll`](Self::poll).
-    pub fn handle(&mut self, link: Link, bytes: &[u8], now: Instant, vehicle: &mut impl Vehicle) {
+    /// Take bytes received on `link` (on a [`Framing::Stream`] link any chunking; on a
+    /// [`Framing::Datagram`] link one datagram). Replies are queued and go out on the next
+    /// [`poll`](Self::poll).
+    ///
+    /// Returns true if the bytes held at least one complete, CRC-valid frame from another
+    /// system: only then may a datagram link make the sender its reply address.
+    pub fn handle(&mut self, link: Link, bytes: &[u8], now: Instant, vehicle: &mut impl Vehicle) -> bool {
         let mut input = bytes;
+        let mut accepted = false;
         while let Some(frame) = self.link_mut(link).reader.next_frame(&mut input) {
+            accepted |= frame.system_id() != self.cfg.system_id;
             self.on_frame(link, &frame, now, vehicle);
+            self.link_mut(link).reply_src = None;
             // A command may have changed mode or arm state: heartbeat right after its ACK.
             self.check_status(now, vehicle.status(), false);
         }
+        let l = self.link_mut(link);
+        if l.framing == Framing::Datagram {
+            l.reader.discard();
+        }
+        accepted
     }
 
     /// Send everything due at `now`: queued replies, vehicle events, on-change heartbeat and
@@ -374,6 +488,7 @@ impl Endpoint {
             self.send_mission_current(now, mission, &snap.status);
         }
         self.run_mission_timeouts(now);
+        self.run_param_reads(vehicle);
         self.run_param_lists(now, vehicle);
         for l in &mut self.links {
             l.run_streams(now, &snap);
@@ -402,14 +517,19 @@ impl Endpoint {
 
     fn flush(&mut self, sink: &mut impl FnMut(Link, &[u8])) {
         for (l, link) in self.links.iter_mut().zip(Link::ALL) {
-            let mut rest: &[u8] = &l.outbox;
-            while let Some(n) = v2_frame_len(rest)
-                && let Some((frame, tail)) = rest.split_at_checked(n)
-            {
-                sink(link, frame);
-                rest = tail;
+            // Replies first: a client waiting on an ACK gets it before the streams.
+            for queue in [&l.replies[..], &l.outbox[..]] {
+                let mut rest = queue;
+                while let Some(n) = v2_frame_len(rest)
+                    && let Some((frame, tail)) = rest.split_at_checked(n)
+                {
+                    sink(link, frame);
+                    rest = tail;
+                }
             }
+            l.replies.clear();
             l.outbox.clear();
+            l.reply_use = [(None, 0); REPLY_PEERS];
         }
     }
 
@@ -493,7 +613,17 @@ impl Endpoint {
             self.count_ignored(link);
             return;
         }
+        self.link_mut(link).reply_src = Some(src);
         match frame.msg_id {
+            wire::PARAM_SET_ID => {
+                // Raw: the dialect refuses an unknown param_type, which must still get an answer.
+                let m = wire::param_set(frame);
+                if self.for_us(m.target_system, m.target_component) {
+                    self.on_param_set(link, src, &m, vehicle);
+                } else {
+                    self.count_ignored(link);
+                }
+            }
             wire::COMMAND_LONG_ID | wire::COMMAND_INT_ID => {
                 let raw = if frame.msg_id == wire::COMMAND_LONG_ID {
                     wire::command_long(frame)
@@ -557,13 +687,6 @@ impl Endpoint {
             MavMessage::PARAM_REQUEST_READ(m) => {
                 if self.for_us(m.target_system, m.target_component) {
                     self.on_param_request_read(link, src, m, vehicle);
-                } else {
-                    self.count_ignored(link);
-                }
-            }
-            MavMessage::PARAM_SET(m) => {
-                if self.for_us(m.target_system, m.target_component) {
-                    self.on_param_set(link, src, m, vehicle);
                 } else {
                     self.count_ignored(link);
                 }

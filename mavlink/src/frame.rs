@@ -190,6 +190,15 @@ impl FrameReader {
         }
     }
 
+    /// Drop whatever is buffered (counted as dropped bytes): the end of a datagram, after which
+    /// a partial frame can never complete (issue 11: a lone `0xFD`, or a frame flagged signed
+    /// without its trailer, took the first bytes of the next datagram, from anyone).
+    pub fn discard(&mut self) {
+        bump(&mut self.stats.dropped_bytes, self.end - self.start);
+        self.start = 0;
+        self.end = 0;
+    }
+
     fn compact(&mut self) {
         if self.start > 0 {
             self.buf.copy_within(self.start..self.end, 0);

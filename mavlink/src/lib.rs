@@ -35,13 +35,14 @@
 //!
 //! | what | size | why |
 //! |---|---|---|
-//! | [`OUTBOX_BYTES`] per link | 2 KiB | replies to one received chunk: ~55 PARAM_VALUEs, or ACK + STATUSTEXT for ~25 commands; 350 ms of a 57600-baud UART |
+//! | [`OUTBOX_BYTES`] per link | 2 KiB | streams, STATUSTEXT and events of one tick; 350 ms of a 57600-baud UART |
+//! | [`REPLY_BYTES`] per link | 2 KiB | replies a client waits on (ACKs, mission protocol, parameter answers), [`REPLY_QUOTA_BYTES`] per sender and tick |
 //! | receive buffer per link | 280 B | one signed v2 frame with a full payload ([`frame::MAX_RX_FRAME_LEN`]) |
 //! | [`MISSION_CAPACITY`] | 64 items × 32 B | upload staging; see the constant |
 //! | [`EVENT_QUEUE_LEN`] | 16 events | the vehicle's queue, drained [`EVENTS_PER_POLL`] per poll |
 //! | streams | [`STREAM_COUNT`] per link | the default set of mavsdk.md §11 |
 //!
-//! The whole [`Endpoint`] is about 7.5 KiB of RAM. Only the ~15 messages it receives and the
+//! The whole [`Endpoint`] is about 12 KiB of RAM. Only the ~15 messages it receives and the
 //! ~21 it sends are parsed and serialised, so the firmware does not link the whole dialect:
 //! a monomorphised endpoint is ~35 KB of Cortex-M4 code (opt-level "s", LTO).
 //!
@@ -78,7 +79,7 @@ mod tests;
 
 pub use autopilot::{Autopilot, AutopilotVehicle};
 pub use commands::*;
-pub use endpoint::{Config, Endpoint, FIRMWARE_VERSION_TYPE_DEV, Link, LinkStats, Peer, sw_version};
+pub use endpoint::{Config, Endpoint, FIRMWARE_VERSION_TYPE_DEV, Framing, Link, LinkStats, Peer, sw_version};
 pub use geo::{GlobalPosition, Home};
 pub use params::{int_to_wire, wire_to_int};
 pub use px4::Px4Mode;
@@ -97,6 +98,23 @@ pub const LINK_COUNT: usize = 2;
 /// Outbox per link \[bytes\]: replies queued by [`Endpoint::handle`] until the next
 /// [`Endpoint::poll`] (see the budget table above). A full outbox drops the frame and counts it.
 pub const OUTBOX_BYTES: usize = 2048;
+
+/// Reply queue per link \[bytes\]: COMMAND_ACK, the mission protocol and parameter answers,
+/// apart from the outbox so that streams never crowd them out, flushed first.
+/// [`REPLY_PEERS`] shares of [`REPLY_QUOTA_BYTES`] (each ~20 ACKs or ~13 PARAM_VALUEs a tick).
+pub const REPLY_BYTES: usize = REPLY_PEERS * REPLY_QUOTA_BYTES;
+
+/// Senders whose replies are accounted apart in one tick; the senders past them share the last
+/// share, so a flood from other systems cannot take the share of the one already answered.
+pub const REPLY_PEERS: usize = 4;
+
+/// Reply bytes one sender may have queued per tick \[bytes\] (issue 11: 800 reads and a
+/// command in one tick lost the ACK).
+pub const REPLY_QUOTA_BYTES: usize = 512;
+
+/// Pending PARAM_REQUEST_READ answers sent per link and poll (100 Hz: 3,200 values/s at most,
+/// ~1.2 KB a tick).
+pub const PARAM_READS_PER_POLL: usize = 32;
 
 /// Vehicle events drained per poll: bounded so a chatty vehicle cannot starve the streams.
 pub const EVENTS_PER_POLL: usize = 8;

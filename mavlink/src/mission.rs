@@ -213,9 +213,12 @@ impl Endpoint {
             return self.count_ignored(link);
         }
         if raw.seq != u.next {
-            // An old item is a duplicate (ignore it); a newer one means ours got lost.
+            // An old item is a duplicate (ignore it); a newer one means ours got lost: ask again,
+            // but at most once per MISSION_RETRY_US and as one of the MISSION_MAX_RETRIES (issue
+            // 11: an uploader answering the wrong item got 1,601 requests in 4 s, and the upload
+            // never timed out). PX4 also re-requests on its retry timer only.
             if raw.seq > u.next {
-                self.request_next_item(now);
+                self.run_mission_timeouts(now);
             }
             return;
         }
@@ -339,6 +342,14 @@ impl Endpoint {
     ) {
         if !self.for_us(m.target_system, m.target_component) {
             return self.count_ignored(link);
+        }
+        // Issue 11.6: any system id could clear the mission. Once a ground station has sent a
+        // HEARTBEAT on this link, only its system may (another GCS that takes over is heard
+        // by its own heartbeat first).
+        if let Some((gcs, _)) = self.peer(link)
+            && gcs.system_id != src.system_id
+        {
+            return self.mission_ack(link, src, MavMissionResult::MAV_MISSION_DENIED, mission_type);
         }
         let r = match mission_type {
             MISSION_TYPE_MISSION | MISSION_TYPE_ALL => {

@@ -6,9 +6,10 @@
 //! fails at once instead of retrying for 3 s) followed by the unchanged PARAM_VALUE (QGC and
 //! pymavlink see the old value).
 
-use crate::endpoint::{Endpoint, Link, Peer};
+use crate::endpoint::{Endpoint, Link, PARAM_READ_BITS, Peer};
 use crate::vehicle::{ParamKind, ParamSetError, Vehicle};
-use crate::{PARAM_LIST_PERIOD_US, PARAMS_PER_POLL_MAX};
+use crate::wire::RawParamSet;
+use crate::{PARAM_LIST_PERIOD_US, PARAM_READS_PER_POLL, PARAMS_PER_POLL_MAX};
 use mavlink::dialects::common::{self as mav, MavMessage, MavParamError, MavParamType};
 use mavlink::types::CharArray;
 use plumb_hal::Instant;
@@ -46,12 +47,19 @@ fn encode(kind: ParamKind, value: f32) -> (f32, MavParamType) {
 ///
 /// The sender's type decides how the float field is read: REAL32 as a float (so pymavlink's
 /// default-typed `param_set_send(name, 1)` works on an integer parameter), any integer type
-/// bytewise at its width. 64-bit types do not fit the 4-byte field.
-fn decode_set(kind: ParamKind, ty: MavParamType, wire: f32) -> Result<f32, ParamSetError> {
+/// bytewise at its width. 64-bit types do not fit the 4-byte field. A type MAVLink does not
+/// define (0, 11, 200, ...) is read as the parameter's own type, as PX4 does (it copies the
+/// 4 bytes into the parameter whatever the type says); the answer then tells the sender.
+fn decode_set(kind: ParamKind, ty: u8, wire: f32) -> Result<f32, ParamSetError> {
     use MavParamType as T;
+    let ty = match ty {
+        1..=10 => ty,
+        _ if kind == ParamKind::Int => T::MAV_PARAM_TYPE_INT32 as u8,
+        _ => T::MAV_PARAM_TYPE_REAL32 as u8,
+    };
     let bits = wire.to_bits();
     let int: i64 = match ty {
-        T::MAV_PARAM_TYPE_REAL32 => {
+        t if t == T::MAV_PARAM_TYPE_REAL32 as u8 => {
             if !wire.is_finite() {
                 return Err(ParamSetError::NotFinite);
             }
@@ -60,15 +68,14 @@ fn decode_set(kind: ParamKind, ty: MavParamType, wire: f32) -> Result<f32, Param
             }
             return Ok(wire);
         }
-        T::MAV_PARAM_TYPE_INT32 => i64::from(bits as i32),
-        T::MAV_PARAM_TYPE_UINT32 => i64::from(bits),
-        T::MAV_PARAM_TYPE_INT16 => i64::from(bits as u16 as i16),
-        T::MAV_PARAM_TYPE_UINT16 => i64::from(bits as u16),
-        T::MAV_PARAM_TYPE_INT8 => i64::from(bits as u8 as i8),
-        T::MAV_PARAM_TYPE_UINT8 => i64::from(bits as u8),
-        T::MAV_PARAM_TYPE_INT64 | T::MAV_PARAM_TYPE_UINT64 | T::MAV_PARAM_TYPE_REAL64 => {
-            return Err(ParamSetError::TypeUnsupported);
-        }
+        6 => i64::from(bits as i32),        // INT32
+        5 => i64::from(bits),               // UINT32
+        4 => i64::from(bits as u16 as i16), // INT16
+        3 => i64::from(bits as u16),        // UINT16
+        2 => i64::from(bits as u8 as i8),   // INT8
+        1 => i64::from(bits as u8),         // UINT8
+        // INT64, UINT64, REAL64
+        _ => return Err(ParamSetError::TypeUnsupported),
     };
     if int.abs() > MAX_EXACT_INT {
         return Err(ParamSetError::OutOfRange);
@@ -126,7 +133,8 @@ impl Endpoint {
         self.link_mut(link).param_cursor = Some(ParamCursor { next: 0, due: now });
     }
 
-    /// PARAM_REQUEST_READ: PARAM_VALUE, or PARAM_ERROR(DOES_NOT_EXIST).
+    /// PARAM_REQUEST_READ: PARAM_VALUE (marked pending, sent by the next poll: a burst of
+    /// reads costs one answer per parameter), or PARAM_ERROR(DOES_NOT_EXIST) at once.
     pub(crate) fn on_param_request_read(
         &mut self,
         link: Link,
@@ -134,10 +142,42 @@ impl Endpoint {
         m: &mav::PARAM_REQUEST_READ_DATA,
         vehicle: &impl Vehicle,
     ) {
-        let msg = lookup(vehicle, m.param_index, &m.param_id)
-            .and_then(|i| value_msg(vehicle, i))
-            .unwrap_or_else(|| error_msg(src, m.param_id, m.param_index, ParamSetError::DoesNotExist));
-        self.queue(link, &msg);
+        let Some(index) = lookup(vehicle, m.param_index, &m.param_id) else {
+            let msg = error_msg(src, m.param_id, m.param_index, ParamSetError::DoesNotExist);
+            return self.queue(link, &msg);
+        };
+        let i = usize::from(index);
+        match self.link_mut(link).param_reads.get_mut(i / 32) {
+            Some(word) if i < PARAM_READ_BITS => *word |= 1 << (i % 32),
+            _ => {
+                if let Some(msg) = value_msg(vehicle, index) {
+                    self.queue(link, &msg);
+                }
+            }
+        }
+    }
+
+    /// Answer up to [`PARAM_READS_PER_POLL`] pending reads per link, lowest index first.
+    pub(crate) fn run_param_reads(&mut self, vehicle: &impl Vehicle) {
+        for l in &mut self.links {
+            let mut sent = 0;
+            let mut w = 0;
+            while sent < PARAM_READS_PER_POLL
+                && let Some(word) = l.param_reads.get_mut(w)
+            {
+                if *word == 0 {
+                    w += 1;
+                    continue;
+                }
+                let bit = word.trailing_zeros();
+                *word &= !(1 << bit);
+                let index = (w * 32) as u16 + bit as u16;
+                if let Some(msg) = value_msg(vehicle, index) {
+                    l.push(&msg);
+                }
+                sent += 1;
+            }
+        }
     }
 
     /// PARAM_SET: on success the new value on every link; on refusal PARAM_ERROR and the old
@@ -146,7 +186,7 @@ impl Endpoint {
         &mut self,
         link: Link,
         src: Peer,
-        m: &mav::PARAM_SET_DATA,
+        m: &RawParamSet,
         vehicle: &mut impl Vehicle,
     ) {
         let found = m.param_id.to_str().ok().and_then(|n| vehicle.param_index(n));
@@ -209,27 +249,42 @@ mod tests {
     #[test]
     fn set_values_decode_by_the_senders_type() {
         use MavParamType as T;
-        assert_eq!(decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_INT32, int_to_wire(-1)), Ok(-1.0));
-        assert_eq!(decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_REAL32, 3.0), Ok(3.0));
-        assert_eq!(decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_REAL32, 3.5), Err(ParamSetError::NotInteger));
+        assert_eq!(decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_INT32 as u8, int_to_wire(-1)), Ok(-1.0));
+        assert_eq!(decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_REAL32 as u8, 3.0), Ok(3.0));
         assert_eq!(
-            decode_set(ParamKind::Float, T::MAV_PARAM_TYPE_REAL32, f32::NAN),
+            decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_REAL32 as u8, 3.5),
+            Err(ParamSetError::NotInteger)
+        );
+        assert_eq!(
+            decode_set(ParamKind::Float, T::MAV_PARAM_TYPE_REAL32 as u8, f32::NAN),
             Err(ParamSetError::NotFinite)
         );
         assert_eq!(
-            decode_set(ParamKind::Float, T::MAV_PARAM_TYPE_REAL32, f32::INFINITY),
+            decode_set(ParamKind::Float, T::MAV_PARAM_TYPE_REAL32 as u8, f32::INFINITY),
             Err(ParamSetError::NotFinite)
         );
         assert_eq!(
-            decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_INT32, int_to_wire(1 << 30)),
+            decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_INT32 as u8, int_to_wire(1 << 30)),
             Err(ParamSetError::OutOfRange)
         );
-        assert_eq!(decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_INT8, f32::from_bits(0xFF)), Ok(-1.0));
-        assert_eq!(decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_UINT8, f32::from_bits(0xFF)), Ok(255.0));
+        assert_eq!(decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_INT8 as u8, f32::from_bits(0xFF)), Ok(-1.0));
         assert_eq!(
-            decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_INT64, 0.0),
+            decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_UINT8 as u8, f32::from_bits(0xFF)),
+            Ok(255.0)
+        );
+        assert_eq!(
+            decode_set(ParamKind::Int, T::MAV_PARAM_TYPE_INT64 as u8, 0.0),
             Err(ParamSetError::TypeUnsupported)
         );
+    }
+
+    #[test]
+    fn an_unknown_param_type_is_read_as_the_parameters_own_type() {
+        // Issue 11.6: PARAM_SET with param_type 0, 11 or 200 got no reply at all.
+        for ty in [0u8, 11, 200] {
+            assert_eq!(decode_set(ParamKind::Float, ty, 2.5), Ok(2.5));
+            assert_eq!(decode_set(ParamKind::Int, ty, int_to_wire(3)), Ok(3.0));
+        }
     }
 
     proptest! {
@@ -245,7 +300,7 @@ mod tests {
         fn exact_ints_survive_encode_and_decode(v in -(1i32 << 24)..=(1 << 24)) {
             let (wire, ty) = encode(ParamKind::Int, v as f32);
             prop_assert_eq!(ty, MavParamType::MAV_PARAM_TYPE_INT32);
-            prop_assert_eq!(decode_set(ParamKind::Int, ty, wire), Ok(v as f32));
+            prop_assert_eq!(decode_set(ParamKind::Int, ty as u8, wire), Ok(v as f32));
         }
     }
 }

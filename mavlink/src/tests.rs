@@ -371,7 +371,7 @@ fn p1(v: f32) -> [f32; 7] {
 fn the_endpoint_fits_its_documented_budget() {
     let size = core::mem::size_of::<Endpoint>();
     std::println!("Endpoint: {size} bytes");
-    assert!(size <= 8 * 1024, "{size} bytes; update the budget in lib.rs if this grows");
+    assert!(size <= 14 * 1024, "{size} bytes; update the budget in lib.rs if this grows");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1503,19 +1503,170 @@ fn several_frames_in_one_datagram_are_all_handled_and_a_split_frame_is_joined() 
 }
 
 #[test]
-fn a_full_outbox_drops_and_counts_instead_of_failing() {
+fn a_burst_of_reads_costs_one_answer_per_parameter_and_never_the_ack() {
+    // Issue 11.4: 20 datagrams of 40 PARAM_REQUEST_READ and then a COMMAND_LONG, all in one
+    // tick, lost the ACK 20/20 (one 2 KiB outbox for everything).
     let mut rig = Rig::new();
-    let mut burst = Vec::new();
-    for _ in 0..200 {
-        burst.extend(rig.frame(&request_read("PLB_MASS", -1)));
+    let names = ["PLB_MASS", "MIS_TAKEOFF_ALT", "RTL_RETURN_ALT", "MPC_XY_VEL_MAX", "PLB_ATT_WN"];
+    let now = rig.now();
+    for d in 0..20 {
+        let mut datagram = Vec::new();
+        for k in 0..40 {
+            datagram.extend(rig.frame(&request_read(names[(d + k) % names.len()], -1)));
+        }
+        assert!(rig.ep.handle(Link::Api, &datagram, now, &mut rig.v));
     }
-    let out = rig.bytes(Link::Api, &burst);
-    let sent = param_values(&out, Link::Api).len();
-    assert!(sent > 10 && sent < 200, "{sent}");
-    assert!(rig.ep.stats(Link::Api).tx_dropped > 0);
-    // The next request is answered normally.
-    let out = rig.send(Link::Api, &request_read("PLB_MASS", -1));
-    assert_eq!(param_values(&out, Link::Api).len(), 1);
+    let cmd = command_long(&mut rig, CMD_NAV_LAND, NAN7);
+    rig.ep.handle(Link::Api, &cmd, now, &mut rig.v);
+    let out = rig.poll();
+    assert_eq!(out.acks(Link::Api), [(CMD_NAV_LAND, 0, 245, 190)]);
+    let mut answered: Vec<_> = param_values(&out, Link::Api)
+        .iter()
+        .map(|p| std::string::String::from(p.param_id.to_str().unwrap()))
+        .collect();
+    answered.sort();
+    let mut want: Vec<_> = names.iter().map(|n| std::string::String::from(*n)).collect();
+    want.sort();
+    assert_eq!(answered, want, "every parameter read is answered once");
+    // The ACK comes first: replies go before the streams.
+    assert_eq!(out.on(Link::Api).next().map(|f| f.msg_id), Some(mav::COMMAND_ACK_DATA::ID));
+}
+
+#[test]
+fn a_flood_from_other_systems_cannot_take_the_ground_stations_replies() {
+    // Issue 11.4: a MISSION_REQUEST_LIST flood left the GCS nothing.
+    // 20 ports of one system (pymavlink's defaults), then 20 systems against a GCS that sends
+    // heartbeats (as QGC and MAVSDK do): its share of the replies is its own.
+    for distinct_systems in [false, true] {
+        flood_against_gcs(distinct_systems);
+    }
+}
+
+fn flood_against_gcs(distinct_systems: bool) {
+    let mut rig = Rig::new();
+    if distinct_systems {
+        rig.send(Link::Gcs, &MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA::default()));
+    }
+    let now = rig.now();
+    let mut flooders: Vec<FrameWriter> =
+        (0..20).map(|i| FrameWriter::new(if distinct_systems { 100 + i } else { 42 }, 1)).collect();
+    let list = MavMessage::MISSION_REQUEST_LIST(mav::MISSION_REQUEST_LIST_DATA {
+        target_system: SYSID,
+        target_component: COMP_ID,
+    });
+    let (mut acks, mut reads, mut lists) = (0, 0, 0);
+    let rounds = 50;
+    for _ in 0..rounds {
+        for w in &mut flooders {
+            let mut datagram = Vec::new();
+            let mut buf = [0u8; MAX_TX_FRAME_LEN];
+            for _ in 0..20 {
+                let n = w.encode(&list, &mut buf).unwrap();
+                datagram.extend_from_slice(&buf[..n]);
+            }
+            rig.ep.handle(Link::Gcs, &datagram, now, &mut rig.v);
+        }
+        let mut gcs = rig.frame(&request_read("PLB_MASS", -1));
+        gcs.extend(command_long(&mut rig, CMD_NAV_LAND, NAN7));
+        gcs.extend(rig.frame(&list));
+        rig.ep.handle(Link::Gcs, &gcs, rig.now(), &mut rig.v);
+        let out = rig.poll();
+        acks += out.acks(Link::Gcs).iter().filter(|a| (a.2, a.3) == (245, 190)).count();
+        reads += param_values(&out, Link::Gcs).len();
+        lists += received!(out, Link::Gcs, MISSION_COUNT).iter().filter(|c| c.target_system == 245).count();
+        rig.now_us += 10_000;
+    }
+    assert_eq!((acks, reads, lists), (rounds, rounds, rounds));
+    assert!(rig.ep.stats(Link::Gcs).reply_dropped > 0, "the flood was cut");
+}
+
+#[test]
+fn on_a_datagram_link_a_lone_start_marker_or_a_truncated_signed_frame_does_not_eat_the_next() {
+    // Issue 11.2/11.3: b"\xfd" alone, or a frame flagged signed without its 13-byte trailer,
+    // took the start of the next datagram (from anyone) and lost 20/20 following requests.
+    let mut rig = Rig::new();
+    rig.ep.set_framing(Link::Gcs, Framing::Datagram);
+    let now = rig.now();
+    assert!(!rig.ep.handle(Link::Gcs, b"\xfd", now, &mut rig.v), "a start marker is not a frame");
+    let mut lost = 0;
+    for _ in 0..20 {
+        let mut signed = command_long(&mut rig, CMD_NAV_RETURN_TO_LAUNCH, NAN7);
+        signed[2] |= 0x01; // flagged signed, trailer missing
+        assert!(!rig.ep.handle(Link::Gcs, &signed, now, &mut rig.v));
+        let cmd = command_long(&mut rig, CMD_NAV_LAND, NAN7);
+        assert!(rig.ep.handle(Link::Gcs, &cmd, now, &mut rig.v));
+        let out = rig.poll();
+        if out.acks(Link::Gcs) != [(CMD_NAV_LAND, 0, 245, 190)] {
+            lost += 1;
+        }
+    }
+    assert_eq!(lost, 0);
+    assert_eq!(rig.v.status.mode, Px4Mode::AutoLand, "the unsigned-but-flagged RTL never ran");
+}
+
+#[test]
+fn param_set_with_an_unknown_type_is_answered() {
+    // Issue 11.6: param_type 0, 11 and 200 got no reply.
+    let mut rig = Rig::new();
+    for ty in [0u8, 11, 200] {
+        let mut payload = Vec::new();
+        payload.extend_from_slice(&3.0f32.to_le_bytes());
+        payload.extend_from_slice(&[SYSID, COMP_ID]);
+        let mut id = [0u8; 16];
+        id[..15].copy_from_slice(b"MIS_TAKEOFF_ALT");
+        payload.extend_from_slice(&id);
+        payload.push(ty);
+        let f = rig.raw(mav::PARAM_SET_DATA::ID, mav::PARAM_SET_DATA::EXTRA_CRC, &payload);
+        let out = rig.bytes(Link::Api, &f);
+        let values = param_values(&out, Link::Api);
+        assert_eq!(values.len(), 1, "type {ty}");
+        assert_eq!(values[0].param_value, 3.0);
+        assert_eq!(values[0].param_type, MavParamType::MAV_PARAM_TYPE_REAL32);
+    }
+}
+
+#[test]
+fn an_uploader_answering_the_wrong_item_is_throttled_and_times_out() {
+    // Issue 11.6: 1,601 MISSION_REQUEST_INT in 4 s, and the upload never timed out.
+    let mut rig = Rig::new();
+    let mut out = rig.send(Link::Api, &count(3));
+    assert_eq!(requests(&out, Link::Api), [0]);
+    let mut asked = 0;
+    for _ in 0..400 {
+        rig.now_us += 10_000;
+        out = rig.send(Link::Api, &MavMessage::MISSION_ITEM_INT(waypoint(2, 0, 10.0)));
+        asked += requests(&out, Link::Api).len();
+    }
+    assert!(asked <= usize::from(MISSION_MAX_RETRIES), "{asked} re-requests in 4 s");
+    assert!(!rig.ep.upload_in_progress(), "the upload timed out");
+}
+
+#[test]
+fn mission_clear_all_is_taken_only_from_the_ground_stations_system() {
+    // Issue 11.6: MISSION_CLEAR_ALL was taken from any system id.
+    let mut rig = Rig::new();
+    upload(&mut rig, Link::Gcs, &three_waypoints());
+    assert_eq!(rig.v.mission.len(), 3);
+    rig.send(
+        Link::Gcs,
+        &MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
+            mavtype: mav::MavType::MAV_TYPE_GCS,
+            ..mav::HEARTBEAT_DATA::default()
+        }),
+    );
+    let clear = MavMessage::MISSION_CLEAR_ALL(mav::MISSION_CLEAR_ALL_DATA {
+        target_system: SYSID,
+        target_component: COMP_ID,
+    });
+    let mut other = FrameWriter::new(42, 1);
+    let mut buf = [0u8; MAX_TX_FRAME_LEN];
+    let n = other.encode(&clear, &mut buf).unwrap();
+    let out = rig.bytes(Link::Gcs, &buf[..n]);
+    assert_eq!(mission_acks(&out, Link::Gcs), [MavMissionResult::MAV_MISSION_DENIED]);
+    assert_eq!(rig.v.mission.len(), 3);
+    let out = rig.send(Link::Gcs, &clear);
+    assert_eq!(mission_acks(&out, Link::Gcs), [MavMissionResult::MAV_MISSION_ACCEPTED]);
+    assert!(rig.v.mission.is_empty());
 }
 
 #[test]

@@ -24,6 +24,8 @@ pub(crate) const COMMAND_LONG_ID: u32 = mav::COMMAND_LONG_DATA::ID;
 pub(crate) const COMMAND_ACK_ID: u32 = mav::COMMAND_ACK_DATA::ID;
 /// COMMAND_ACK CRC_EXTRA.
 pub(crate) const COMMAND_ACK_EXTRA_CRC: u8 = mav::COMMAND_ACK_DATA::EXTRA_CRC;
+/// PARAM_SET message id.
+pub(crate) const PARAM_SET_ID: u32 = mav::PARAM_SET_DATA::ID;
 /// MISSION_ITEM_INT message id.
 pub(crate) const MISSION_ITEM_INT_ID: u32 = mav::MISSION_ITEM_INT_DATA::ID;
 
@@ -208,5 +210,27 @@ pub(crate) fn mission_item_int(frame: &Frame) -> RawMissionItem {
         frame: p[34],
         autocontinue: p[36],
         mission_type: p[37],
+    }
+}
+
+/// PARAM_SET fields, raw (`param_type` as sent, which the dialect's enum may not know).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct RawParamSet {
+    pub param_value: f32,
+    pub target_system: u8,
+    pub target_component: u8,
+    pub param_id: mavlink::types::CharArray<16>,
+    pub param_type: u8,
+}
+
+/// PARAM_SET: param_value (0), target sys/comp (4, 5), param_id (6..22), param_type (22).
+pub(crate) fn param_set(frame: &Frame) -> RawParamSet {
+    let p: [u8; 23] = frame.payload_padded();
+    RawParamSet {
+        param_value: f32_at(&p, 0),
+        target_system: p[4],
+        target_component: p[5],
+        param_id: bytes_at::<16>(&p, 6).into(),
+        param_type: p[22],
     }
 }

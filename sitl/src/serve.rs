@@ -21,7 +21,7 @@ use plumb_firmware::tick::BoardLoop;
 use plumb_firmware::timing::PERIOD_US;
 use plumb_firmware::{Controller, Params};
 use plumb_hal::{Clock, Instant};
-use plumb_mavlink::{Autopilot, Home};
+use plumb_mavlink::{Autopilot, Framing, Home, Link};
 
 use crate::board::SimBoard;
 use crate::ground::Ground;
@@ -30,7 +30,7 @@ use crate::pacer::{HostClock, LatenessStats, Pacer};
 use crate::plant::{Plant, PlantParams};
 use crate::runner::{GP_BUDGET, PERIOD_S, log_row, v3};
 use crate::sensors::{SensorConfig, Sensors};
-use crate::udp::{MAX_DATAGRAM, UdpLink};
+use crate::udp::{DEFAULT_PEER_HOLD, MAX_DATAGRAM, UdpLink};
 
 /// PX4 SITL ports (`px4-rc.mavlink`): the vehicle's GCS link binds 18570+i and sends to 14550;
 /// its API/offboard link binds 14580+i and sends to 14540+i.
@@ -137,8 +137,11 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     if i > 9 {
         return Err(format!("--instance {i}: PX4's layout allows 0 to 9 (API port 14540+i ≤ 14549)"));
     }
+    // A silent peer keeps its link for DEFAULT_PEER_HOLD of simulated time.
+    let hold =
+        Duration::try_from_secs_f64(DEFAULT_PEER_HOLD.as_secs_f64() / cfg.speed).unwrap_or(DEFAULT_PEER_HOLD);
     let bind = |local: u16, remote: u16| {
-        UdpLink::bind(addr(local, true), addr(remote, false)).map_err(|e| {
+        UdpLink::bind(addr(local, true), addr(remote, false)).map(|l| l.with_peer_hold(hold)).map_err(|e| {
             format!("cannot bind UDP port {local}: {e} (is another plumb-sitl on --instance {i}?)")
         })
     };
@@ -161,6 +164,10 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     params.set(ParamId::PLB_CTRL, cfg.controller.param_value()).map_err(|e| format!("PLB_CTRL: {e:?}"))?;
     let home = Home::from_degrees(lat, lon, alt);
     let mut ap: Box<Autopilot<GP_BUDGET>> = Box::new(Autopilot::new(params, system_id(i), home));
+    // UDP: each datagram is parsed on its own (a frame never spans two).
+    for link in Link::ALL {
+        ap.set_framing(link, Framing::Datagram);
+    }
 
     // On the ground at home, motors stopped.
     let mut initial = Plant::hover_state(&cfg.plant, false);
