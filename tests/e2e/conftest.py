@@ -20,7 +20,8 @@ BINARY = Path(os.environ.get("PLUMB_SITL", ROOT / "target" / "release" / "plumb-
 SPEED = float(os.environ.get("PLUMB_E2E_SPEED", "4"))
 
 # Instance numbers 1..9 (PX4 caps the API port at 14549); 0 is left for a user's own session.
-_instances = itertools.count(1)
+# Each test stops its vehicles, so the numbers are reused in turn (more than 9 tests).
+_instances = itertools.cycle(range(1, 10))
 
 
 class Vehicle:
