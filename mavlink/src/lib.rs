@@ -70,6 +70,7 @@ mod mission;
 mod offboard;
 mod params;
 pub mod px4;
+pub mod signing;
 mod streams;
 mod vehicle;
 mod wire;
