@@ -464,6 +464,16 @@ impl<const N: usize> Autopilot<N> {
         &self.endpoint
     }
 
+    /// MAVLink 2 signing: see [`Endpoint::set_signing`].
+    pub fn set_signing(
+        &mut self,
+        key: Option<crate::signing::SecretKey>,
+        timestamp: u64,
+        unsigned_link: Option<Link>,
+    ) {
+        self.endpoint.set_signing(key, timestamp, unsigned_link);
+    }
+
     /// How `link` delivers bytes: UDP links are [`Framing::Datagram`] (each datagram parsed on
     /// its own).
     pub fn set_framing(&mut self, link: Link, framing: Framing) {

@@ -10,8 +10,10 @@
 #![allow(deprecated)]
 
 use crate::frame::{
-    Frame, FrameReader, FrameWriter, MAX_PAYLOAD_LEN, MAX_TX_FRAME_LEN, ReaderStats, v2_frame_len,
+    Frame, FrameReader, FrameWriter, MAX_PAYLOAD_LEN, MAX_RX_FRAME_LEN, MAX_TX_FRAME_LEN, ReaderStats,
+    sign_frame, v2_frame_len,
 };
+use crate::signing::{SecretKey, Signing, UNSIGNED_ALLOWED, Verdict};
 use crate::streams::{self, Emit, STREAM_COUNT, STREAMS, Snapshot};
 use crate::vehicle::{
     Event, MissionList, MissionState, OffboardSetpoint, StatusText, Vehicle, VehicleStatus,
@@ -121,6 +123,13 @@ pub struct LinkStats {
     pub tx_bytes: u32,
     /// Frames dropped because the outbox was full.
     pub tx_dropped: u32,
+    /// Frames refused while signing is required: unsigned (or MAVLink 1) and not in
+    /// [`UNSIGNED_ALLOWED`].
+    pub rx_unsigned: u32,
+    /// Frames refused for a signature that does not match (wrong key, altered bytes).
+    pub rx_bad_signature: u32,
+    /// Correctly signed frames refused as replays, stale new streams, or a full stream table.
+    pub rx_replay: u32,
     /// Replies (ACKs, mission protocol, parameter answers) dropped because their sender used
     /// up its share of the reply queue in one tick ([`crate::REPLY_QUOTA_BYTES`]).
     pub reply_dropped: u32,
@@ -250,6 +259,9 @@ impl LinkState {
                 tx_frames: 0,
                 tx_bytes: 0,
                 tx_dropped: 0,
+                rx_unsigned: 0,
+                rx_bad_signature: 0,
+                rx_replay: 0,
                 reply_dropped: 0,
             },
         }
@@ -381,6 +393,14 @@ pub struct Endpoint {
     pub(crate) staging: MissionList,
     sent_status: Option<VehicleStatus>,
     sent_mission: Option<(u16, u16, MissionState)>,
+    signing: Option<Signing>,
+    /// Signing time at `now` = 0 \[10 µs since 2015\].
+    signing_base: u64,
+    /// The link where unsigned frames are accepted while signing is on (a trusted link).
+    unsigned_link: Option<Link>,
+    /// Frames refused by signing so far, and how many the last STATUSTEXT reported, when.
+    sig_refused: u32,
+    sig_reported: (u32, Option<Instant>),
 }
 
 impl Endpoint {
@@ -393,7 +413,71 @@ impl Endpoint {
             staging: heapless::Vec::new(),
             sent_status: None,
             sent_mission: None,
+            signing: None,
+            signing_base: 0,
+            unsigned_link: None,
+            sig_refused: 0,
+            sig_reported: (0, None),
         }
+    }
+
+    /// Signing policy: `None` off (every frame accepted, as without signing); `Some(key)`
+    /// required on every link except `unsigned_link` (a trusted link, e.g. localhost MAVSDK,
+    /// which has no signing). `timestamp` is the signing time at `now` = 0 \[10 µs since 2015\]:
+    /// the stored time or a clock, never below what the key already used. Outgoing frames are
+    /// signed on the links where signing is required.
+    pub fn set_signing(&mut self, key: Option<SecretKey>, timestamp: u64, unsigned_link: Option<Link>) {
+        self.signing = key.map(|k| Signing::new(k, timestamp));
+        self.signing_base = timestamp;
+        self.unsigned_link = unsigned_link;
+    }
+
+    /// Frames refused by signing so far (all links).
+    pub fn signing_refused(&self) -> u32 {
+        self.sig_refused
+    }
+
+    /// Signing is required on `link`, and the frame passes: a correct signature, newer than its
+    /// stream. Refusals are counted; allowlisted unsigned messages are let through unrefused but
+    /// still false (they change nothing).
+    fn authenticated(&mut self, link: Link, frame: &Frame, now: Instant) -> bool {
+        let Some(sig) = self.signing.as_mut() else { return true };
+        if self.unsigned_link == Some(link) {
+            return true;
+        }
+        sig.advance_clock(self.signing_base.saturating_add(now.as_micros() / 10));
+        let verdict = if frame.version == MavlinkVersion::V1 {
+            // MAVLink 1 cannot be signed: accepting it would be the downgrade (CVE-2020-10283).
+            Verdict::Unsigned
+        } else {
+            let (header, payload, crc, trailer) = frame.signed_parts();
+            sig.verify(header, payload, crc, trailer)
+        };
+        let stats = &mut self.link_mut(link).stats;
+        match verdict {
+            Verdict::Ok => return true,
+            Verdict::Unsigned if UNSIGNED_ALLOWED.contains(&frame.msg_id) => return false,
+            Verdict::Unsigned => bump(&mut stats.rx_unsigned),
+            Verdict::BadSignature => bump(&mut stats.rx_bad_signature),
+            Verdict::Replay | Verdict::Stale | Verdict::TableFull => bump(&mut stats.rx_replay),
+        }
+        bump(&mut self.sig_refused);
+        false
+    }
+
+    /// At most once a second, a STATUSTEXT with the count of frames signing refused.
+    fn report_signing(&mut self, now: Instant) {
+        let (reported, at) = self.sig_reported;
+        if self.sig_refused == reported || at.is_some_and(|t| now.micros_since(t) < 1_000_000) {
+            return;
+        }
+        self.sig_reported = (self.sig_refused, Some(now));
+        let mut text = heapless::String::<50>::new();
+        let _ = core::fmt::Write::write_fmt(
+            &mut text,
+            format_args!("Signing: {} frames refused", self.sig_refused),
+        );
+        self.queue_text_all(&StatusText::new(crate::vehicle::Severity::Warning, &text));
     }
 
     /// The configuration.
@@ -459,6 +543,9 @@ impl Endpoint {
         let mut input = bytes;
         let mut accepted = false;
         while let Some(frame) = self.link_mut(link).reader.next_frame(&mut input) {
+            if !self.authenticated(link, &frame, now) {
+                continue;
+            }
             accepted |= frame.system_id() != self.cfg.system_id;
             self.on_frame(link, &frame, now, vehicle);
             self.link_mut(link).reply_src = None;
@@ -476,6 +563,10 @@ impl Endpoint {
     /// MISSION_CURRENT, mission re-requests, paced parameter lists and the streams. Each frame
     /// is passed to `sink` with its link.
     pub fn poll(&mut self, now: Instant, vehicle: &mut impl Vehicle, sink: &mut impl FnMut(Link, &[u8])) {
+        if let Some(sig) = self.signing.as_mut() {
+            sig.advance_clock(self.signing_base.saturating_add(now.as_micros() / 10));
+        }
+        self.report_signing(now);
         self.flush(sink);
         for _ in 0..EVENTS_PER_POLL {
             let Some(event) = vehicle.next_event() else { break };
@@ -516,14 +607,27 @@ impl Endpoint {
     }
 
     fn flush(&mut self, sink: &mut impl FnMut(Link, &[u8])) {
+        let unsigned_link = self.unsigned_link;
         for (l, link) in self.links.iter_mut().zip(Link::ALL) {
+            let mut signing = self.signing.as_mut().filter(|_| unsigned_link != Some(link));
+            let mut signed = [0u8; MAX_RX_FRAME_LEN];
             // Replies first: a client waiting on an ACK gets it before the streams.
             for queue in [&l.replies[..], &l.outbox[..]] {
                 let mut rest = queue;
                 while let Some(n) = v2_frame_len(rest)
                     && let Some((frame, tail)) = rest.split_at_checked(n)
                 {
-                    sink(link, frame);
+                    match signing.as_deref_mut() {
+                        // One link id per link (the spec: it stops cross-link replay).
+                        Some(sig) => {
+                            if let Some(m) = sign_frame(frame, sig, link.index() as u8, &mut signed)
+                                && let Some(f) = signed.get(..m)
+                            {
+                                sink(link, f);
+                            }
+                        }
+                        None => sink(link, frame),
+                    }
                     rest = tail;
                 }
             }

@@ -42,10 +42,14 @@ pub struct Frame {
     pub header: MavHeader,
     /// Message id.
     pub msg_id: u32,
-    /// True if the frame carried a signature (not verified).
+    /// True if the frame carried a signature (checked by the endpoint when signing is on).
     pub signed: bool,
     payload: [u8; MAX_PAYLOAD_LEN],
     payload_len: u8,
+    /// The v2 header as received (zeros for v1): the signature covers it.
+    header_raw: [u8; V2_HEADER_LEN],
+    crc: [u8; CRC_LEN],
+    trailer: Option<[u8; SIGNATURE_LEN]>,
 }
 
 impl Frame {
@@ -61,6 +65,12 @@ impl Frame {
         let n = p.len().min(N);
         out[..n].copy_from_slice(&p[..n]);
         out
+    }
+
+    /// What a signature covers: the v2 header, the payload, the CRC, and the trailer
+    /// (`None` for an unsigned or v1 frame).
+    pub fn signed_parts(&self) -> (&[u8; V2_HEADER_LEN], &[u8], [u8; CRC_LEN], Option<&[u8; SIGNATURE_LEN]>) {
+        (&self.header_raw, self.payload(), self.crc, self.trailer.as_ref())
     }
 
     /// Sender system id (always 8-bit: frames with 32-bit sysids are refused by the reader).
@@ -112,7 +122,7 @@ fn bump(counter: &mut u32, by: usize) {
 }
 
 /// CRC_EXTRA of a message id of the common dialect, or `None` if the dialect does not know it.
-fn extra_crc(msg_id: u32) -> Option<u8> {
+pub(crate) fn extra_crc(msg_id: u32) -> Option<u8> {
     // `extra_crc` alone returns 0 for unknown ids, and 0 is also a valid CRC_EXTRA.
     MavMessage::default_message_from_id(msg_id).map(|_| MavMessage::extra_crc(msg_id))
 }
@@ -293,11 +303,24 @@ impl FrameReader {
         let (sequence, system_id, component_id) = if v2 { (c[4], c[5], c[6]) } else { (c[2], c[3], c[4]) };
         let mut payload = [0u8; MAX_PAYLOAD_LEN];
         payload[..payload_len].copy_from_slice(&c[header_len..header_len + payload_len]);
+        let crc_at = header_len + payload_len;
+        let signed = v2 && c[2] & IFLAG_SIGNED != 0;
+        let mut header_raw = [0u8; V2_HEADER_LEN];
+        if v2 {
+            header_raw.copy_from_slice(&c[..V2_HEADER_LEN]);
+        }
+        let mut trailer = [0u8; SIGNATURE_LEN];
+        if signed {
+            trailer.copy_from_slice(&c[crc_at + CRC_LEN..crc_at + CRC_LEN + SIGNATURE_LEN]);
+        }
         let frame = Frame {
+            header_raw,
+            crc: [c[crc_at], c[crc_at + 1]],
+            trailer: signed.then_some(trailer),
             version: if v2 { MavlinkVersion::V2 } else { MavlinkVersion::V1 },
             header: MavHeader { system_id: u32::from(system_id), component_id, sequence },
             msg_id: if v2 { u32::from_le_bytes([c[7], c[8], c[9], 0]) } else { u32::from(c[5]) },
-            signed: v2 && c[2] & IFLAG_SIGNED != 0,
+            signed,
             payload,
             payload_len: c[1],
         };
@@ -381,6 +404,29 @@ impl FrameWriter {
 }
 
 /// Length of the v2 frame starting at `bytes[0]` (as written by [`FrameWriter`]), if complete.
+/// Sign the unsigned v2 frame `frame` into `out`: the signed flag set, the CRC recomputed over
+/// it, the trailer appended. Returns the signed length, or `None` for anything else.
+pub(crate) fn sign_frame(
+    frame: &[u8],
+    signing: &mut crate::signing::Signing,
+    link_id: u8,
+    out: &mut [u8; MAX_RX_FRAME_LEN],
+) -> Option<usize> {
+    let n = v2_frame_len(frame)?;
+    if frame.first() != Some(&STX_V2) || frame.get(2).is_some_and(|f| *f != 0) {
+        return None;
+    }
+    let body = n - CRC_LEN;
+    out.get_mut(..body)?.copy_from_slice(frame.get(..body)?);
+    out[2] = IFLAG_SIGNED;
+    let msg_id = u32::from_le_bytes([out[7], out[8], out[9], 0]);
+    let crc = calculate_crc(out.get(1..body)?, extra_crc(msg_id)?).to_le_bytes();
+    out.get_mut(body..n)?.copy_from_slice(&crc);
+    let trailer = signing.sign(out.get(..V2_HEADER_LEN)?, out.get(V2_HEADER_LEN..body)?, crc, link_id);
+    out.get_mut(n..n + SIGNATURE_LEN)?.copy_from_slice(&trailer);
+    Some(n + SIGNATURE_LEN)
+}
+
 pub(crate) fn v2_frame_len(bytes: &[u8]) -> Option<usize> {
     let len = V2_HEADER_LEN + usize::from(*bytes.get(1)?) + CRC_LEN;
     (bytes.len() >= len).then_some(len)

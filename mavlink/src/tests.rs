@@ -1741,3 +1741,47 @@ proptest! {
         prop_assert_eq!(out.acks(Link::Api).len(), 1);
     }
 }
+
+#[test]
+fn with_signing_only_correctly_signed_new_frames_run_and_replies_are_signed() {
+    use crate::signing::{SecretKey, Signing, Verdict};
+    let key = SecretKey([0x5A; 32]);
+    let t0 = 380_000_000 * crate::signing::TICKS_PER_S;
+    let mut rig = Rig::new();
+    rig.ep.set_signing(Some(key.clone()), t0, None);
+    let mut gcs_sig = Signing::new(key.clone(), t0);
+    let mut sign = |frame: &[u8]| {
+        let mut out = [0u8; crate::frame::MAX_RX_FRAME_LEN];
+        let n = crate::frame::sign_frame(frame, &mut gcs_sig, 0, &mut out).unwrap();
+        out[..n].to_vec()
+    };
+    // Unsigned: refused and counted.
+    let cmd = command_long(&mut rig, CMD_NAV_LAND, NAN7);
+    assert!(rig.bytes(Link::Gcs, &cmd).acks(Link::Gcs).is_empty());
+    assert_eq!(rig.ep.stats(Link::Gcs).rx_unsigned, 1);
+    // Signed: accepted, and the reply is signed with the same key.
+    let signed = sign(&cmd);
+    let out = rig.bytes(Link::Gcs, &signed);
+    assert_eq!(out.acks(Link::Gcs), [(CMD_NAV_LAND, 0, 245, 190)]);
+    let mut verifier = Signing::new(key.clone(), t0);
+    for f in out.on(Link::Gcs) {
+        let (h, p, crc, t) = f.signed_parts();
+        assert_eq!(verifier.verify(h, p, crc, t), Verdict::Ok);
+    }
+    // Replayed: refused. Forged (another key): refused.
+    assert!(rig.bytes(Link::Gcs, &signed).acks(Link::Gcs).is_empty());
+    assert_eq!(rig.ep.stats(Link::Gcs).rx_replay, 1);
+    let mut forger = Signing::new(SecretKey([1; 32]), t0 + 10);
+    let mut out = [0u8; crate::frame::MAX_RX_FRAME_LEN];
+    let n = crate::frame::sign_frame(&cmd, &mut forger, 0, &mut out).unwrap();
+    assert!(rig.bytes(Link::Gcs, &out[..n]).acks(Link::Gcs).is_empty());
+    assert_eq!(rig.ep.stats(Link::Gcs).rx_bad_signature, 1);
+    assert_eq!(rig.ep.signing_refused(), 3);
+    // The refusals are reported (at most once a second).
+    let out = rig.run_for(1_100_000);
+    let texts = received!(out, Link::Gcs, STATUSTEXT);
+    assert_eq!(texts.len(), 1);
+    // A trusted link takes unsigned frames.
+    rig.ep.set_signing(Some(key), t0, Some(Link::Api));
+    assert_eq!(rig.bytes(Link::Api, &cmd).acks(Link::Api).len(), 1);
+}
