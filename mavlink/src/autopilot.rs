@@ -474,6 +474,11 @@ impl<const N: usize> Autopilot<N> {
         self.endpoint.set_signing(key, timestamp, unsigned_link);
     }
 
+    /// Signing time from the board's clock: see [`Endpoint::signing_clock`].
+    pub fn signing_clock(&mut self, timestamp: u64) {
+        self.endpoint.signing_clock(timestamp);
+    }
+
     /// How `link` delivers bytes: UDP links are [`Framing::Datagram`] (each datagram parsed on
     /// its own).
     pub fn set_framing(&mut self, link: Link, framing: Framing) {

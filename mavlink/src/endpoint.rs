@@ -394,8 +394,6 @@ pub struct Endpoint {
     sent_status: Option<VehicleStatus>,
     sent_mission: Option<(u16, u16, MissionState)>,
     signing: Option<Signing>,
-    /// Signing time at `now` = 0 \[10 µs since 2015\].
-    signing_base: u64,
     /// The link where unsigned frames are accepted while signing is on (a trusted link).
     unsigned_link: Option<Link>,
     /// Frames refused by signing so far, and how many the last STATUSTEXT reported, when.
@@ -414,7 +412,6 @@ impl Endpoint {
             sent_status: None,
             sent_mission: None,
             signing: None,
-            signing_base: 0,
             unsigned_link: None,
             sig_refused: 0,
             sig_reported: (0, None),
@@ -423,13 +420,21 @@ impl Endpoint {
 
     /// Signing policy: `None` off (every frame accepted, as without signing); `Some(key)`
     /// required on every link except `unsigned_link` (a trusted link, e.g. localhost MAVSDK,
-    /// which has no signing). `timestamp` is the signing time at `now` = 0 \[10 µs since 2015\]:
-    /// the stored time or a clock, never below what the key already used. Outgoing frames are
+    /// which has no signing). `timestamp` is the signing time now \[10 µs since 2015\]: the
+    /// stored time or a clock, never below what the key already used. Outgoing frames are
     /// signed on the links where signing is required.
     pub fn set_signing(&mut self, key: Option<SecretKey>, timestamp: u64, unsigned_link: Option<Link>) {
         self.signing = key.map(|k| Signing::new(k, timestamp));
-        self.signing_base = timestamp;
         self.unsigned_link = unsigned_link;
+    }
+
+    /// The board's real-time clock (or GPS time) says `timestamp` \[10 µs since 2015\]: signing
+    /// time never goes back. Signing time is wall time, not the loop's `now`: a SITL faster than
+    /// real time must not run ahead of its ground station's clock.
+    pub fn signing_clock(&mut self, timestamp: u64) {
+        if let Some(sig) = self.signing.as_mut() {
+            sig.advance_clock(timestamp);
+        }
     }
 
     /// Frames refused by signing so far (all links).
@@ -440,12 +445,11 @@ impl Endpoint {
     /// Signing is required on `link`, and the frame passes: a correct signature, newer than its
     /// stream. Refusals are counted; allowlisted unsigned messages are let through unrefused but
     /// still false (they change nothing).
-    fn authenticated(&mut self, link: Link, frame: &Frame, now: Instant) -> bool {
+    fn authenticated(&mut self, link: Link, frame: &Frame) -> bool {
         let Some(sig) = self.signing.as_mut() else { return true };
         if self.unsigned_link == Some(link) {
             return true;
         }
-        sig.advance_clock(self.signing_base.saturating_add(now.as_micros() / 10));
         let verdict = if frame.version == MavlinkVersion::V1 {
             // MAVLink 1 cannot be signed: accepting it would be the downgrade (CVE-2020-10283).
             Verdict::Unsigned
@@ -543,7 +547,7 @@ impl Endpoint {
         let mut input = bytes;
         let mut accepted = false;
         while let Some(frame) = self.link_mut(link).reader.next_frame(&mut input) {
-            if !self.authenticated(link, &frame, now) {
+            if !self.authenticated(link, &frame) {
                 continue;
             }
             accepted |= frame.system_id() != self.cfg.system_id;
@@ -563,9 +567,6 @@ impl Endpoint {
     /// MISSION_CURRENT, mission re-requests, paced parameter lists and the streams. Each frame
     /// is passed to `sink` with its link.
     pub fn poll(&mut self, now: Instant, vehicle: &mut impl Vehicle, sink: &mut impl FnMut(Link, &[u8])) {
-        if let Some(sig) = self.signing.as_mut() {
-            sig.advance_clock(self.signing_base.saturating_add(now.as_micros() / 10));
-        }
         self.report_signing(now);
         self.flush(sink);
         for _ in 0..EVENTS_PER_POLL {

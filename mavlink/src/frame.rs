@@ -33,6 +33,10 @@ pub const MAX_RX_FRAME_LEN: usize = V2_HEADER_LEN + MAX_PAYLOAD_LEN + CRC_LEN + 
 /// Largest frame the encoder writes: an unsigned v2 frame with a full payload (267 bytes).
 pub const MAX_TX_FRAME_LEN: usize = V2_HEADER_LEN + MAX_PAYLOAD_LEN + CRC_LEN;
 
+/// What a signature covers: header, payload, CRC, and the trailer if signed.
+pub type SignedParts<'a> =
+    (&'a [u8; V2_HEADER_LEN], &'a [u8], [u8; CRC_LEN], Option<&'a [u8; SIGNATURE_LEN]>);
+
 /// One CRC-checked frame, copied out of the reader (owned, so handlers can borrow freely).
 #[derive(Clone, Debug)]
 pub struct Frame {
@@ -69,7 +73,7 @@ impl Frame {
 
     /// What a signature covers: the v2 header, the payload, the CRC, and the trailer
     /// (`None` for an unsigned or v1 frame).
-    pub fn signed_parts(&self) -> (&[u8; V2_HEADER_LEN], &[u8], [u8; CRC_LEN], Option<&[u8; SIGNATURE_LEN]>) {
+    pub fn signed_parts(&self) -> SignedParts<'_> {
         (&self.header_raw, self.payload(), self.crc, self.trailer.as_ref())
     }
 

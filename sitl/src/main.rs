@@ -101,6 +101,39 @@ struct ServeArgs {
     /// Print the loop timing (lateness against the deadlines) as JSON when stopping
     #[arg(long)]
     stats: bool,
+    /// MAVLink 2 signing: FILE holds the 32-byte key as 64 hex digits; frames must then be
+    /// signed on every link (except --signing-trusted-link), and the vehicle signs its own
+    #[arg(long, value_name = "FILE")]
+    signing_key: Option<PathBuf>,
+    /// With --signing-key: the link that also takes unsigned frames (e.g. `api` for MAVSDK,
+    /// which has no signing)
+    #[arg(long, value_enum, requires = "signing_key")]
+    signing_trusted_link: Option<TrustedLink>,
+}
+
+/// A link that may stay unsigned while signing is on.
+#[derive(clap::ValueEnum, Debug, Clone, Copy)]
+enum TrustedLink {
+    /// The GCS link (18570+i → 14550).
+    Gcs,
+    /// The API link (14580+i → 14540+i).
+    Api,
+}
+
+/// The 32-byte key of `--signing-key FILE` (64 hex digits, surrounding whitespace ignored).
+fn read_signing_key(path: &std::path::Path) -> Result<[u8; 32], String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("--signing-key {}: {e}", path.display()))?;
+    let hex = text.trim();
+    let bad = || format!("--signing-key {}: expected 64 hex digits (a 32-byte key)", path.display());
+    if hex.len() != 64 || !hex.is_ascii() {
+        return Err(bad());
+    }
+    let mut key = [0u8; 32];
+    for (k, pair) in key.iter_mut().zip(hex.as_bytes().chunks(2)) {
+        let s = std::str::from_utf8(pair).map_err(|_| bad())?;
+        *k = u8::from_str_radix(s, 16).map_err(|_| bad())?;
+    }
+    Ok(key)
 }
 
 #[derive(clap::Args, Debug)]
@@ -368,6 +401,11 @@ fn serve_mode(a: &ServeArgs) -> Result<(), String> {
         log_dir: a.log.clone(),
         duration_s: a.duration,
         status_line: std::io::stdout().is_terminal(),
+        signing_key: a.signing_key.as_deref().map(read_signing_key).transpose()?,
+        signing_trusted_link: a.signing_trusted_link.map(|l| match l {
+            TrustedLink::Gcs => plumb_mavlink::Link::Gcs,
+            TrustedLink::Api => plumb_mavlink::Link::Api,
+        }),
     };
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();

@@ -71,6 +71,11 @@ pub struct ServeConfig {
     pub duration_s: Option<f64>,
     /// Print the live status line.
     pub status_line: bool,
+    /// MAVLink 2 signing key (`--signing-key`): signing required on every link but
+    /// `signing_trusted_link`.
+    pub signing_key: Option<[u8; 32]>,
+    /// The link that also takes unsigned frames while signing is on.
+    pub signing_trusted_link: Option<Link>,
 }
 
 /// What a serve run reports when it ends.
@@ -80,6 +85,15 @@ pub struct ServeSummary {
     pub sim_time_s: f64,
     /// Tick lateness against the wall-clock deadlines.
     pub timing: LatenessStats,
+}
+
+/// The host's clock as MAVLink signing time \[10 µs since 2015\]: signing time is wall time,
+/// whatever the simulation's speed (the ground station signs with its own clock).
+fn signing_time() -> u64 {
+    let unix_us = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros() as u64);
+    unix_us.saturating_sub(plumb_mavlink::signing::EPOCH_UNIX_S * 1_000_000) / 10
 }
 
 /// The system id of instance `i` (PX4: i + 1).
@@ -168,6 +182,13 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     for link in Link::ALL {
         ap.set_framing(link, Framing::Datagram);
     }
+    if let Some(key) = cfg.signing_key {
+        ap.set_signing(
+            Some(plumb_mavlink::signing::SecretKey(key)),
+            signing_time(),
+            cfg.signing_trusted_link,
+        );
+    }
 
     // On the ground at home, motors stopped.
     let mut initial = Plant::hover_state(&cfg.plant, false);
@@ -188,6 +209,9 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     while !stop.load(Ordering::Relaxed) && max_ticks.is_none_or(|m| k < m) {
         let now = Instant::from_micros(k * PERIOD_US);
         board.set_time(now);
+        if cfg.signing_key.is_some() {
+            ap.signing_clock(signing_time());
+        }
         let out = board_loop.tick(&mut board, &mut links, &mut *ap, now);
         if let Some(w) = log.as_mut() {
             let sp = v3(&ap.navigator().setpoint().pos.pos_ned_m);
