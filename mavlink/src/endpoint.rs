@@ -377,6 +377,9 @@ impl LinkState {
     }
 }
 
+/// SETUP_SIGNING message id.
+const SETUP_SIGNING_ID: u32 = mav::SETUP_SIGNING_DATA::ID;
+
 /// A v2 frame's bytes besides its payload (header, CRC), for charging a reply before encoding.
 const V2_MAX_OVERHEAD: usize = crate::frame::V2_HEADER_LEN + crate::frame::CRC_LEN;
 
@@ -467,6 +470,43 @@ impl Endpoint {
         }
         bump(&mut self.sig_refused);
         false
+    }
+
+    /// SETUP_SIGNING (256): initial_timestamp (0..8), target sys/comp (8, 9), secret_key
+    /// (10..42). Taken only while disarmed (PX4) and when signing is off or the frame came
+    /// signed over a link where signing is required (so it was authenticated): never over the
+    /// unsigned trusted link while a key is set. A zero key and timestamp turns signing off. No
+    /// ACK exists for it; a STATUSTEXT says what happened (the key is never echoed).
+    fn on_setup_signing(&mut self, link: Link, frame: &Frame, armed: bool) {
+        let p: [u8; 42] = frame.payload_padded();
+        let (Some(&ts), Some(&target_system), Some(&target_component), Some(key)) =
+            (p.first_chunk::<8>(), p.get(8), p.get(9), p.get(10..42))
+        else {
+            return;
+        };
+        if !(target_system == self.cfg.system_id && (target_component == 0 || target_component == COMP_ID)) {
+            // Addressed only: never a broadcast.
+            return self.count_ignored(link);
+        }
+        let authenticated = self.signing.is_none() || (frame.signed && self.unsigned_link != Some(link));
+        let text = if armed {
+            "Signing: not changed while armed"
+        } else if !authenticated {
+            "Signing: change the key over a signed link"
+        } else {
+            let ts = u64::from_le_bytes(ts);
+            let mut k = [0u8; 32];
+            k.copy_from_slice(key);
+            if ts == 0 && k == [0; 32] {
+                self.signing = None;
+                "Signing: off"
+            } else {
+                let now = self.signing.as_ref().map_or(0, Signing::local_time);
+                self.signing = Some(Signing::new(SecretKey(k), ts.max(now)));
+                "Signing: key set"
+            }
+        };
+        self.queue_text_all(&StatusText::new(crate::vehicle::Severity::Notice, text));
     }
 
     /// At most once a second, a STATUSTEXT with the count of frames signing refused.
@@ -720,6 +760,7 @@ impl Endpoint {
         }
         self.link_mut(link).reply_src = Some(src);
         match frame.msg_id {
+            SETUP_SIGNING_ID => self.on_setup_signing(link, frame, vehicle.status().armed),
             wire::PARAM_SET_ID => {
                 // Raw: the dialect refuses an unknown param_type, which must still get an answer.
                 let m = wire::param_set(frame);

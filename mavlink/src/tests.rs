@@ -1785,3 +1785,37 @@ fn with_signing_only_correctly_signed_new_frames_run_and_replies_are_signed() {
     rig.ep.set_signing(Some(key), t0, Some(Link::Api));
     assert_eq!(rig.bytes(Link::Api, &cmd).acks(Link::Api).len(), 1);
 }
+
+#[test]
+fn setup_signing_is_taken_disarmed_and_then_only_over_a_signed_link() {
+    use crate::signing::{SecretKey, Signing};
+    let mut rig = Rig::new();
+    let setup = |rig: &mut Rig, key: [u8; 32], ts: u64| {
+        let mut p = ts.to_le_bytes().to_vec();
+        p.extend_from_slice(&[SYSID, COMP_ID]);
+        p.extend_from_slice(&key);
+        rig.raw(mav::SETUP_SIGNING_DATA::ID, mav::SETUP_SIGNING_DATA::EXTRA_CRC, &p)
+    };
+    let t0 = 380_000_000 * crate::signing::TICKS_PER_S;
+    // Signing off: taken; now unsigned commands are refused.
+    let f = setup(&mut rig, [9; 32], t0);
+    rig.bytes(Link::Gcs, &f);
+    let cmd = command_long(&mut rig, CMD_NAV_LAND, NAN7);
+    assert!(rig.bytes(Link::Gcs, &cmd).acks(Link::Gcs).is_empty());
+    // An unsigned SETUP_SIGNING cannot replace or remove the key.
+    let off = setup(&mut rig, [0; 32], 0);
+    rig.bytes(Link::Gcs, &off);
+    assert!(rig.bytes(Link::Gcs, &cmd).acks(Link::Gcs).is_empty());
+    // Signed with the key: turns it off.
+    let mut gcs = Signing::new(SecretKey([9; 32]), t0 + 1);
+    let mut out = [0u8; crate::frame::MAX_RX_FRAME_LEN];
+    let n = crate::frame::sign_frame(&off, &mut gcs, 0, &mut out).unwrap();
+    rig.bytes(Link::Gcs, &out[..n]);
+    assert_eq!(rig.bytes(Link::Gcs, &cmd).acks(Link::Gcs).len(), 1);
+    // Armed: refused.
+    rig.v.status.armed = true;
+    let f = setup(&mut rig, [9; 32], t0);
+    let texts = received!(rig.bytes(Link::Gcs, &f), Link::Gcs, STATUSTEXT);
+    assert!(texts.iter().any(|t| t.text.to_str().unwrap().contains("armed")));
+    assert_eq!(rig.bytes(Link::Gcs, &cmd).acks(Link::Gcs).len(), 1);
+}
