@@ -27,6 +27,10 @@ RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked --quiet
 step "Rust tests"
 PROPTEST_CASES="${PROPTEST_CASES:-1000}" cargo test --workspace --locked
 
+step "fuzz: 10^6 frames through the reader, endpoint and autopilot (fixed seed; mavlink/tests/fuzz.rs)"
+# The long run for the note: PLUMB_FUZZ_FRAMES=100000000 (same command).
+PLUMB_FUZZ_FRAMES=1000000 cargo test --locked --release -p plumb-mavlink --test fuzz -- --nocapture
+
 step "cross-build for $MCU_TARGET (no_std)"
 cargo build --locked --release --target "$MCU_TARGET" -p plumb-firmware -p plumb-hal -p plumb-mavlink
 
