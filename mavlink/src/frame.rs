@@ -2,8 +2,9 @@
 //!
 //! The `mavlink` crate's own frame decoder is private and rejects bad candidates silently, so
 //! the reader here does the frame-boundary work itself (using the crate's CRC and its dialect
-//! tables) and counts every kind of rejection. In: v1 (0xFE) and v2 (0xFD) frames, signed v2
-//! frames accepted with the signature ignored (signing is out of scope). Out: unsigned v2 only.
+//! tables) and counts every kind of rejection. In: v1 (0xFE) and v2 (0xFD) frames; a signed
+//! frame keeps its trailer, which the endpoint verifies when signing is on
+//! ([`crate::signing`]). Out: unsigned v2 (the endpoint signs them when signing is on).
 
 use mavlink::dialects::common::MavMessage;
 use mavlink::error::ParserError;

@@ -48,8 +48,10 @@
 //!
 //! # Known limits
 //!
-//! No message signing, FTP, PARAM_EXT, SET_ATTITUDE_TARGET, geofence or rally points; one
-//! mission upload at a time; STATUSTEXT is cut at 50 bytes (not chunked).
+//! No FTP, PARAM_EXT, SET_ATTITUDE_TARGET, geofence or rally points; one mission upload at a
+//! time; STATUSTEXT is cut at 50 bytes (not chunked). Signing ([`signing`],
+//! [`Endpoint::set_signing`]) keeps its key and time in RAM only: no key store behind the hal's
+//! storage yet, so the time is not persisted across a reboot.
 #![no_std]
 // Nothing on the loop path may panic: no unwrap/expect/panic!, no unchecked indexing (tests may).
 #![cfg_attr(
