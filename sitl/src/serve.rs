@@ -151,13 +151,14 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     if i > 9 {
         return Err(format!("--instance {i}: PX4's layout allows 0 to 9 (API port 14540+i ≤ 14549)"));
     }
-    // A silent peer keeps its link for DEFAULT_PEER_HOLD of simulated time.
-    let hold =
-        Duration::try_from_secs_f64(DEFAULT_PEER_HOLD.as_secs_f64() / cfg.speed).unwrap_or(DEFAULT_PEER_HOLD);
+    // A silent peer keeps its link for DEFAULT_PEER_HOLD of wall time, whatever the speed: a
+    // ground station's heartbeats come at 1 Hz of its own clock.
     let bind = |local: u16, remote: u16| {
-        UdpLink::bind(addr(local, true), addr(remote, false)).map(|l| l.with_peer_hold(hold)).map_err(|e| {
-            format!("cannot bind UDP port {local}: {e} (is another plumb-sitl on --instance {i}?)")
-        })
+        UdpLink::bind(addr(local, true), addr(remote, false))
+            .map(|l| l.with_peer_hold(DEFAULT_PEER_HOLD))
+            .map_err(|e| {
+                format!("cannot bind UDP port {local}: {e} (is another plumb-sitl on --instance {i}?)")
+            })
     };
     let mut links = [bind(GCS_LOCAL_BASE + i, GCS_REMOTE)?, bind(API_LOCAL_BASE + i, API_REMOTE_BASE + i)?];
     let mut log = match &cfg.log_dir {

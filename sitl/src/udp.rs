@@ -55,8 +55,8 @@ impl UdpLink {
         })
     }
 
-    /// Set how long a silent peer keeps the link (wall time: serve mode divides the simulated
-    /// hold by its speed).
+    /// Set how long a silent peer keeps the link (wall time: a peer's heartbeats follow its own
+    /// clock, not the simulation's speed).
     pub fn with_peer_hold(mut self, hold: Duration) -> Self {
         self.hold = hold;
         self

@@ -51,6 +51,8 @@ def test_in_flight_airframe_parameters_are_refused_with_a_reason_and_the_hover_h
     # too; PLB_MASS=200 climbed it to 242 m.
     link = Link(vehicle_factory())
     arm_and_take_off(link)
+    # A ground station heartbeats at 1 Hz; a peer that talks keeps the link from the stranger.
+    link.heartbeat()
     s = Stranger(link)
     s.send(s.pack(M.MAVLink_param_set_message(link.v.sysid, 1, b"PLB_FMAX", 0.1, M.MAV_PARAM_TYPE_REAL32), v1=True))
     for name, bad in (("PLB_FMIN", 1000.0), ("PLB_MASS", 200.0)):
