@@ -2,8 +2,9 @@
 //!
 //! The `mavlink` crate's own frame decoder is private and rejects bad candidates silently, so
 //! the reader here does the frame-boundary work itself (using the crate's CRC and its dialect
-//! tables) and counts every kind of rejection. In: v1 (0xFE) and v2 (0xFD) frames, signed v2
-//! frames accepted with the signature ignored (signing is out of scope). Out: unsigned v2 only.
+//! tables) and counts every kind of rejection. In: v1 (0xFE) and v2 (0xFD) frames; a signed
+//! frame keeps its trailer, which the endpoint verifies when signing is on
+//! ([`crate::signing`]). Out: unsigned v2 (the endpoint signs them when signing is on).
 
 use mavlink::dialects::common::MavMessage;
 use mavlink::error::ParserError;
@@ -33,6 +34,10 @@ pub const MAX_RX_FRAME_LEN: usize = V2_HEADER_LEN + MAX_PAYLOAD_LEN + CRC_LEN + 
 /// Largest frame the encoder writes: an unsigned v2 frame with a full payload (267 bytes).
 pub const MAX_TX_FRAME_LEN: usize = V2_HEADER_LEN + MAX_PAYLOAD_LEN + CRC_LEN;
 
+/// What a signature covers: header, payload, CRC, and the trailer if signed.
+pub type SignedParts<'a> =
+    (&'a [u8; V2_HEADER_LEN], &'a [u8], [u8; CRC_LEN], Option<&'a [u8; SIGNATURE_LEN]>);
+
 /// One CRC-checked frame, copied out of the reader (owned, so handlers can borrow freely).
 #[derive(Clone, Debug)]
 pub struct Frame {
@@ -42,10 +47,14 @@ pub struct Frame {
     pub header: MavHeader,
     /// Message id.
     pub msg_id: u32,
-    /// True if the frame carried a signature (not verified).
+    /// True if the frame carried a signature (checked by the endpoint when signing is on).
     pub signed: bool,
     payload: [u8; MAX_PAYLOAD_LEN],
     payload_len: u8,
+    /// The v2 header as received (zeros for v1): the signature covers it.
+    header_raw: [u8; V2_HEADER_LEN],
+    crc: [u8; CRC_LEN],
+    trailer: Option<[u8; SIGNATURE_LEN]>,
 }
 
 impl Frame {
@@ -61,6 +70,12 @@ impl Frame {
         let n = p.len().min(N);
         out[..n].copy_from_slice(&p[..n]);
         out
+    }
+
+    /// What a signature covers: the v2 header, the payload, the CRC, and the trailer
+    /// (`None` for an unsigned or v1 frame).
+    pub fn signed_parts(&self) -> SignedParts<'_> {
+        (&self.header_raw, self.payload(), self.crc, self.trailer.as_ref())
     }
 
     /// Sender system id (always 8-bit: frames with 32-bit sysids are refused by the reader).
@@ -112,7 +127,7 @@ fn bump(counter: &mut u32, by: usize) {
 }
 
 /// CRC_EXTRA of a message id of the common dialect, or `None` if the dialect does not know it.
-fn extra_crc(msg_id: u32) -> Option<u8> {
+pub(crate) fn extra_crc(msg_id: u32) -> Option<u8> {
     // `extra_crc` alone returns 0 for unknown ids, and 0 is also a valid CRC_EXTRA.
     MavMessage::default_message_from_id(msg_id).map(|_| MavMessage::extra_crc(msg_id))
 }
@@ -188,6 +203,15 @@ impl FrameReader {
             *input = &input[n..];
             bump(&mut self.stats.bytes, n);
         }
+    }
+
+    /// Drop whatever is buffered (counted as dropped bytes): the end of a datagram, after which
+    /// a partial frame can never complete (issue 11: a lone `0xFD`, or a frame flagged signed
+    /// without its trailer, took the first bytes of the next datagram, from anyone).
+    pub fn discard(&mut self) {
+        bump(&mut self.stats.dropped_bytes, self.end - self.start);
+        self.start = 0;
+        self.end = 0;
     }
 
     fn compact(&mut self) {
@@ -284,11 +308,24 @@ impl FrameReader {
         let (sequence, system_id, component_id) = if v2 { (c[4], c[5], c[6]) } else { (c[2], c[3], c[4]) };
         let mut payload = [0u8; MAX_PAYLOAD_LEN];
         payload[..payload_len].copy_from_slice(&c[header_len..header_len + payload_len]);
+        let crc_at = header_len + payload_len;
+        let signed = v2 && c[2] & IFLAG_SIGNED != 0;
+        let mut header_raw = [0u8; V2_HEADER_LEN];
+        if v2 {
+            header_raw.copy_from_slice(&c[..V2_HEADER_LEN]);
+        }
+        let mut trailer = [0u8; SIGNATURE_LEN];
+        if signed {
+            trailer.copy_from_slice(&c[crc_at + CRC_LEN..crc_at + CRC_LEN + SIGNATURE_LEN]);
+        }
         let frame = Frame {
+            header_raw,
+            crc: [c[crc_at], c[crc_at + 1]],
+            trailer: signed.then_some(trailer),
             version: if v2 { MavlinkVersion::V2 } else { MavlinkVersion::V1 },
             header: MavHeader { system_id: u32::from(system_id), component_id, sequence },
             msg_id: if v2 { u32::from_le_bytes([c[7], c[8], c[9], 0]) } else { u32::from(c[5]) },
-            signed: v2 && c[2] & IFLAG_SIGNED != 0,
+            signed,
             payload,
             payload_len: c[1],
         };
@@ -372,6 +409,29 @@ impl FrameWriter {
 }
 
 /// Length of the v2 frame starting at `bytes[0]` (as written by [`FrameWriter`]), if complete.
+/// Sign the unsigned v2 frame `frame` into `out`: the signed flag set, the CRC recomputed over
+/// it, the trailer appended. Returns the signed length, or `None` for anything else.
+pub(crate) fn sign_frame(
+    frame: &[u8],
+    signing: &mut crate::signing::Signing,
+    link_id: u8,
+    out: &mut [u8; MAX_RX_FRAME_LEN],
+) -> Option<usize> {
+    let n = v2_frame_len(frame)?;
+    if frame.first() != Some(&STX_V2) || frame.get(2).is_some_and(|f| *f != 0) {
+        return None;
+    }
+    let body = n - CRC_LEN;
+    out.get_mut(..body)?.copy_from_slice(frame.get(..body)?);
+    out[2] = IFLAG_SIGNED;
+    let msg_id = u32::from_le_bytes([out[7], out[8], out[9], 0]);
+    let crc = calculate_crc(out.get(1..body)?, extra_crc(msg_id)?).to_le_bytes();
+    out.get_mut(body..n)?.copy_from_slice(&crc);
+    let trailer = signing.sign(out.get(..V2_HEADER_LEN)?, out.get(V2_HEADER_LEN..body)?, crc, link_id);
+    out.get_mut(n..n + SIGNATURE_LEN)?.copy_from_slice(&trailer);
+    Some(n + SIGNATURE_LEN)
+}
+
 pub(crate) fn v2_frame_len(bytes: &[u8]) -> Option<usize> {
     let len = V2_HEADER_LEN + usize::from(*bytes.get(1)?) + CRC_LEN;
     (bytes.len() >= len).then_some(len)

@@ -21,7 +21,7 @@ use plumb_firmware::tick::BoardLoop;
 use plumb_firmware::timing::PERIOD_US;
 use plumb_firmware::{Controller, Params};
 use plumb_hal::{ByteLink, Clock, ErrorKind, Instant};
-use plumb_mavlink::{Autopilot, Home};
+use plumb_mavlink::{Autopilot, Framing, Home, Link};
 
 use crate::board::SimBoard;
 use crate::flightlog::{
@@ -34,7 +34,7 @@ use crate::pacer::{HostClock, LatenessStats, Pacer};
 use crate::plant::{Plant, PlantParams};
 use crate::runner::{GP_BUDGET, PERIOD_S, log_row, v3};
 use crate::sensors::{SensorConfig, Sensors};
-use crate::udp::{MAX_DATAGRAM, UdpLink};
+use crate::udp::{DEFAULT_PEER_HOLD, MAX_DATAGRAM, UdpLink};
 
 /// PX4 SITL ports (`px4-rc.mavlink`): the vehicle's GCS link binds 18570+i and sends to 14550;
 /// its API/offboard link binds 14580+i and sends to 14540+i.
@@ -83,6 +83,11 @@ pub struct ServeConfig {
     pub duration_s: Option<f64>,
     /// Print the live status line.
     pub status_line: bool,
+    /// MAVLink 2 signing key (`--signing-key`): signing required on every link but
+    /// `signing_trusted_link`.
+    pub signing_key: Option<[u8; 32]>,
+    /// The link that also takes unsigned frames while signing is on.
+    pub signing_trusted_link: Option<Link>,
 }
 
 /// What a serve run reports when it ends.
@@ -160,6 +165,15 @@ impl ServeConfig {
     }
 }
 
+/// The host's clock as MAVLink signing time \[10 µs since 2015\]: signing time is wall time,
+/// whatever the simulation's speed (the ground station signs with its own clock).
+fn signing_time() -> u64 {
+    let unix_us = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros() as u64);
+    unix_us.saturating_sub(plumb_mavlink::signing::EPOCH_UNIX_S * 1_000_000) / 10
+}
+
 /// The system id of instance `i` (PX4: i + 1).
 pub fn system_id(instance: u16) -> u8 {
     u8::try_from(instance + 1).unwrap_or(u8::MAX)
@@ -200,10 +214,14 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     cfg.validate()?;
     let (lat, lon, alt) = cfg.home;
     let i = cfg.instance;
+    // A silent peer keeps its link for DEFAULT_PEER_HOLD of wall time, whatever the speed: a
+    // ground station's heartbeats come at 1 Hz of its own clock.
     let bind = |local: u16, remote: u16| {
-        UdpLink::bind(addr(local, true), addr(remote, false)).map_err(|e| {
-            format!("cannot bind UDP port {local}: {e} (is another plumb-sitl on --instance {i}?)")
-        })
+        UdpLink::bind(addr(local, true), addr(remote, false))
+            .map(|l| l.with_peer_hold(DEFAULT_PEER_HOLD))
+            .map_err(|e| {
+                format!("cannot bind UDP port {local}: {e} (is another plumb-sitl on --instance {i}?)")
+            })
     };
     let tap = cfg.tlog.is_some() || cfg.log_dir.is_some();
     let mut links = [
@@ -247,6 +265,17 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     let home = Home::from_degrees(lat, lon, alt);
     let mut ap: Box<Autopilot<GP_BUDGET>> = Box::new(Autopilot::new(params, system_id(i), home));
     ap.set_unix_time_at_boot_us(unix_start_us);
+    // UDP: each datagram is parsed on its own (a frame never spans two).
+    for link in Link::ALL {
+        ap.set_framing(link, Framing::Datagram);
+    }
+    if let Some(key) = cfg.signing_key {
+        ap.set_signing(
+            Some(plumb_mavlink::signing::SecretKey(key)),
+            signing_time(),
+            cfg.signing_trusted_link,
+        );
+    }
 
     // On the ground at home, motors stopped.
     let mut initial = Plant::hover_state(&cfg.plant, false);
@@ -267,6 +296,9 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     while !stop.load(Ordering::Relaxed) && max_ticks.is_none_or(|m| k < m) {
         let now = Instant::from_micros(k * PERIOD_US);
         board.set_time(now);
+        if cfg.signing_key.is_some() {
+            ap.signing_clock(signing_time());
+        }
         let out = board_loop.tick(&mut board, &mut links, &mut *ap, now);
         let t_us = now.as_micros();
         let mut texts = Vec::new();
