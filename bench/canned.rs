@@ -99,6 +99,8 @@ pub struct CannedFlight {
     accel_frd_m_s2: Vector3<f32>,
     load_pos_ned_m: Vector3<f32>,
     load_vel_ned_m_s: Vector3<f32>,
+    /// A ground plane at z = 0 (the whole-tick flight starts on it); `false` for the hover start.
+    ground: bool,
     k: usize,
 }
 
@@ -126,8 +128,24 @@ impl CannedFlight {
             accel_frd_m_s2: Vector3::new(0.0, 0.0, -GRAVITY_M_S2),
             load_pos_ned_m: Vector3::new(0.0, 0.0, CABLE_M + stretch),
             load_vel_ned_m_s: Vector3::zeros(),
+            ground: false,
             k: 0,
         }
+    }
+
+    /// At rest on the ground (a plane at z = 0, NED), rotors stopped, the payload lying 0.3 m
+    /// North of the vehicle on a slack cable: the start of the whole-tick flight (arm, take off).
+    pub fn on_ground(g: &Gains) -> Self {
+        let mut s = Self::new(g);
+        s.motors = MotorModel::new();
+        s.load_pos_ned_m = Vector3::new(0.3, 0.0, 0.0);
+        s.ground = true;
+        s
+    }
+
+    /// The cable from the vehicle to the payload \[m, NED\].
+    pub fn cable_ned_m(&self) -> Vector3<f32> {
+        self.load_pos_ned_m - self.pos_ned_m
     }
 
     /// The period the next [`CannedFlight::inputs`] belongs to.
@@ -168,7 +186,7 @@ impl CannedFlight {
             let tension_n = (k_cable * (l - CABLE_M) + CABLE_DAMPING_N_S_M * stretch_rate).max(0.0);
             let thrust_ned = rot * (-w.thrust_n * e3());
             let f_vehicle = thrust_ned + tension_n * u - DRAG_N_S_M * self.vel_ned_m_s;
-            let acc = f_vehicle / m + GRAVITY_M_S2 * e3();
+            let mut acc = f_vehicle / m + GRAVITY_M_S2 * e3();
             self.vel_ned_m_s += h * acc;
             self.pos_ned_m += h * self.vel_ned_m_s;
             let f_load = -tension_n * u - DRAG_N_S_M * self.load_vel_ned_m_s;
@@ -177,6 +195,17 @@ impl CannedFlight {
             let om = self.omega_frd_rad_s;
             let omega_dot = (w.torque_frd_nm - om.cross(&j.component_mul(&om))).component_div(&j);
             self.omega_frd_rad_s += h * omega_dot;
+            // The ground holds what would sink into it, without sliding or tipping.
+            if self.ground && self.pos_ned_m.z >= 0.0 {
+                self.pos_ned_m.z = 0.0;
+                self.vel_ned_m_s = Vector3::zeros();
+                self.omega_frd_rad_s = Vector3::zeros();
+                acc = Vector3::zeros();
+            }
+            if self.ground && self.load_pos_ned_m.z >= 0.0 {
+                self.load_pos_ned_m.z = 0.0;
+                self.load_vel_ned_m_s = Vector3::zeros();
+            }
             self.q_frd_to_ned *= UnitQuaternion::from_scaled_axis(h * self.omega_frd_rad_s);
             self.q_frd_to_ned.renormalize();
             // The accelerometer reads the specific force, R^T (a − g e3).

@@ -7,8 +7,9 @@ Subcommands (all called by bench/run.sh):
   symbols ELF                     bytes of code and data of an image by crate, on stdout
   check RAW BASELINE MARGIN_PCT   the regression check of tests/run.sh (exit 1 on a regression)
   baseline RAW BASELINE           write BASELINE from RAW (callgrind counts)
-  gate JSONL LIMIT                exit 1 if a configuration's worst step in one M4 image's output
-                                  exceeds LIMIT instructions (tests/run.sh, via bench/run.sh --gate)
+  gate JSONL LIMIT TICK_LIMIT     exit 1 if a configuration's worst step in one M4 image's output
+                                  exceeds LIMIT instructions, or its worst whole tick TICK_LIMIT
+                                  (tests/run.sh, via bench/run.sh --gate)
   assemble RAW_DIR RESULTS_DIR README FULL [STEPS [CRITERION_FILTER]]
                                   results.json, results.md, the README section; prints the table.
                                   STEPS (default 2,3,4,5, and 1 if FULL is 1): the steps of
@@ -38,6 +39,7 @@ M4_BUDGET = int(M4_HZ * PERIOD_S)  # instructions in one period at one instructi
 TARGET_STEP_SOGP = 84_000  # 5 % of M4_BUDGET: the mean of a SOGP step
 TARGET_STEP_SOGP_WORST = 126_000  # 7.5 % of M4_BUDGET: the worst SOGP step (gated by tests/run.sh)
 TARGET_CASCADE = 12_000
+TARGET_TICK_WORST = 200_000  # the whole autopilot tick, worst (gated by tests/run.sh)
 TARGET_CORE_BYTES = 64 * 1024  # FlightCore<50>
 TARGET_FLASH_BYTES = 128 * 1024  # the M4 image
 TARGET_WORST_OVER_MEAN = 1.5
@@ -266,13 +268,15 @@ def load_m4(raw_dir):
             p = os.path.join(raw_dir, "m4", f"{cpu}-n{n}.jsonl")
             if not os.path.exists(p):
                 continue
-            rec = {"steps": {}, "flops": {}}
+            rec = {"steps": {}, "tick": {}, "flops": {}}
             for d in jsonl(p):
                 k = d["kind"]
                 if k == "meta":
                     rec["meta"] = d
                 elif k == "step":
                     rec["steps"][d["controller"]] = d
+                elif k == "tick":
+                    rec["tick"][d["controller"]] = d
                 elif k == "sogp":
                     rec["sogp"] = d
                 elif k == "flop":
@@ -282,6 +286,11 @@ def load_m4(raw_dir):
                     sz["flash"] = d["vector_table"] + d["text"] + d["rodata"] + d["data"]
                     sz["ram_static"] = d["data"] + d["bss"] + d["uninit"]
                     sz["ram_static_core"] = sz["ram_static"] - d["bench_statics_bytes"]
+                    # What a board holds: the autopilot (endpoint, navigator, core) and the tick's stack.
+                    ticks = rec["tick"].values()
+                    if ticks and "autopilot_bytes" in d:
+                        sz["tick_stack_bytes"] = max(t["stack_bytes"] for t in ticks)
+                        sz["board_ram"] = d["autopilot_bytes"] + sz["tick_stack_bytes"]
                     rec["size"] = sz
             m[f"{cpu}-n{n}"] = rec
     return m
@@ -459,6 +468,12 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
                why=why_sogp)
         target(f"{c} step, N = 50, worst (M4 instructions)", steps[c]["worst"], TARGET_STEP_SOGP_WORST,
                "instructions", why=why_sogp)
+    for c in CONTROLLERS:
+        t = m50.get("tick", {}).get(c)
+        if t:
+            target(f"{c} whole autopilot tick, N = 50, worst (M4 instructions)", t["worst"], TARGET_TICK_WORST,
+                   "instructions", why="the flight core's step plus a burst of received commands and parameter "
+                                       "requests and the replies and streams sent in the same tick")
     z50 = m50.get("size", {})
     if z50:
         target("FlightCore<50> bytes", z50["core_bytes"], TARGET_CORE_BYTES, "B",
@@ -541,7 +556,8 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
         "machine": mach,
         "budgets": {"period_s": PERIOD_S, "m4_hz": M4_HZ, "m4_instructions_per_period": M4_BUDGET,
                     "target_step_sogp": TARGET_STEP_SOGP, "target_step_sogp_worst": TARGET_STEP_SOGP_WORST,
-                    "target_cascade": TARGET_CASCADE, "target_core_bytes": TARGET_CORE_BYTES,
+                    "target_cascade": TARGET_CASCADE, "target_tick_worst": TARGET_TICK_WORST,
+                    "target_core_bytes": TARGET_CORE_BYTES,
                     "target_flash_bytes": TARGET_FLASH_BYTES},
         "method": {
             "cortex_m": "QEMU 'mps2-an386' (Cortex-M4F) and 'mps2-an500' (Cortex-M7), -icount shift=7: "
@@ -551,6 +567,12 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
                         "not cycles.",
             "host": "valgrind --tool=callgrind, Ir collected only inside plumb_icount_region (inclusive), "
                     "divided by the number of calls; bench profile (opt-level 3, thin LTO).",
+            "whole_tick": "bench/m4/src/tick.rs: firmware::tick::BoardLoop::tick with the plumb-mavlink "
+                          "Autopilot<N> on two links, 12 s from the ground: a scripted ground station sends "
+                          "heartbeats, REQUEST_MESSAGE, SET_MESSAGE_INTERVAL, PARAM_REQUEST_LIST, a 4-waypoint "
+                          "mission upload (answering the vehicle's requests), ARM, TAKEOFF, MISSION_START and two "
+                          "bursts of 20 PARAM_REQUEST_READs; the tick is counted whole, and its receive, step "
+                          "(navigator + core) and transmit inside it.",
             "canned_flight": "bench/canned.rs: 9 s closed-loop flight of a small f32 model with a 10 kg "
                              "payload on a 0.5 m elastic cable; hover 1 s, then steps N 3 m, up 2 m, E 2 m, "
                              "back home.",
@@ -592,26 +614,93 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
     print(md["full"])
 
 
-def gate(jsonl, limit):
-    """Exit 1 if a configuration's worst M4 step in JSONL (one image's output) exceeds LIMIT."""
+def gate(jsonl, limit, tick_limit):
+    """Exit 1 if a configuration's worst M4 step in JSONL (one image's output) exceeds LIMIT, or its
+    worst whole autopilot tick exceeds TICK_LIMIT."""
     worst = {}
+    tick = {}
     for line in open(jsonl):
         line = line.strip()
         if line.startswith("{"):
             d = json.loads(line)
             if d.get("kind") == "step":
                 worst[d["controller"]] = d["worst"]
+            elif d.get("kind") == "tick":
+                tick[d["controller"]] = d["worst"]
             elif d.get("kind") == "panic":
                 sys.exit(f"bench gate: the M4 image panicked: {d.get('msg')}")
     if sorted(worst) != sorted(CONTROLLERS):
         sys.exit(f"bench gate: expected the six configurations, got {sorted(worst)}")
+    if sorted(tick) != sorted(CONTROLLERS):
+        sys.exit(f"bench gate: expected the whole tick of the six configurations, got {sorted(tick)}")
     bad = {c: w for c, w in worst.items() if w > limit}
+    bad_tick = {c: w for c, w in tick.items() if w > tick_limit}
     for c in CONTROLLERS:
-        print(f"  {c:10s} worst {worst[c]:>9,} instructions {'> ' if c in bad else '<='} {limit:,}")
-    if bad:
-        sys.exit("bench gate: worst M4 flight-core step over the limit: "
-                 + ", ".join(f"{c} {w:,}" for c, w in bad.items()))
+        print(f"  {c:10s} flight core worst {worst[c]:>9,} instructions {'> ' if c in bad else '<='} {limit:,}; "
+              f"whole tick worst {tick[c]:>9,} {'> ' if c in bad_tick else '<='} {tick_limit:,}")
+    if bad or bad_tick:
+        sys.exit("bench gate: over the limit: "
+                 + ", ".join([f"{c} flight core {w:,}" for c, w in bad.items()]
+                             + [f"{c} whole tick {w:,}" for c, w in bad_tick.items()]))
     print("bench gate: passed")
+
+
+def tick_tables(m4):
+    """The whole autopilot tick against the flight core alone, every configuration and N, M4 and M7."""
+    s = []
+    if not m4.get("m4-n50", {}).get("tick"):
+        return s
+    t50 = m4["m4-n50"]["tick"]
+    any_t = next(iter(t50.values()))
+    s.append(f"**The whole autopilot tick** (`bench/m4/src/tick.rs`): what a board runs every 10 ms, "
+             f"`firmware::tick::BoardLoop::tick` with the `plumb-mavlink` `Autopilot<N>` on two links, "
+             f"{any_t['ticks'] // 100} s from the ground (the canned model with a ground plane): a scripted ground "
+             f"station sends a HEARTBEAT a second on both links, REQUEST_MESSAGE, SET_MESSAGE_INTERVAL and "
+             f"PARAM_REQUEST_LIST (the whole table then streams out, paced), a 4-waypoint mission upload (each "
+             f"MISSION_ITEM_INT answers the vehicle's request), ARM, TAKEOFF, MISSION_START, and at 3 s and 7 s a "
+             f"burst of 20 PARAM_REQUEST_READs in one chunk; {fmt(any_t['rx_bytes'])} bytes in, "
+             f"{fmt(any_t['tx_bytes'])} out over the flight. Flight core: `FlightCore::step` alone on the canned "
+             f"flight (the tables above); tick: the whole `BoardLoop::tick` (receive, navigator, core, motors, "
+             f"transmit). Instructions, mean / p99 / worst; gate: tick worst ≤ {fmt(TARGET_TICK_WORST)} at N = 50 "
+             f"on the M4F.\n")
+    s.append("| N | configuration | M4F flight core | M4F whole tick | M7 flight core | M7 whole tick |")
+    s.append("|---:|---|---|---|---|---|")
+    mwp = lambda d: f"{fmt(d['mean'])} / {fmt(d['p99'])} / {fmt(d['worst'])}" if d else "–"
+    for n in BUDGETS:
+        a, b = m4.get(f"m4-n{n}", {}), m4.get(f"m7-n{n}", {})
+        for c in CONTROLLERS:
+            s.append(f"| {n} | {c} | {mwp(a.get('steps', {}).get(c))} | {mwp(a.get('tick', {}).get(c))} | "
+                     f"{mwp(b.get('steps', {}).get(c))} | {mwp(b.get('tick', {}).get(c))} |")
+    s.append("")
+    s.append("Inside the tick (M4F, N = 50; mean / worst): receive (`Stack::receive`, every chunk), step (the "
+             "navigator and the core, as the autopilot runs them), transmit (replies, parameters and streams due); "
+             "the worst tick's period; the stack the tick used (painted); the most bytes in and out in one tick.\n")
+    s.append("| configuration | receive | step (navigator + core) | transmit | worst tick at | tick stack | "
+             "bytes in / out, busiest tick |")
+    s.append("|---|---|---|---|---:|---:|---|")
+    for c in CONTROLLERS:
+        t = t50.get(c)
+        if t:
+            s.append(f"| {c} | {fmt(t['receive_mean'])} / {fmt(t['receive_worst'])} | {fmt(t['step_mean'])} / "
+                     f"{fmt(t['step_worst'])} | {fmt(t['transmit_mean'])} / {fmt(t['transmit_worst'])} | "
+                     f"{t['worst_k'] / 100:.2f} s | {t['stack_bytes'] / 1024:.1f} KiB | "
+                     f"{fmt(t['rx_max_tick'])} / {fmt(t['tx_max_tick'])} |")
+    s.append("")
+    s.append("Memory of the image (M4F; static RAM: `.data` + `.bss`, the benchmark's own buffers included; a board "
+             "holds the autopilot and the tick's stack):\n")
+    s.append("| N | flash | static RAM of the image | `Autopilot<N>` | `FlightCore<N>` | tick stack | core step stack "
+             "| autopilot + tick stack |")
+    s.append("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for n in BUDGETS:
+        z = m4.get(f"m4-n{n}", {}).get("size")
+        if not z or "autopilot_bytes" not in z:
+            continue
+        st = m4[f"m4-n{n}"]["steps"]["ibks-sogp"]["stack_bytes"]
+        s.append(f"| {n} | {z['flash'] / 1024:.1f} KiB | {z['ram_static'] / 1024:.1f} KiB | "
+                 f"{z['autopilot_bytes'] / 1024:.1f} KiB | {z['core_bytes'] / 1024:.1f} KiB | "
+                 f"{z['tick_stack_bytes'] / 1024:.1f} KiB | {st / 1024:.1f} KiB | {z['board_ram'] / 1024:.1f} KiB |")
+    s.append("")
+    return s
 
 
 def ns_text(ns):
@@ -699,6 +788,8 @@ def markdown(r, scenarios):
         s.append(f"| {n} | {fmt(sa['mean'])} | {fmt(sb['mean'])} | {sa['mean'] / sb['mean']:.1f} | {fmt(sa['worst'])} | "
                  f"{fmt(sb['worst'])} | {fmt(ua)} | {fmt(ub)} | {ua / ub:.1f} |")
     s.append("")
+    s.extend(tick_tables(m4))
+    s.append("")
     s.append("**Targets** (reported; `tests/run.sh` gates the worst M4 step of every configuration at N = 50, "
              f"`bench/run.sh --gate`, ≤ {fmt(TARGET_STEP_SOGP_WORST)} instructions):\n")
     s.append("| target | measured | verdict |")
@@ -753,8 +844,8 @@ def markdown(r, scenarios):
     if mav:
         enc = work.get("mavlink_encode_telemetry", {})
         froms = sorted({crit[k]["from"] for k in mav if k in crit and crit[k].get("from")})
-        s.append("**MAVLink telemetry set** (host only, callgrind and criterion; `plumb-mavlink` is not in the "
-                 "Cortex-M image). An `Autopilot` (default parameters, N = 50) at rest on the ground for 3 s of "
+        s.append("**MAVLink telemetry set** (host, callgrind and criterion; on the Cortex-M images it is part of the "
+                 "whole tick above). An `Autopilot` (default parameters, N = 50) at rest on the ground for 3 s of "
                  "100 Hz steps and transmits, then one `transmit` at an instant every default stream is due "
                  "(13 streams, 15 messages with the three NAMED_VALUE_FLOATs, on each of the two links): "
                  + (f"{fmt(enc['frames'])} frames, {fmt(enc['bytes'])} bytes a set, "
@@ -878,7 +969,7 @@ def main(argv):
     elif cmd == "assemble":
         assemble(*args)
     elif cmd == "gate":
-        gate(args[0], int(args[1]))
+        gate(args[0], int(args[1]), int(args[2]))
     else:
         print(__doc__)
         return 2

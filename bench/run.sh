@@ -12,7 +12,9 @@
 #   bench/run.sh --update-baseline  rewrite that baseline from the current counts
 #   bench/run.sh --gate           the deterministic M4 gate of tests/run.sh: the N = 50 Cortex-M4F
 #                                 image under QEMU; fails if any configuration's worst flight-core
-#                                 step exceeds 126,000 instructions (7.5 % of the 10 ms period)
+#                                 step exceeds 126,000 instructions (7.5 % of the 10 ms period) or
+#                                 its worst whole autopilot tick (BoardLoop::tick with the MAVLink
+#                                 autopilot, bench/m4/src/tick.rs) exceeds 200,000
 #
 # Step 5 serves the vehicle in real time for BENCH_SERVE_S seconds (default 60) and 60 simulated
 # seconds at --speed 10; the serve target is stated over 10 minutes, which
@@ -37,6 +39,8 @@ BASELINE=bench/baseline/host-icount.json
 MARGIN_PCT=10
 # --gate: the worst M4 flight-core step allowed, any configuration, N = 50 [instructions].
 GATE_WORST=126000
+# --gate: the worst whole autopilot tick allowed, any configuration, N = 50 [instructions].
+GATE_TICK_WORST=200000
 # The bench/m4 project's own target directory, absolute: an exported CARGO_TARGET_DIR would
 # otherwise move the images away from where this script looks for them.
 M4_TARGET_DIR=$PWD/bench/m4/target
@@ -77,7 +81,7 @@ while [ $# -gt 0 ]; do
       ;;
     --only=*) ONLY=${arg#--only=} ;;
     -h | --help)
-      sed -n '2,28p' "$0"
+      sed -n '2,30p' "$0"
       exit 0
       ;;
     *)
@@ -197,7 +201,7 @@ m4_build() {
 
 if [ "$GATE" = 1 ]; then
   mkdir -p "$RAW/m4"
-  step "M4 gate: worst flight-core step of every configuration, N = 50, Cortex-M4F (QEMU -icount)"
+  step "M4 gate: worst flight-core step and whole tick of every configuration, N = 50, Cortex-M4F (QEMU -icount)"
   need_qemu
   elf=$(m4_build m4 "")
   qemu mps2-an386 "$elf" >"$RAW/m4/gate-m4-n50.jsonl"
@@ -205,7 +209,7 @@ if [ "$GATE" = 1 ]; then
     echo "bench/run.sh: the M4 gate image did not finish" >&2
     exit 1
   }
-  python3 bench/report.py gate "$RAW/m4/gate-m4-n50.jsonl" "$GATE_WORST"
+  python3 bench/report.py gate "$RAW/m4/gate-m4-n50.jsonl" "$GATE_WORST" "$GATE_TICK_WORST"
   exit 0
 fi
 
@@ -250,7 +254,7 @@ if runs 3; then
       elf=$(m4_build "$cpu" "$features")
       cp "$elf" "$RAW/m4/$cpu-n$n.elf"
       echo "--- $cpu ($machine), N = $n"
-      qemu "$machine" "$RAW/m4/$cpu-n$n.elf" | tee "$RAW/m4/$cpu-n$n.jsonl" | grep -E '"kind":"(step|sogp|panic)"' || true
+      qemu "$machine" "$RAW/m4/$cpu-n$n.elf" | tee "$RAW/m4/$cpu-n$n.jsonl" | grep -E '"kind":"(step|tick|sogp|panic)"' || true
       grep -q '"kind":"end"' "$RAW/m4/$cpu-n$n.jsonl" || {
         echo "bench/run.sh: the $cpu N = $n image did not finish" >&2
         exit 1

@@ -457,7 +457,9 @@ impl<const N: usize> FlightCore<N> {
         if let (true, Some(gp)) = (g.controller.sogp(), self.gp.as_mut()) {
             match gp_target {
                 Some(GpTarget::Residual) => gp_corr = gp.residual_step(&features, &a0_gp, &at0, train),
-                Some(GpTarget::Effectiveness) => gp_eff = gp.effectiveness_step(&features, &a0_gp, &at0, train),
+                Some(GpTarget::Effectiveness) => {
+                    gp_eff = gp.effectiveness_step(&features, &a0_gp, &at0, train)
+                }
                 None => {}
             }
         }

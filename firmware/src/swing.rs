@@ -37,7 +37,7 @@
 
 use nalgebra::{Vector2, Vector3};
 
-use crate::math::{GRAVITY_M_S2, clamp};
+use crate::math::{GRAVITY_M_S2, clamp, fmax};
 
 /// Below this downward pull y_z \[m/s²\] there is no payload to observe (≈ 0.5 kg under
 /// 17 kg): the swing terms are off. Full strength from [`Y_GATE_HI`].
@@ -134,7 +134,7 @@ pub struct SwingGains {
 impl SwingGains {
     /// ω₀ = √(g/L) \[rad/s\].
     pub fn omega0(&self) -> f32 {
-        libm::sqrtf(GRAVITY_M_S2 / self.cable_m.max(0.05))
+        libm::sqrtf(GRAVITY_M_S2 / fmax(self.cable_m, 0.05))
     }
 }
 
@@ -215,7 +215,7 @@ impl SwingObserver {
             return;
         }
         let q_meas = Vector2::new(residual.x, residual.y) / norm;
-        let l = g.cable_m.max(0.05);
+        let l = fmax(g.cable_m, 0.05);
         // Effective gravity of the pendulum: the suspension point's vertical acceleration adds.
         let g_eff = clamp(GRAVITY_M_S2 - acc.z, 0.3 * GRAVITY_M_S2, 2.0 * GRAVITY_M_S2);
         let w0_sq = g_eff / l;

@@ -40,6 +40,7 @@ mod canned;
 
 #[cfg(feature = "profile")]
 mod profile;
+mod tick;
 
 #[cfg(any(
     all(feature = "budget-16", feature = "budget-32"),
@@ -336,7 +337,7 @@ fn sizes() {
     let uninit = span(addr_of!(__suninit), addr_of!(__euninit));
     let ram = span(addr_of!(__sdata), addr_of!(_stack_start));
     hprintln!(
-        "{{\"kind\":\"size\",\"n\":{},\"vector_table\":{},\"text\":{},\"rodata\":{},\"data\":{},\"bss\":{},\"uninit\":{},\"ram_total\":{},\"core_bytes\":{},\"sogp_bytes\":{},\"bench_statics_bytes\":{}}}",
+        "{{\"kind\":\"size\",\"n\":{},\"vector_table\":{},\"text\":{},\"rodata\":{},\"data\":{},\"bss\":{},\"uninit\":{},\"ram_total\":{},\"core_bytes\":{},\"sogp_bytes\":{},\"autopilot_bytes\":{},\"bench_statics_bytes\":{}}}",
         N,
         addr(addr_of!(__stext)),
         text,
@@ -347,9 +348,11 @@ fn sizes() {
         ram,
         size_of::<FlightCore<N>>(),
         size_of::<Sogp<N, GP_INPUTS>>(),
+        tick::autopilot_bytes(),
         size_of::<canned::FullSogp<N>>()
             + size_of::<Sogp<N, GP_INPUTS>>()
             + size_of::<[u32; canned::STEPS]>()
+            + tick::harness_bytes()
     );
 }
 
@@ -378,6 +381,9 @@ fn main() -> ! {
     {
         for c in Controller::ALL {
             fly(&meter, c);
+        }
+        for c in Controller::ALL {
+            tick::fly(&meter, c);
         }
         sogp(&meter);
         flops(&meter);
