@@ -188,6 +188,10 @@ def symbols(elf):
             crate = "soft float (compiler_builtins)"
         elif n.startswith("plumb_firmware"):
             crate = "plumb_firmware"
+        elif n.startswith("plumb_mavlink"):
+            crate = "plumb_mavlink"
+        elif n.startswith("mavlink") or n.startswith("_$LT$mavlink") or "mavlink..dialects" in n:
+            crate = "mavlink (common dialect)"
         elif n.startswith("nalgebra"):
             crate = "nalgebra"
         elif n.startswith("libm"):
@@ -478,7 +482,13 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
     if z50:
         target("FlightCore<50> bytes", z50["core_bytes"], TARGET_CORE_BYTES, "B",
                why="three SOGPs of N² + N(D + 6) scalars each")
-        target("M4 image flash bytes", z50["flash"], TARGET_FLASH_BYTES, "B", why="code and read-only data")
+        harness = sum(v for k, v in syms.items() if k.startswith("benchmark") or k.startswith("core::fmt"))
+        target("M4 image flash bytes", z50["flash"], TARGET_FLASH_BYTES, "B",
+               why="the image now holds the whole autopilot (MAVLink endpoint, navigator, board tick) besides the "
+                   "flight core, at the project's release profile (opt-level 3); code and data by crate (bytes): "
+                   + ", ".join(f"{k} {fmt(v)}" for k, v in syms.items())
+                   + f"; without the benchmark harness and its semihosting output a board image would be about "
+                     f"{(z50['flash'] - harness) / 1024:.0f} KiB")
     target("cascade alone (ibks) mean (M4 instructions)", cascade["mean"], TARGET_CASCADE, "instructions",
            why=why_cascade)
     target("cascade alone (ibks) worst (M4 instructions)", cascade["worst"], TARGET_CASCADE, "instructions",
@@ -791,7 +801,8 @@ def markdown(r, scenarios):
     s.extend(tick_tables(m4))
     s.append("")
     s.append("**Targets** (reported; `tests/run.sh` gates the worst M4 step of every configuration at N = 50, "
-             f"`bench/run.sh --gate`, ≤ {fmt(TARGET_STEP_SOGP_WORST)} instructions):\n")
+             f"`bench/run.sh --gate`, ≤ {fmt(TARGET_STEP_SOGP_WORST)} instructions, and the worst whole tick, "
+             f"≤ {fmt(TARGET_TICK_WORST)}):\n")
     s.append("| target | measured | verdict |")
     s.append("|---|---:|---|")
     for t in r["targets"]:
