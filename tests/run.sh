@@ -44,7 +44,7 @@ step "instruction-count regression check (callgrind; fails past +10 % of bench/b
 # if it is missing; if it cannot, the check says so loudly and is skipped.
 bench/run.sh --check
 
-step "Cortex-M4F loop-timing gate (QEMU -icount; fails if any configuration's worst flight-core step, N = 50, exceeds 126,000 instructions)"
+step "Cortex-M4F loop-timing gate (QEMU -icount; fails if any configuration's worst flight-core step, N = 50, exceeds 126,000 instructions or its worst whole autopilot tick 200,000)"
 # Deterministic: QEMU counts instructions, not time, so a loaded machine cannot fool it. Installs
 # qemu-system-arm and the thumbv7em target if they are missing.
 bench/run.sh --gate
