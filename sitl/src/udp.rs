@@ -39,11 +39,22 @@ pub struct UdpLink {
     pub tx_errors: u64,
 }
 
+/// Receive buffer asked of the kernel for each link \[bytes\] (the kernel may cap it).
+pub const RECV_BUFFER_BYTES: usize = 4 << 20;
+
 impl UdpLink {
     /// Bind `local` and send to `default_peer` until a peer talks.
     pub fn bind(local: SocketAddr, default_peer: SocketAddr) -> std::io::Result<Self> {
         let socket = UdpSocket::bind(local)?;
         socket.set_nonblocking(true)?;
+        // A flood from other addresses must not fill the kernel's queue between two ticks and
+        // drop the ground station's datagrams there, before the per-sender shares can act.
+        #[cfg(unix)]
+        {
+            use nix::sys::socket::{setsockopt, sockopt::RcvBuf};
+            // Best effort: the kernel caps it at net.core.rmem_max.
+            let _ = setsockopt(&socket, RcvBuf, &RECV_BUFFER_BYTES);
+        }
         Ok(Self {
             socket,
             peer: default_peer,
