@@ -178,9 +178,10 @@ impl Stack for Timed<'_> {
     fn begin(&mut self, now: Instant) {
         self.ap.begin(now);
     }
-    fn receive(&mut self, link: usize, bytes: &[u8]) {
-        let ((), n) = self.meter.count(|| self.ap.receive(link, bytes));
+    fn receive(&mut self, link: usize, bytes: &[u8]) -> bool {
+        let (valid, n) = self.meter.count(|| self.ap.receive(link, bytes));
         self.receive += n;
+        valid
     }
     fn step(&mut self, readings: &Readings) -> Outputs {
         let (o, n) = self.meter.count(|| self.ap.step(readings));
