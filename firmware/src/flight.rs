@@ -34,7 +34,7 @@ use crate::pid::Pid;
 use crate::pos_ibks::{PosEstimate, PosRef, PositionIbks};
 use crate::swing::{
     CableEstimator, RefShaper, RefXy, ShaperKind, SwingEstimate, SwingGains, SwingObserver, damping,
-    reference_offset,
+    effective_gravity, reference_offset,
 };
 use crate::thrust_att::thrust_attitude;
 use crate::timing::{DT_S, PERIOD_US};
@@ -444,8 +444,7 @@ impl<const N: usize> FlightCore<N> {
         self.swing_obs.step(&residual, &a0, &sw, airborne, DT_S);
         let swing = *self.swing_obs.estimate();
         if g.swing.estimate_cable && airborne {
-            let g_eff = clamp(GRAVITY_M_S2 - a0.z, 0.3 * GRAVITY_M_S2, 2.0 * GRAVITY_M_S2);
-            self.cable_est.step(&swing.q_meas, &a0.xy(), g_eff, swing.gate, DT_S);
+            self.cable_est.step(&swing.q_meas, &a0.xy(), effective_gravity(a0.z), swing.gate, DT_S);
         }
         let mut g = g;
         g.swing = sw;

@@ -221,8 +221,7 @@ impl SwingObserver {
         let q_meas = Vector2::new(residual.x, residual.y) / norm;
         let l = fmax(g.cable_m, 0.05);
         // Effective gravity of the pendulum: the suspension point's vertical acceleration adds.
-        let g_eff = clamp(GRAVITY_M_S2 - acc.z, 0.3 * GRAVITY_M_S2, 2.0 * GRAVITY_M_S2);
-        let w0_sq = g_eff / l;
+        let w0_sq = effective_gravity(acc.z) / l;
         let wo = g.obs_factor * libm::sqrtf(w0_sq);
         // s² + l1 s + (ω₀² + l2) = s² + 2ζ ω_o s + ω_o², ζ = 0.7.
         let l1 = 1.4 * wo;
@@ -333,6 +332,13 @@ impl CableEstimator {
         let l = c * l_hat + (1.0 - c) * setting_m;
         if l.is_finite() { l } else { setting_m }
     }
+}
+
+/// The pendulum's effective gravity `g − a_z` \[m/s²\] for a suspension point accelerating by
+/// `acc_down_m_s2` (NED, down positive), kept within 0.3–2 g (a free fall or a hard climb would
+/// otherwise stop or race the model).
+pub fn effective_gravity(acc_down_m_s2: f32) -> f32 {
+    clamp(GRAVITY_M_S2 - acc_down_m_s2, 0.3 * GRAVITY_M_S2, 2.0 * GRAVITY_M_S2)
 }
 
 /// The swing-damping acceleration Δa_h \[m/s², North, East\] (module doc, part 2).
@@ -505,6 +511,14 @@ mod tests {
 
     /// A planar pendulum (exact, not small-angle) under a suspension point with acceleration
     /// a(t); returns (angle, rate). θ is the cable's angle from the vertical toward +x.
+    /// One control period of [`pendulum`] in ten RK4 sub-steps.
+    fn pendulum_period(mut theta: f64, mut rate: f64, a: f64, l: f64) -> (f64, f64) {
+        for _ in 0..10 {
+            (theta, rate) = pendulum(theta, rate, a, l, DT as f64 / 10.0);
+        }
+        (theta, rate)
+    }
+
     fn pendulum(theta: f64, rate: f64, a: f64, l: f64, h: f64) -> (f64, f64) {
         // L θ̈ = −g sin θ − a cos θ; RK4.
         let g = GRAVITY_M_S2 as f64;
@@ -544,11 +558,7 @@ mod tests {
             let t = k as f64 * DT as f64;
             // The vehicle weaves: a ±1 m/s² acceleration at 0.7 rad/s.
             let a = 1.0 * (0.7 * t).sin();
-            for _ in 0..10 {
-                let (t2, w2) = pendulum(th, w, a, l, DT as f64 / 10.0);
-                th = t2;
-                w = w2;
-            }
+            (th, w) = pendulum_period(th, w, a, l);
             // Tension of a pendulum under an accelerating point (planar): m_L (g cos θ − a sin θ + L θ̇²).
             let tension = m_l * (g * th.cos() - a * th.sin() + l * w * w);
             let y = Vector3::new(
@@ -594,11 +604,7 @@ mod tests {
             for k in 0..3000 {
                 let t = k as f64 * DT as f64;
                 let a = 0.8 * (0.9 * t).sin();
-                for _ in 0..10 {
-                    let (t2, w2) = pendulum(th, w, a, l, DT as f64 / 10.0);
-                    th = t2;
-                    w = w2;
-                }
+                (th, w) = pendulum_period(th, w, a, l);
                 let q = Vector2::new(th.sin() as f32, 0.0);
                 est.step(&q, &Vector2::new(a as f32, 0.0), GRAVITY_M_S2, 1.0, DT);
             }
