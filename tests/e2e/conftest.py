@@ -21,7 +21,19 @@ SPEED = float(os.environ.get("PLUMB_E2E_SPEED", "4"))
 
 # Instance numbers 1..9 (PX4 caps the API port at 14549); 0 is left for a user's own session.
 # Reused in turn: each test's vehicles are stopped (their ports freed) before the next test.
-_instances = itertools.cycle(range(1, 10))
+# PLUMB_E2E_INSTANCES="LO-HI" narrows the range, so two suites on one machine do not share ports.
+
+
+def _instance_range() -> range:
+    spec = os.environ.get("PLUMB_E2E_INSTANCES", "1-9")
+    lo, _, hi = spec.partition("-")
+    lo_i, hi_i = int(lo), int(hi or lo)
+    if not 1 <= lo_i <= hi_i <= 9:
+        raise ValueError(f"PLUMB_E2E_INSTANCES={spec!r}: want LO-HI within 1-9")
+    return range(lo_i, hi_i + 1)
+
+
+_instances = itertools.cycle(_instance_range())
 
 
 class Vehicle:
