@@ -249,6 +249,20 @@ enum Command {
         /// Output directory (default: sweep-<grid name>)
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Override a core parameter in every case, NAME=VALUE (repeatable; after the grid's own)
+        #[arg(long = "param", value_name = "NAME=VALUE")]
+        params: Vec<String>,
+        /// Print the grid's cases as one JSON array and exit (for runners that fly them
+        /// elsewhere, e.g. tools/ray/sweep.py)
+        #[arg(long, conflicts_with_all = ["case", "results"])]
+        list_cases: bool,
+        /// Fly only case K and print its result as one JSON line (for --results)
+        #[arg(long, value_name = "K", conflicts_with = "results")]
+        case: Option<usize>,
+        /// Write the outputs from the JSON lines of `--case` runs in FILE (every case once, any
+        /// order) instead of flying the grid: the same runs.csv, runs.jsonl and summary.txt
+        #[arg(long, value_name = "FILE")]
+        results: Option<PathBuf>,
     },
 }
 
@@ -351,8 +365,9 @@ fn compare_plots(dir: &Path, scenario: ScenarioName, ext: &str, results: &[RunOu
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    if let Some(Command::Sweep { grid, jobs, out }) = &cli.command {
-        return match sweep(grid, *jobs, out.as_deref()) {
+    if let Some(Command::Sweep { grid, jobs, out, params, list_cases, case, results }) = &cli.command {
+        let how = SweepMode { params, list_cases: *list_cases, case: *case, results: results.as_deref() };
+        return match sweep(grid, *jobs, out.as_deref(), &how) {
             Ok(true) => ExitCode::SUCCESS,
             Ok(false) => ExitCode::from(1),
             Err(msg) => {
@@ -370,10 +385,36 @@ fn main() -> ExitCode {
     }
 }
 
+/// What `sweep` does besides flying the whole grid.
+struct SweepMode<'a> {
+    params: &'a [String],
+    list_cases: bool,
+    case: Option<usize>,
+    results: Option<&'a Path>,
+}
+
 /// `sweep`: Ok(true) if every run met its limits.
-fn sweep(grid: &Path, jobs: Option<usize>, out: Option<&Path>) -> Result<bool, String> {
-    use plumb_sitl::sweep::{Plan, evaluate, run_all, summary_table, write_outputs};
-    let plan = Plan::load(grid)?;
+fn sweep(grid: &Path, jobs: Option<usize>, out: Option<&Path>, how: &SweepMode) -> Result<bool, String> {
+    use plumb_sitl::sweep::{
+        Plan, case_result_json, collect_case_results, evaluate, run_all, summary_table, write_outputs,
+    };
+    let mut plan = Plan::load(grid)?;
+    let overrides: Vec<(ParamId, f32)> =
+        how.params.iter().map(|p| parse_param(p)).collect::<Result<_, _>>()?;
+    plan.add_overrides(&overrides);
+    if how.list_cases {
+        let cases: Vec<serde_json::Value> = plan.cases.iter().map(|c| c.to_json()).collect();
+        println!("{}", serde_json::Value::Array(cases));
+        return Ok(true);
+    }
+    if let Some(k) = how.case {
+        let case = plan.cases.get(k).ok_or_else(|| {
+            format!("--case {k}: the grid has {} cases (0..{})", plan.cases.len(), plan.cases.len())
+        })?;
+        let r = run(&case.spec(plan.grid.duration_s)).map(|o| o.summary).map_err(|e| e.to_string());
+        println!("{}", case_result_json(k, &r));
+        return Ok(true);
+    }
     let dir = match out {
         Some(d) => d.to_path_buf(),
         None => PathBuf::from(format!(
@@ -383,8 +424,9 @@ fn sweep(grid: &Path, jobs: Option<usize>, out: Option<&Path>) -> Result<bool, S
     };
     writable_dir(&dir)?;
     let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
+    let source = how.results.map_or(format!("on {jobs} workers"), |f| format!("from {}", f.display()));
     eprintln!(
-        "plumb-sitl: sweep {}: {} runs on {jobs} workers into {}",
+        "plumb-sitl: sweep {}: {} runs {source} into {}",
         grid.display(),
         plan.cases.len(),
         dir.display()
@@ -395,7 +437,14 @@ fn sweep(grid: &Path, jobs: Option<usize>, out: Option<&Path>) -> Result<bool, S
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} elapsed, ETA {eta}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let results = run_all(&plan, jobs, &bar);
+    let results = match how.results {
+        Some(file) => {
+            let text =
+                std::fs::read_to_string(file).map_err(|e| format!("--results {}: {e}", file.display()))?;
+            collect_case_results(&plan, &text).map_err(|e| format!("--results {}: {e}", file.display()))?
+        }
+        None => run_all(&plan, jobs, &bar),
+    };
     bar.finish_and_clear();
     let outcomes = evaluate(&plan, &results);
     write_outputs(&dir, &outcomes)?;
@@ -437,8 +486,20 @@ fn execute(cli: Cli) -> Result<(), String> {
                     &run_params(&s)?,
                 )?;
                 let title = format!("{} / {}", scenario.name(), s.controller.name());
-                plot::single_run(dir, &stem, format.ext(), &title, s.controller.name(), &result.rows)
-                    .map_err(|e| e.to_string())?;
+                let limits = plot::RunLimits {
+                    tilt_max_deg: f64::from(run_params(&s)?.get(ParamId::MPC_TILTMAX_AIR)),
+                    omega_max_rad_s: s.plant.omega_max_rad_s,
+                };
+                plot::single_run(
+                    dir,
+                    &stem,
+                    format.ext(),
+                    &title,
+                    s.controller.name(),
+                    &result.rows,
+                    &limits,
+                )
+                .map_err(|e| e.to_string())?;
             }
             if json {
                 let text = serde_json::to_string(&result.summary).map_err(|e| format!("JSON: {e}"))?;

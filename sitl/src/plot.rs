@@ -97,29 +97,60 @@ impl std::error::Error for PlotError {
     }
 }
 
-/// Paper Fig. 8/9: three stacked panels — North x \[m\], East y \[m\], altitude h = −z \[m\] — against
-/// time, each with the raw command (`cmd_ned_m`, black dash-dot; altitude = −cmd_ned_m\[2\]) and
-/// one line per series. The command drawn is that of the first series with rows.
+/// Paper Fig. 8/9: three stacked panels — North x \[m\], East y \[m\], altitude h = −z \[m\] —
+/// against time. The reference is the shaped setpoint the controller tracks (`setpoint_ned_m`,
+/// the CSV's `sp_*`: black dashed), the raw scenario command (`cmd_ned_m`) a thin grey guide
+/// under it, and one thick line per series. Both references are those of the first series with
+/// rows.
 pub fn position_vs_command(path: &Path, title: &str, runs: &[Series]) -> Result<(), PlotError> {
     render(path, &position_figure(title, runs))
 }
 
-/// Paper Fig. 14: three stacked panels — α \[deg\], β \[deg\], payload mass \[kg\] — against time, one
-/// line per series.
+/// Paper Fig. 14, read at a glance: five stacked panels against time — α \[deg\] (the cable's
+/// angle from the vertical), the swing's North and East angle components \[deg\] (the cable's
+/// angle from the vertical in the North–down and East–down planes: `atan2(sin α cos β, cos α)`
+/// and `atan2(sin α sin β, cos α)`, each within ±α, continuous through the vertical), the
+/// azimuth β \[deg\] only where α > [`BETA_MIN_ALPHA_DEG`] (else a gap: below it β is not
+/// defined by the data), and the payload mass \[kg\]; one line per series.
 pub fn swing_and_mass(path: &Path, title: &str, runs: &[Series]) -> Result<(), PlotError> {
     render(path, &swing_figure(title, runs))
 }
 
-/// Paper Fig. 11: East y (horizontal axis) vs North x (vertical) path, command path dashed (that
-/// of the first series with rows), one line per series, equal aspect (1 m is as long on both axes).
+/// Paper Fig. 11: East y (horizontal axis) vs North x (vertical) path, the shaped setpoint's
+/// path dashed and the raw command's thin grey (those of the first series with rows), one line
+/// per series, equal aspect (1 m is as long on both axes).
 pub fn xy_path(path: &Path, title: &str, runs: &[Series]) -> Result<(), PlotError> {
     render(path, &xy_figure(title, runs))
 }
 
+/// Below this α \[deg\] the swing figure leaves β out: the azimuth of a cable this close to the
+/// vertical is noise (and the plant holds it below its own threshold).
+pub const BETA_MIN_ALPHA_DEG: f64 = 2.0;
+
+/// The limits a single run's figures draw as lines.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunLimits {
+    /// The per-axis tilt limit `MPC_TILTMAX_AIR` \[deg\]: ±this on the roll and pitch panels.
+    pub tilt_max_deg: f64,
+    /// The rotor speed limit \[rad/s\]: the motor panels show ω/ω_max against the command.
+    pub omega_max_rad_s: f64,
+}
+
+impl Default for RunLimits {
+    /// The parameter table's `MPC_TILTMAX_AIR` and the default plant's ω_max.
+    fn default() -> Self {
+        RunLimits {
+            tilt_max_deg: f64::from(plumb_firmware::params::ParamId::MPC_TILTMAX_AIR.info().default),
+            omega_max_rad_s: crate::plant::PlantParams::default().omega_max_rad_s,
+        }
+    }
+}
+
 /// For a single run (`run --out DIR`): writes `<stem>-position.<ext>` (as
-/// [`position_vs_command`], one series), `<stem>-attitude.<ext>` (roll/pitch/yaw and their
-/// commands, deg), `<stem>-motors.<ext>` (the 4 motor commands, and below them the 4 rotor
-/// speeds) and `<stem>-swing.<ext>` (α, β, mass) into `dir`, creating `dir` if needed; returns
+/// [`position_vs_command`], one series), `<stem>-attitude.<ext>` (roll and pitch with their
+/// commands and the ±tilt-limit lines, yaw), `<stem>-motors.<ext>` (one panel per motor: the
+/// command and the rotor speed, both as fractions of ω_max, on one shared scale) and
+/// `<stem>-swing.<ext>` (as [`swing_and_mass`]) into `dir`, creating `dir` if needed; returns
 /// the paths written. `stem` names the run (`<scenario>-<controller>`, so a second run into the
 /// same directory does not replace the first's figures), `ext` is `png` or `svg`.
 pub fn single_run(
@@ -129,15 +160,10 @@ pub fn single_run(
     title: &str,
     label: &str,
     rows: &[Row],
+    limits: &RunLimits,
 ) -> Result<Vec<PathBuf>, PlotError> {
     std::fs::create_dir_all(dir).map_err(|source| PlotError::Io { path: dir.to_path_buf(), source })?;
-    let runs = [Series { label, rows }];
-    let figures = [
-        ("position", position_figure(title, &runs)),
-        ("attitude", attitude_figure(title, label, rows)),
-        ("motors", motors_figure(title, rows)),
-        ("swing", swing_figure(title, &runs)),
-    ];
+    let figures = single_run_figures(title, label, rows, limits);
     let mut written = Vec::with_capacity(figures.len());
     for (name, fig) in &figures {
         let path = dir.join(format!("{stem}-{name}.{ext}"));
@@ -145,6 +171,67 @@ pub fn single_run(
         written.push(path);
     }
     Ok(written)
+}
+
+fn single_run_figures(
+    title: &str,
+    label: &str,
+    rows: &[Row],
+    limits: &RunLimits,
+) -> [(&'static str, Figure); 4] {
+    let runs = [Series { label, rows }];
+    [
+        ("position", position_figure(title, &runs)),
+        ("attitude", attitude_figure(title, label, rows, limits.tilt_max_deg)),
+        ("motors", motors_figure(title, rows, limits.omega_max_rad_s)),
+        ("swing", swing_figure(title, &runs)),
+    ]
+}
+
+/// One line as a figure draws it: for tests and tools that check what a plot shows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trace {
+    /// The figure (`position`, `attitude`, `motors`, `swing`, `xy`).
+    pub figure: String,
+    /// The panel's axis label.
+    pub panel: String,
+    /// The line's legend label (e.g. `setpoint (shaped)`, `raw command`, the controller).
+    pub label: String,
+    /// The points drawn, in data units (after decimation, which keeps each bucket's extremes;
+    /// a gap between segments is not marked).
+    pub points: Vec<(f64, f64)>,
+    /// The panel's y range as drawn.
+    pub y_range: Range<f64>,
+}
+
+fn traces(name: &str, fig: &Figure) -> Vec<Trace> {
+    fig.panels
+        .iter()
+        .flat_map(|p| {
+            let y_range = panel_y_range(p);
+            p.lines.iter().map(move |l| Trace {
+                figure: name.to_string(),
+                panel: p.y_label.clone(),
+                label: l.label.clone(),
+                points: l.segments.iter().flatten().copied().collect(),
+                y_range: y_range.clone(),
+            })
+        })
+        .collect()
+}
+
+/// Every line the figures of [`single_run`] draw.
+pub fn single_run_traces(label: &str, rows: &[Row], limits: &RunLimits) -> Vec<Trace> {
+    single_run_figures("", label, rows, limits).iter().flat_map(|(n, f)| traces(n, f)).collect()
+}
+
+/// Every line the comparison figures ([`position_vs_command`], [`swing_and_mass`], [`xy_path`])
+/// draw.
+pub fn compare_traces(runs: &[Series]) -> Vec<Trace> {
+    let mut out = traces("position", &position_figure("", runs));
+    out.extend(traces("swing", &swing_figure("", runs)));
+    out.extend(traces("xy", &xy_figure("", runs)));
+    out
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -175,7 +262,15 @@ struct LineStyle {
     width: u32,
 }
 
-const COMMAND: LineStyle = LineStyle { color: RGBColor(0, 0, 0), pattern: LONG_DASH, width: 2 };
+/// The reference the controller tracks (shaped setpoint, attitude command): black dashes on
+/// top of the responses.
+const REFERENCE: LineStyle = LineStyle { color: RGBColor(0, 0, 0), pattern: LONG_DASH, width: 2 };
+/// The raw command: a thin grey guide under everything.
+const RAW: LineStyle = LineStyle { color: RGBColor(150, 150, 150), pattern: SOLID, width: 1 };
+/// Limit lines (tilt).
+const LIMIT: LineStyle = LineStyle { color: RGBColor(200, 0, 0), pattern: Pattern::Dashed(6, 6), width: 1 };
+/// Line width of a response.
+const RESPONSE_W: u32 = 3;
 
 /// Colours for labels the paper does not name, and for the four motors.
 const FALLBACK: [RGBColor; 8] = [
@@ -205,19 +300,25 @@ fn paper_style(label: &str) -> Option<LineStyle> {
         "ibks-sogp" => (RGBColor(130, 0, 160), DOTTED),
         _ => return None,
     };
-    Some(LineStyle { color, pattern, width: 2 })
+    Some(LineStyle { color, pattern, width: RESPONSE_W })
 }
 
 /// Styles for `runs` in order: the paper's for its labels, the fallback palette (solid) for the
-/// others, in order of appearance.
+/// others, in order of appearance. A single run is drawn solid in its colour (the patterns only
+/// tell six controllers apart).
 fn series_styles(runs: &[Series]) -> Vec<LineStyle> {
+    if let [one] = runs {
+        let style =
+            paper_style(one.label).unwrap_or(LineStyle { color: FALLBACK[0], pattern: SOLID, width: 0 });
+        return vec![LineStyle { pattern: SOLID, width: RESPONSE_W, ..style }];
+    }
     let mut unknown = 0;
     runs.iter()
         .map(|s| {
             paper_style(s.label).unwrap_or_else(|| {
                 let color = FALLBACK[unknown % FALLBACK.len()];
                 unknown += 1;
-                LineStyle { color, pattern: SOLID, width: 2 }
+                LineStyle { color, pattern: SOLID, width: RESPONSE_W }
             })
         })
         .collect()
@@ -228,6 +329,7 @@ fn series_styles(runs: &[Series]) -> Vec<LineStyle> {
 
 #[derive(Debug, Clone)]
 struct Line {
+    label: String,
     style: LineStyle,
     /// Polylines in data coordinates; a break wherever a sample was not finite.
     segments: Vec<Vec<(f64, f64)>>,
@@ -237,6 +339,14 @@ struct Line {
 struct Panel {
     y_label: String,
     lines: Vec<Line>,
+    /// A fixed y range (small multiples share one); `None`: from the data.
+    y_range: Option<Range<f64>>,
+}
+
+impl Panel {
+    fn new(y_label: &str, lines: Vec<Line>) -> Panel {
+        Panel { y_label: y_label.into(), lines, y_range: None }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -350,7 +460,11 @@ fn run_lines(
 ) -> Vec<Line> {
     runs.iter()
         .zip(styles)
-        .map(|(s, &style)| Line { style, segments: time_line(s.rows, value, wrap) })
+        .map(|(s, &style)| Line {
+            label: s.label.to_string(),
+            style,
+            segments: time_line(s.rows, value, wrap),
+        })
         .collect()
 }
 
@@ -358,31 +472,49 @@ fn run_legend(runs: &[Series], styles: &[LineStyle]) -> Vec<(String, LineStyle)>
     runs.iter().zip(styles).map(|(s, &style)| (s.label.to_string(), style)).collect()
 }
 
-/// Rows of the first run that has any; the command is drawn from them.
+/// Rows of the first run that has any; the references are drawn from them.
 fn command_rows<'a>(runs: &[Series<'a>]) -> &'a [Row] {
     runs.iter().map(|s| s.rows).find(|r| !r.is_empty()).unwrap_or(&[])
 }
 
 const STACKED_SIZE: (u32, u32) = (1300, 1000);
 
+/// A horizontal line at `y` over the time span of `rows`.
+fn level_line(label: &str, style: LineStyle, rows: &[Row], y: f64) -> Line {
+    let t = rows.iter().map(|r| r.t_s).filter(|t| t.is_finite());
+    let (t0, t1) = t.clone().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), t| (a.min(t), b.max(t)));
+    let segments = if t0 <= t1 { vec![vec![(t0, y), (t1, y)]] } else { Vec::new() };
+    Line { label: label.into(), style, segments }
+}
+
+const SETPOINT_LABEL: &str = "setpoint (shaped)";
+const RAW_LABEL: &str = "raw command";
+
 fn position_figure(title: &str, runs: &[Series]) -> Figure {
     let styles = series_styles(runs);
-    let cmd = command_rows(runs);
+    let refs = command_rows(runs);
     type Get = fn(&Row) -> f64;
-    let axes: [(&str, Get, Get); 3] = [
-        ("North x [m]", |r| r.pos_ned_m[0], |r| r.cmd_ned_m[0]),
-        ("East y [m]", |r| r.pos_ned_m[1], |r| r.cmd_ned_m[1]),
-        ("altitude h = −z [m]", |r| -r.pos_ned_m[2], |r| -r.cmd_ned_m[2]),
+    let axes: [(&str, Get, Get, Get); 3] = [
+        ("North x [m]", |r| r.pos_ned_m[0], |r| r.setpoint_ned_m[0], |r| r.cmd_ned_m[0]),
+        ("East y [m]", |r| r.pos_ned_m[1], |r| r.setpoint_ned_m[1], |r| r.cmd_ned_m[1]),
+        ("altitude h = −z [m]", |r| -r.pos_ned_m[2], |r| -r.setpoint_ned_m[2], |r| -r.cmd_ned_m[2]),
     ];
     let panels = axes
         .iter()
-        .map(|&(y_label, pos, cmd_of)| {
-            let mut lines = run_lines(runs, &styles, pos, None);
-            lines.push(Line { style: COMMAND, segments: time_line(cmd, cmd_of, None) });
-            Panel { y_label: y_label.into(), lines }
+        .map(|&(y_label, pos, sp, raw)| {
+            // Drawn in this order: the guide under the responses, the reference on top.
+            let mut lines =
+                vec![Line { label: RAW_LABEL.into(), style: RAW, segments: time_line(refs, raw, None) }];
+            lines.extend(run_lines(runs, &styles, pos, None));
+            lines.push(Line {
+                label: SETPOINT_LABEL.into(),
+                style: REFERENCE,
+                segments: time_line(refs, sp, None),
+            });
+            Panel::new(y_label, lines)
         })
         .collect();
-    let mut legend = vec![("command".to_string(), COMMAND)];
+    let mut legend = vec![(SETPOINT_LABEL.to_string(), REFERENCE), (RAW_LABEL.to_string(), RAW)];
     legend.extend(run_legend(runs, &styles));
     Figure {
         title: title.into(),
@@ -394,21 +526,46 @@ fn position_figure(title: &str, runs: &[Series]) -> Figure {
     }
 }
 
+/// The swing's angle components from the vertical in the North–down and East–down planes
+/// \[rad\]: the cable direction is `(sin α cos β, sin α sin β, cos α)` (NED), so each is within
+/// ±α and both are continuous where β is not.
+pub fn swing_components(alpha_rad: f64, beta_rad: f64) -> (f64, f64) {
+    let (sa, ca) = alpha_rad.sin_cos();
+    (f64::atan2(sa * beta_rad.cos(), ca), f64::atan2(sa * beta_rad.sin(), ca))
+}
+
 fn swing_figure(title: &str, runs: &[Series]) -> Figure {
     let styles = series_styles(runs);
+    let beta_label = format!("azimuth β [deg] (α > {BETA_MIN_ALPHA_DEG}°)");
     let panels = vec![
+        Panel::new("swing α [deg]", run_lines(runs, &styles, |r| r.alpha_rad.to_degrees(), None)),
+        Panel::new(
+            "swing North [deg]",
+            run_lines(runs, &styles, |r| swing_components(r.alpha_rad, r.beta_rad).0.to_degrees(), None),
+        ),
+        Panel::new(
+            "swing East [deg]",
+            run_lines(runs, &styles, |r| swing_components(r.alpha_rad, r.beta_rad).1.to_degrees(), None),
+        ),
         Panel {
-            y_label: "swing α [deg]".into(),
-            lines: run_lines(runs, &styles, |r| r.alpha_rad.to_degrees(), None),
+            y_range: Some(-180.0..180.0),
+            ..Panel::new(
+                &beta_label,
+                run_lines(
+                    runs,
+                    &styles,
+                    |r| {
+                        if r.alpha_rad.to_degrees() > BETA_MIN_ALPHA_DEG {
+                            r.beta_rad.to_degrees()
+                        } else {
+                            f64::NAN
+                        }
+                    },
+                    Some(360.0),
+                ),
+            )
         },
-        Panel {
-            y_label: "azimuth β [deg]".into(),
-            lines: run_lines(runs, &styles, |r| r.beta_rad.to_degrees(), Some(360.0)),
-        },
-        Panel {
-            y_label: "payload mass [kg]".into(),
-            lines: run_lines(runs, &styles, |r| r.payload_kg, None),
-        },
+        Panel::new("payload mass [kg]", run_lines(runs, &styles, |r| r.payload_kg, None)),
     ];
     Figure {
         title: title.into(),
@@ -416,82 +573,111 @@ fn swing_figure(title: &str, runs: &[Series]) -> Figure {
         panels,
         legend: run_legend(runs, &styles),
         equal_aspect: false,
-        size: STACKED_SIZE,
+        size: (1300, 1300),
     }
 }
 
 fn xy_figure(title: &str, runs: &[Series]) -> Figure {
     let styles = series_styles(runs);
-    let mut lines: Vec<Line> = runs
-        .iter()
-        .zip(&styles)
-        .map(|(s, &style)| Line { style, segments: path_line(s.rows, |r| (r.pos_ned_m[1], r.pos_ned_m[0])) })
-        .collect();
-    let cmd_style = LineStyle { pattern: DASHED, ..COMMAND };
+    let refs = command_rows(runs);
+    let mut lines = vec![Line {
+        label: RAW_LABEL.into(),
+        style: RAW,
+        segments: path_line(refs, |r| (r.cmd_ned_m[1], r.cmd_ned_m[0])),
+    }];
+    lines.extend(runs.iter().zip(&styles).map(|(s, &style)| Line {
+        label: s.label.to_string(),
+        style,
+        segments: path_line(s.rows, |r| (r.pos_ned_m[1], r.pos_ned_m[0])),
+    }));
     lines.push(Line {
-        style: cmd_style,
-        segments: path_line(command_rows(runs), |r| (r.cmd_ned_m[1], r.cmd_ned_m[0])),
+        label: SETPOINT_LABEL.into(),
+        style: REFERENCE,
+        segments: path_line(refs, |r| (r.setpoint_ned_m[1], r.setpoint_ned_m[0])),
     });
-    let mut legend = vec![("command".to_string(), cmd_style)];
+    let mut legend = vec![(SETPOINT_LABEL.to_string(), REFERENCE), (RAW_LABEL.to_string(), RAW)];
     legend.extend(run_legend(runs, &styles));
     Figure {
         title: title.into(),
         x_label: "East y [m]".into(),
-        panels: vec![Panel { y_label: "North x [m]".into(), lines }],
+        panels: vec![Panel::new("North x [m]", lines)],
         legend,
         equal_aspect: true,
         size: (1150, 1000),
     }
 }
 
-fn attitude_figure(title: &str, label: &str, rows: &[Row]) -> Figure {
+fn attitude_figure(title: &str, label: &str, rows: &[Row], tilt_max_deg: f64) -> Figure {
     let style = series_styles(&[Series { label, rows }])[0];
-    let tau = 360.0;
+    let limit_label = format!("tilt limit ±{tilt_max_deg}°");
     let panels = ["roll φ [deg]", "pitch θ [deg]", "yaw ψ [deg]"]
         .iter()
         .enumerate()
         .map(|(i, y_label)| {
-            let wrap = (i == 2).then_some(tau);
-            Panel {
-                y_label: (*y_label).into(),
-                lines: vec![
-                    Line { style, segments: time_line(rows, |r| r.euler_rad[i].to_degrees(), wrap) },
-                    Line {
-                        style: COMMAND,
-                        segments: time_line(rows, |r| r.euler_cmd_rad[i].to_degrees(), wrap),
-                    },
-                ],
+            let wrap = (i == 2).then_some(360.0);
+            let mut lines = Vec::new();
+            if i < 2 {
+                lines.push(level_line(&limit_label, LIMIT, rows, tilt_max_deg));
+                lines.push(level_line(&limit_label, LIMIT, rows, -tilt_max_deg));
             }
+            lines.push(Line {
+                label: label.into(),
+                style,
+                segments: time_line(rows, |r| r.euler_rad[i].to_degrees(), wrap),
+            });
+            lines.push(Line {
+                label: "command".into(),
+                style: REFERENCE,
+                segments: time_line(rows, |r| r.euler_cmd_rad[i].to_degrees(), wrap),
+            });
+            Panel::new(y_label, lines)
         })
         .collect();
     Figure {
         title: title.into(),
         x_label: "time t [s]".into(),
         panels,
-        legend: vec![("command".into(), COMMAND), (label.to_string(), style)],
+        legend: vec![("command".into(), REFERENCE), (label.to_string(), style), (limit_label, LIMIT)],
         equal_aspect: false,
         size: STACKED_SIZE,
     }
 }
 
-fn motors_figure(title: &str, rows: &[Row]) -> Figure {
-    let style = |i: usize| LineStyle { color: MOTOR_COLORS[i], pattern: SOLID, width: 2 };
-    let panel = |y_label: &str, value: fn(&Row, usize) -> f64| Panel {
-        y_label: y_label.into(),
-        lines: (0..4)
-            .map(|i| Line { style: style(i), segments: time_line(rows, |r| value(r, i), None) })
-            .collect(),
-    };
+/// Small multiples: one panel per motor, command (the reference, black dashes) and rotor speed
+/// (thick), both as fractions of ω_max, all four on one y range.
+fn motors_figure(title: &str, rows: &[Row], omega_max_rad_s: f64) -> Figure {
+    let speed = LineStyle { color: MOTOR_COLORS[2], pattern: SOLID, width: RESPONSE_W };
+    let cmd = LineStyle { width: 1, ..REFERENCE };
+    let mut panels: Vec<Panel> = (0..4)
+        .map(|i| {
+            Panel::new(
+                &format!("motor {} [ω/ω_max]", i + 1),
+                vec![
+                    Line {
+                        label: "rotor speed".into(),
+                        style: speed,
+                        segments: time_line(rows, |r| r.rotor_rad_s[i] / omega_max_rad_s, None),
+                    },
+                    Line {
+                        label: "command".into(),
+                        style: cmd,
+                        segments: time_line(rows, |r| r.motor_cmd[i], None),
+                    },
+                ],
+            )
+        })
+        .collect();
+    let shared = padded_range(panels.iter().flat_map(|p| line_points(&p.lines)).map(|p| p.1), 0.0..1.0);
+    for p in &mut panels {
+        p.y_range = Some(shared.clone());
+    }
     Figure {
         title: title.into(),
         x_label: "time t [s]".into(),
-        panels: vec![
-            panel("motor command [ω/ω_max]", |r, i| r.motor_cmd[i]),
-            panel("rotor speed [rad/s]", |r, i| r.rotor_rad_s[i]),
-        ],
-        legend: (0..4).map(|i| (format!("motor {}", i + 1), style(i))).collect(),
+        panels,
+        legend: vec![("command".into(), cmd), ("rotor speed".into(), speed)],
         equal_aspect: false,
-        size: (1300, 850),
+        size: (1300, 1100),
     }
 }
 
@@ -555,6 +741,16 @@ fn equal_aspect(x: Range<f64>, y: Range<f64>, w: u32, h: u32) -> (Range<f64>, Ra
         mid - 0.5 * span..mid + 0.5 * span
     };
     (widen(x, per_px * w), widen(y, per_px * h))
+}
+
+/// The time axis of a stacked figure: every panel's, so that the panels line up in time.
+fn time_range(fig: &Figure) -> Range<f64> {
+    tight_range(fig.panels.iter().flat_map(|p| line_points(&p.lines)).map(|p| p.0), 0.0..1.0)
+}
+
+/// The y range a panel is drawn with: its fixed range, or the data's, padded.
+fn panel_y_range(panel: &Panel) -> Range<f64> {
+    panel.y_range.clone().unwrap_or_else(|| padded_range(line_points(&panel.lines).map(|p| p.1), -1.0..1.0))
 }
 
 fn line_points(lines: &[Line]) -> impl Iterator<Item = &(f64, f64)> + Clone {
@@ -714,13 +910,12 @@ fn draw_panel<DB: DrawingBackend>(
     panel: &Panel,
     bottom: bool,
 ) -> DrawResult<(), DB> {
-    let pts = line_points(&panel.lines);
     let mut x = if fig.equal_aspect {
-        padded_range(pts.clone().map(|p| p.0), -1.0..1.0)
+        padded_range(line_points(&panel.lines).map(|p| p.0), -1.0..1.0)
     } else {
-        tight_range(pts.clone().map(|p| p.0), 0.0..1.0)
+        time_range(fig)
     };
-    let mut y = padded_range(pts.map(|p| p.1), -1.0..1.0);
+    let mut y = panel_y_range(panel);
     let x_area = if bottom { X_LABEL_AREA + X_DESC_EXTRA } else { X_LABEL_AREA };
     let builder = |x: Range<f64>, y: Range<f64>| {
         ChartBuilder::on(area)
@@ -872,6 +1067,142 @@ mod tests {
         runs.iter().zip(LABELS).map(|(rows, label)| Series { label, rows }).collect()
     }
 
+    /// The row drawn at time `t` (the synthetic runs sample at 100 Hz from 0).
+    fn row_at(rows: &[Row], t: f64) -> &Row {
+        let r = &rows[(t / 0.01).round() as usize];
+        assert_eq!(r.t_s, t, "a drawn point is a sample");
+        r
+    }
+
+    fn find<'a>(traces: &'a [Trace], figure: &str, panel: &str, label: &str) -> Vec<&'a Trace> {
+        traces
+            .iter()
+            .filter(|t| t.figure == figure && t.panel.starts_with(panel) && t.label == label)
+            .collect()
+    }
+
+    /// A run whose shaped setpoint lags the raw step, as spraying's prefilter does.
+    fn shaped_run() -> Vec<Row> {
+        let mut rows = synthetic(1, 20.0);
+        for r in &mut rows {
+            let s = ((r.t_s - 1.0) / 0.8).max(0.0);
+            r.setpoint_ned_m[0] = 5.0 * (1.0 - (-s).exp());
+        }
+        rows
+    }
+
+    #[test]
+    fn position_reference_is_the_shaped_setpoint_and_the_raw_command_a_guide() {
+        let rows = shaped_run();
+        let traces = single_run_traces("pid", &rows, &RunLimits::default());
+        let sp = find(&traces, "position", "North", SETPOINT_LABEL);
+        let raw = find(&traces, "position", "North", RAW_LABEL);
+        let resp = find(&traces, "position", "North", "pid");
+        assert_eq!((sp.len(), raw.len(), resp.len()), (1, 1, 1));
+        for &(t, y) in &sp[0].points {
+            assert_eq!(y, row_at(&rows, t).setpoint_ned_m[0]);
+        }
+        for &(t, y) in &raw[0].points {
+            assert_eq!(y, row_at(&rows, t).cmd_ned_m[0]);
+        }
+        for &(t, y) in &resp[0].points {
+            assert_eq!(y, row_at(&rows, t).pos_ned_m[0]);
+        }
+        // The two references differ where the shaping acts (1.5 s: raw 5 m, shaped 2.3 m).
+        let at = |tr: &Trace, t: f64| tr.points.iter().find(|p| (p.0 - t).abs() < 0.2).map(|p| p.1);
+        assert!(at(sp[0], 1.5).unwrap() < 3.0 && at(raw[0], 1.5).unwrap() == 5.0);
+        // Altitude is drawn as h = −z; the reference is on top (last), the guide at the bottom.
+        let h = find(&traces, "position", "altitude", SETPOINT_LABEL);
+        assert!(h[0].points.iter().all(|&(t, y)| y == -row_at(&rows, t).setpoint_ned_m[2]));
+        let north: Vec<&str> =
+            traces.iter().filter(|t| t.panel.starts_with("North")).map(|t| t.label.as_str()).collect();
+        assert_eq!(north, [RAW_LABEL, "pid", SETPOINT_LABEL]);
+        // A single run is solid and thick whatever its paper pattern.
+        let fig = position_figure("", &[Series { label: "ibs", rows: &rows }]);
+        let style = fig.panels[0].lines[1].style;
+        assert_eq!((style.pattern, style.width), (SOLID, RESPONSE_W));
+        const { assert!(RAW.width < RESPONSE_W) };
+        // Six runs: six responses and one pair of references per panel.
+        let runs = six_runs();
+        let all = compare_traces(&series(&runs));
+        assert_eq!(all.iter().filter(|t| t.figure == "position" && t.panel.starts_with("East")).count(), 8);
+    }
+
+    #[test]
+    fn swing_components_are_the_cable_angles_in_the_north_and_east_planes() {
+        let a = 10f64.to_radians();
+        let close =
+            |(n, e): (f64, f64), (n0, e0): (f64, f64)| (n - n0).abs() < 1e-12 && (e - e0).abs() < 1e-12;
+        assert!(close(swing_components(a, 0.0), (a, 0.0)), "payload North of the vehicle");
+        assert!(close(swing_components(a, 90f64.to_radians()), (0.0, a)));
+        assert!(close(swing_components(a, std::f64::consts::PI), (-a, 0.0)));
+        assert!(close(swing_components(0.0, 1.234), (0.0, 0.0)), "β is irrelevant at the vertical");
+        // 45° azimuth: tan θ_N = tan α cos 45°.
+        let (n, e) = swing_components(a, 45f64.to_radians());
+        assert!((n.tan() - a.tan() * 0.5f64.sqrt()).abs() < 1e-12 && (n - e).abs() < 1e-12);
+    }
+
+    #[test]
+    fn swing_figure_bounds_the_components_by_alpha_and_draws_beta_only_where_alpha_defines_it() {
+        let rows = synthetic(1, 20.0);
+        let traces = single_run_traces("pid", &rows, &RunLimits::default());
+        for panel in ["swing North", "swing East"] {
+            let t = find(&traces, "swing", panel, "pid");
+            assert_eq!(t.len(), 1);
+            assert!(t[0].points.len() > 100);
+            for &(time, y) in &t[0].points {
+                let alpha = row_at(&rows, time).alpha_rad.to_degrees();
+                assert!(y.abs() <= alpha + 1e-9, "{panel} {y} > α {alpha} at {time}");
+            }
+        }
+        // The synthetic β swings through ±180°: the components stay continuous there.
+        let north = &find(&traces, "swing", "swing North", "pid")[0].points;
+        assert!(north.windows(2).all(|w| (w[1].1 - w[0].1).abs() < 5.0), "no jumps");
+        let beta = find(&traces, "swing", "azimuth", "pid");
+        assert!(!beta[0].points.is_empty());
+        for &(time, _) in &beta[0].points {
+            assert!(row_at(&rows, time).alpha_rad.to_degrees() > BETA_MIN_ALPHA_DEG);
+        }
+        assert!(rows.iter().any(|r| r.alpha_rad.to_degrees() <= BETA_MIN_ALPHA_DEG), "the gaps exist");
+        let alpha = find(&traces, "swing", "swing α", "pid");
+        let peak = rows.iter().map(|r| r.alpha_rad.to_degrees()).fold(0.0, f64::max);
+        assert_eq!(alpha[0].points.iter().map(|p| p.1).fold(0.0, f64::max), peak, "the peak survives");
+    }
+
+    #[test]
+    fn attitude_has_tilt_limit_lines_and_motors_are_small_multiples_on_one_scale() {
+        let rows = synthetic(1, 20.0);
+        let limits = RunLimits { tilt_max_deg: 30.0, omega_max_rad_s: 1000.0 };
+        let traces = single_run_traces("pid", &rows, &limits);
+        for panel in ["roll", "pitch"] {
+            let lim = find(&traces, "attitude", panel, "tilt limit ±30°");
+            let mut levels: Vec<f64> = lim.iter().flat_map(|t| t.points.iter().map(|p| p.1)).collect();
+            levels.dedup();
+            assert_eq!(levels, [30.0, -30.0], "{panel}");
+            let (t0, t1) = (rows[0].t_s, rows[rows.len() - 1].t_s);
+            assert!(
+                lim.iter().all(|t| t.points.first().unwrap().0 == t0 && t.points.last().unwrap().0 == t1)
+            );
+            let r = &lim[0].y_range;
+            assert!(r.start < -30.0 && r.end > 30.0, "{panel}: the limits are in view: {r:?}");
+        }
+        assert!(find(&traces, "attitude", "yaw", "tilt limit ±30°").is_empty());
+        let motors: Vec<&Trace> = traces.iter().filter(|t| t.figure == "motors").collect();
+        assert_eq!(motors.len(), 8, "four panels of two lines");
+        for i in 0..4 {
+            let panel = format!("motor {}", i + 1);
+            let speed = find(&traces, "motors", &panel, "rotor speed");
+            let cmd = find(&traces, "motors", &panel, "command");
+            assert_eq!((speed.len(), cmd.len()), (1, 1));
+            assert!(speed[0].points.iter().all(|&(t, y)| y == row_at(&rows, t).rotor_rad_s[i] / 1000.0));
+            assert!(cmd[0].points.iter().all(|&(t, y)| y == row_at(&rows, t).motor_cmd[i]));
+            assert_eq!(speed[0].y_range, motors[0].y_range, "one scale for all four");
+        }
+        // The shared range holds every motor's extremes.
+        let hi = rows.iter().flat_map(|r| r.motor_cmd).fold(0.0, f64::max);
+        assert!(motors[0].y_range.end > hi);
+    }
+
     #[test]
     fn position_vs_command_writes_a_png_of_six_runs() {
         let dir = scratch("position");
@@ -913,8 +1244,16 @@ mod tests {
     fn single_run_writes_four_pngs() {
         let dir = scratch("single").join("out");
         let rows = synthetic(1, 20.0);
-        let paths =
-            single_run(&dir, "step-x-pid-sogp", "png", "step-x / pid-sogp", "pid-sogp", &rows).unwrap();
+        let paths = single_run(
+            &dir,
+            "step-x-pid-sogp",
+            "png",
+            "step-x / pid-sogp",
+            "pid-sogp",
+            &rows,
+            &RunLimits::default(),
+        )
+        .unwrap();
         let names: Vec<_> =
             paths.iter().map(|p| p.file_name().unwrap().to_string_lossy().into_owned()).collect();
         assert_eq!(
@@ -952,7 +1291,8 @@ mod tests {
         let dir = scratch("unwritable");
         let file = dir.join("file");
         std::fs::write(&file, b"x").unwrap();
-        let err = single_run(&file.join("out"), "t", "png", "t", "pid", &runs[0]).unwrap_err();
+        let err = single_run(&file.join("out"), "t", "png", "t", "pid", &runs[0], &RunLimits::default())
+            .unwrap_err();
         assert!(matches!(err, PlotError::Io { .. }), "{err:?}");
         assert!(err.to_string().contains("file"));
         done(&dir);
@@ -975,7 +1315,9 @@ mod tests {
             xy_path(&p, "empty", runs).unwrap();
             assert_png(&p);
         }
-        let paths = single_run(&dir.join("single"), "empty", "svg", "empty", "pid", &[]).unwrap();
+        let paths =
+            single_run(&dir.join("single"), "empty", "svg", "empty", "pid", &[], &RunLimits::default())
+                .unwrap();
         assert_eq!(paths.len(), 4);
         assert!(!position_figure("e", &empty).has_data());
         done(&dir);
@@ -1009,8 +1351,8 @@ mod tests {
         position_vs_command(&dir.join("p.png"), "odd", &runs).unwrap();
         swing_and_mass(&dir.join("s.png"), "odd", &runs).unwrap();
         xy_path(&dir.join("x.png"), "odd", &runs).unwrap();
-        single_run(&dir.join("one"), "odd", "png", "odd", "", &single).unwrap();
-        single_run(&dir.join("nan"), "odd", "png", "odd", "x", &all_nan).unwrap();
+        single_run(&dir.join("one"), "odd", "png", "odd", "", &single, &RunLimits::default()).unwrap();
+        single_run(&dir.join("nan"), "odd", "png", "odd", "x", &all_nan, &RunLimits::default()).unwrap();
         for f in ["p.png", "s.png", "x.png"] {
             assert_png(&dir.join(f));
         }

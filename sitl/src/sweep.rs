@@ -679,6 +679,16 @@ impl Plan {
     }
 }
 
+impl Plan {
+    /// Append `overrides` (e.g. `sweep --param NAME=VALUE`) to every case's parameters: they
+    /// apply after the grid's own set and the cable setting, so the command line wins.
+    pub fn add_overrides(&mut self, overrides: &[(ParamId, f32)]) {
+        for c in &mut self.cases {
+            c.params.extend_from_slice(overrides);
+        }
+    }
+}
+
 /// The checks `run` makes before it starts, so that a bad grid fails at load.
 fn check_case(c: &Case) -> Result<(), String> {
     let s = c.spec(None);
@@ -800,6 +810,158 @@ pub fn evaluate(plan: &Plan, results: &[Result<Summary, String>]) -> Vec<Outcome
             }
         })
         .collect()
+}
+
+/// One case's result as one JSON line, for a sweep run case by case in separate processes
+/// (`plumb-sitl sweep --case K`, e.g. as Ray tasks): `{"index": K, "summary": {...}}` or
+/// `{"index": K, "error": "..."}`. [`parse_case_result`] reads it back; the summary keeps its
+/// wall-clock `realtime_factor` (no row shows it). JSON has no NaN: a non-finite metric is
+/// written as `null` and reads back as NaN (an optional metric as missing), as the rows show a
+/// diverged run.
+pub fn case_result_json(index: usize, r: &Result<Summary, String>) -> String {
+    let v = match r {
+        Ok(s) => serde_json::json!({ "index": index, "summary": s }),
+        Err(e) => serde_json::json!({ "index": index, "error": e }),
+    };
+    v.to_string()
+}
+
+/// A number, `null` (a non-finite value in the writer) as NaN.
+fn json_f64(v: &serde_json::Value, key: &str) -> Result<f64, String> {
+    match v.get(key) {
+        Some(serde_json::Value::Null) => Ok(f64::NAN),
+        Some(x) => x.as_f64().ok_or_else(|| format!("{key}: not a number")),
+        None => Err(format!("{key}: missing")),
+    }
+}
+
+fn json_opt_f64(v: &serde_json::Value, key: &str) -> Result<Option<f64>, String> {
+    match v.get(key) {
+        None | Some(serde_json::Value::Null) => Ok(None),
+        Some(x) => x.as_f64().map(Some).ok_or_else(|| format!("{key}: not a number")),
+    }
+}
+
+fn json_u64(v: &serde_json::Value, key: &str) -> Result<u64, String> {
+    v.get(key).and_then(serde_json::Value::as_u64).ok_or_else(|| format!("{key}: not an integer"))
+}
+
+fn json_obj<'a>(v: &'a serde_json::Value, key: &str) -> Result<&'a serde_json::Value, String> {
+    v.get(key).filter(|x| x.is_object()).ok_or_else(|| format!("{key}: not an object"))
+}
+
+fn axis_from_json(v: &serde_json::Value) -> Result<crate::metrics::AxisMetrics, String> {
+    Ok(crate::metrics::AxisMetrics {
+        rms_m: json_f64(v, "rms_m")?,
+        error_rms_m: json_f64(v, "error_rms_m")?,
+        iae_m_s: json_f64(v, "iae_m_s")?,
+        overshoot_pct: json_opt_f64(v, "overshoot_pct")?,
+        undershoot_pct: json_opt_f64(v, "undershoot_pct")?,
+        rise_time_s: json_opt_f64(v, "rise_time_s")?,
+        settling_time_s: json_opt_f64(v, "settling_time_s")?,
+        arrival_s: json_opt_f64(v, "arrival_s")?,
+    })
+}
+
+/// The [`Summary`] that `run --json` and [`case_result_json`] print, read back (serde_json
+/// with `float_roundtrip`: every finite number is the same f64, bit for bit).
+pub fn summary_from_json(v: &serde_json::Value) -> Result<Summary, String> {
+    use crate::runner::{Axes, PosError, SogpSummary, Swing};
+    let name = |key: &str| v.get(key).and_then(serde_json::Value::as_str).ok_or(format!("{key}: not text"));
+    let scenario_name = name("scenario")?;
+    let scenario = ScenarioName::ALL
+        .iter()
+        .find(|s| s.name() == scenario_name)
+        .ok_or_else(|| format!("scenario {scenario_name:?}: unknown"))?
+        .name();
+    let controller_name = name("controller")?;
+    let controller = Controller::from_name(controller_name)
+        .ok_or_else(|| format!("controller {controller_name:?}: unknown"))?
+        .name();
+    let axes = json_obj(v, "axes")?;
+    let swing = json_obj(v, "swing")?;
+    let pos = json_obj(v, "final_pos_error_m")?;
+    let sogp = match v.get("sogp") {
+        None | Some(serde_json::Value::Null) => None,
+        Some(g) => {
+            let basis = g
+                .get("basis_vectors")
+                .and_then(serde_json::Value::as_array)
+                .filter(|a| a.len() == 3)
+                .ok_or("sogp.basis_vectors: not 3 integers")?;
+            let mut basis_vectors = [0u16; 3];
+            for (b, x) in basis_vectors.iter_mut().zip(basis) {
+                *b = x.as_u64().and_then(|n| u16::try_from(n).ok()).ok_or("sogp.basis_vectors: not u16")?;
+            }
+            let u32_of = |key: &str| {
+                json_u64(g, key).and_then(|n| u32::try_from(n).map_err(|_| format!("sogp.{key}: too large")))
+            };
+            Some(SogpSummary {
+                budget: usize::try_from(json_u64(g, "budget")?).map_err(|_| "sogp.budget: too large")?,
+                basis_vectors,
+                updates: u32_of("updates")?,
+                rejects: u32_of("rejects")?,
+                resets: u32_of("resets")?,
+            })
+        }
+    };
+    Ok(Summary {
+        scenario,
+        controller,
+        seed: json_u64(v, "seed")?,
+        sim_time_s: json_f64(v, "sim_time_s")?,
+        realtime_factor: json_f64(v, "realtime_factor")?,
+        axes: Axes {
+            x: axis_from_json(json_obj(axes, "x")?)?,
+            y: axis_from_json(json_obj(axes, "y")?)?,
+            z: axis_from_json(json_obj(axes, "z")?)?,
+        },
+        swing: Swing {
+            peak_deg: json_f64(swing, "peak_deg")?,
+            residual_deg: json_f64(swing, "residual_deg")?,
+            steady_deg: json_f64(swing, "steady_deg")?,
+        },
+        sogp,
+        tilt_max_deg: json_f64(v, "tilt_max_deg")?,
+        roll_pitch_max_deg: json_f64(v, "roll_pitch_max_deg")?,
+        attitude_pp_last2s_deg: json_f64(v, "attitude_pp_last2s_deg")?,
+        final_pos_error_m: PosError {
+            horizontal: json_f64(pos, "horizontal")?,
+            vertical: json_f64(pos, "vertical")?,
+        },
+        all_finite: v
+            .get("all_finite")
+            .and_then(serde_json::Value::as_bool)
+            .ok_or("all_finite: not a bool")?,
+        slack_steps: json_u64(v, "slack_steps")?,
+        final_payload_kg: json_f64(v, "final_payload_kg")?,
+    })
+}
+
+/// One line of [`case_result_json`], read back.
+pub fn parse_case_result(line: &str) -> Result<(usize, Result<Summary, String>), String> {
+    let v: serde_json::Value = serde_json::from_str(line).map_err(|e| e.to_string())?;
+    let index = usize::try_from(json_u64(&v, "index")?).map_err(|_| "index: too large".to_string())?;
+    let r = match (v.get("summary"), v.get("error").and_then(serde_json::Value::as_str)) {
+        (Some(s), _) if !s.is_null() => Ok(summary_from_json(s).map_err(|e| format!("case {index}: {e}"))?),
+        (_, Some(e)) => Err(e.to_string()),
+        _ => return Err(format!("case {index}: neither summary nor error")),
+    };
+    Ok((index, r))
+}
+
+/// The results of every case of `plan`, in case order, from [`case_result_json`] lines (any
+/// order; blank lines skipped). A case missing or given twice is an error.
+pub fn collect_case_results(plan: &Plan, text: &str) -> Result<Vec<Result<Summary, String>>, String> {
+    let mut slots: Vec<Option<Result<Summary, String>>> = vec![None; plan.cases.len()];
+    for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let (i, r) = parse_case_result(line).map_err(|e| format!("line {}: {e}", n + 1))?;
+        let slot = slots.get_mut(i).ok_or_else(|| format!("line {}: no case {i} in this grid", n + 1))?;
+        if slot.replace(r).is_some() {
+            return Err(format!("line {}: case {i} given twice", n + 1));
+        }
+    }
+    slots.into_iter().enumerate().map(|(i, r)| r.ok_or_else(|| format!("no result for case {i}"))).collect()
 }
 
 /// Columns of `runs.csv`.
@@ -1248,6 +1410,48 @@ arrival_s_max = 6.0
         assert_eq!(full.len(), 6);
         assert_eq!(full[1][1], 1, "the last factor varies fastest");
         assert_eq!(full[3][0], 1);
+    }
+
+    #[test]
+    fn case_results_read_back_bit_for_bit_and_give_the_local_rows() {
+        let plan = Plan::from_toml(TINY).unwrap();
+        let hidden = indicatif::ProgressBar::hidden();
+        let local = run_all(&plan, 2, &hidden);
+        // Lines in any order, as tasks finish.
+        let text: String =
+            local.iter().enumerate().rev().map(|(i, r)| case_result_json(i, r) + "\n").collect();
+        let back = collect_case_results(&plan, &text).unwrap();
+        assert_eq!(back, local, "every field, every bit (PartialEq on f64)");
+        let lines = |o: &[Outcome]| o.iter().map(|x| (csv_row(x), json_line(x))).collect::<Vec<_>>();
+        assert_eq!(lines(&evaluate(&plan, &back)), lines(&evaluate(&plan, &local)));
+        // A non-finite metric travels as null and comes back NaN; an error as an error.
+        let mut s = local[0].clone().unwrap();
+        s.swing.residual_deg = f64::NAN;
+        s.axes.x.iae_m_s = f64::INFINITY;
+        let (_, r) = parse_case_result(&case_result_json(0, &Ok(s))).unwrap();
+        let r = r.unwrap();
+        assert!(r.swing.residual_deg.is_nan() && r.axes.x.iae_m_s.is_nan());
+        let (i, r) = parse_case_result(&case_result_json(3, &Err("diverged".into()))).unwrap();
+        assert_eq!((i, r), (3, Err("diverged".to_string())));
+        // Missing, duplicate and foreign cases are refused.
+        let first = case_result_json(0, &local[0]);
+        assert!(collect_case_results(&plan, &first).unwrap_err().contains("no result for case 1"));
+        let twice = format!("{text}{first}\n");
+        assert!(collect_case_results(&plan, &twice).unwrap_err().contains("twice"));
+        let foreign = format!("{text}{}\n", case_result_json(9, &local[0]));
+        assert!(collect_case_results(&plan, &foreign).unwrap_err().contains("no case 9"));
+    }
+
+    #[test]
+    fn overrides_apply_to_every_case_after_the_grid_s_own() {
+        let mut plan =
+            Plan::from_toml(&TINY.replace("[limits]", "params = [{ PLB_GP_KXY = 0.5 }]\n[limits]")).unwrap();
+        let (id, v) = param_override("PLB_GP_KXY", "0.25").unwrap();
+        plan.add_overrides(&[(id, v)]);
+        for c in &plan.cases {
+            assert_eq!(c.params, [(id, 0.5), (id, 0.25)]);
+            assert_eq!(c.params_text(), "PLB_GP_KXY=0.5;PLB_GP_KXY=0.25");
+        }
     }
 
     #[test]
