@@ -41,6 +41,8 @@ if [ ! -x "$VENV/bin/python" ]; then
   python3 -m venv "$VENV"
 fi
 "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r tests/requirements.txt
+# Ray for tests/e2e/test_ray.py (about 60 s and 580 MB on a fresh venv; tools/ray/requirements.txt).
+"$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r tools/ray/requirements.txt
 (cd tests/e2e && PLUMB_SITL="$PWD/../../target/release/plumb-sitl" ../.venv/bin/python -m pytest -q -p no:cacheprovider)
 
 step "instruction-count regression check (callgrind; fails past +10 % of bench/baseline/host-icount.json)"
