@@ -89,6 +89,8 @@ fn the_committed_grids_load() {
     let grids = concat!(env!("CARGO_MANIFEST_DIR"), "/grids");
     let nominal = Plan::load(&Path::new(grids).join("nominal.toml")).unwrap();
     assert_eq!(nominal.cases.len(), 4 * 6);
+    let tune = Plan::load(&Path::new(grids).join("tune-pid.toml")).unwrap();
+    assert_eq!(tune.cases.len(), 1, "tools/ray/tune.py's grid: one configuration, one case");
     let ranges = Plan::load(&Path::new(grids).join("ranges.toml"));
     match ParamId::from_name("PLB_SW_L") {
         Some(_) => assert_eq!(ranges.unwrap().cases.len(), 360 * 4 * 6),
@@ -139,3 +141,56 @@ fn the_ranges_design_balances_every_factor_and_covers_every_pair_of_levels() {
 /// Every pair of levels of any two factors of ranges.toml is flown in at least this many points
 /// (the grid's comment says so).
 const MIN_PAIR_POINTS: usize = 8;
+
+/// What tools/ray/sweep.py does, without Ray: list the cases, fly each in its own process with
+/// `--case K` (in reverse order, as tasks may finish), and write the outputs with `--results`.
+#[test]
+fn cases_flown_one_process_each_give_the_local_sweep_s_files() {
+    let dir = temp("cases");
+    let grid = tiny("residual_swing_deg_max = 1.0\nsogp_iae_vs_base_max_pct = 2.0");
+    let local = sweep(&dir, &grid, "2");
+    let file = dir.join("grid.toml");
+    let g = file.to_str().unwrap();
+    let list = sitl(&["sweep", "--grid", g, "--list-cases"]);
+    assert!(list.status.success());
+    let cases: Vec<serde_json::Value> = serde_json::from_slice(&list.stdout).unwrap();
+    assert_eq!(cases.len(), 4);
+    assert_eq!(
+        (cases[1]["controller"].as_str(), cases[2]["cable_m"].as_f64()),
+        (Some("pid-sogp"), Some(1.0))
+    );
+    let mut lines = String::new();
+    for k in (0..cases.len()).rev() {
+        let one = sitl(&["sweep", "--grid", g, "--case", &k.to_string()]);
+        assert!(one.status.success(), "{}", String::from_utf8_lossy(&one.stderr));
+        let text = String::from_utf8(one.stdout).unwrap();
+        assert_eq!(text.lines().count(), 1, "one JSON line: {text}");
+        lines.push_str(&text);
+    }
+    let results = dir.join("results.jsonl");
+    std::fs::write(&results, &lines).unwrap();
+    let out = dir.join("out-results");
+    let merged =
+        sitl(&["sweep", "--grid", g, "--results", results.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(merged.status.code(), local.status.code(), "{}", String::from_utf8_lossy(&merged.stderr));
+    assert_eq!(merged.stdout, local.stdout);
+    for f in ["runs.csv", "runs.jsonl", "summary.txt"] {
+        let a = std::fs::read(dir.join("out-2").join(f)).unwrap();
+        let b = std::fs::read(out.join(f)).unwrap();
+        assert!(a == b, "{f} differs between the local sweep and --results");
+    }
+    // A case the grid does not have, and an incomplete result file, are errors (exit 2).
+    let bad = sitl(&["sweep", "--grid", g, "--case", "4"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--case 4"));
+    std::fs::write(&results, lines.lines().next().unwrap()).unwrap();
+    let short =
+        sitl(&["sweep", "--grid", g, "--results", results.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(short.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&short.stderr).contains("no result for case"));
+    // --param reaches every case and its row.
+    let p = sitl(&["sweep", "--grid", g, "--list-cases", "--param", "PLB_PID_P_XY=2.0"]);
+    let cases: Vec<serde_json::Value> = serde_json::from_slice(&p.stdout).unwrap();
+    assert!(cases.iter().all(|c| c["params"]["PLB_PID_P_XY"] == 2.0));
+    let _ = std::fs::remove_dir_all(&dir);
+}
