@@ -441,15 +441,15 @@ impl<const N: usize> FlightCore<N> {
         } else {
             g.swing
         };
-        self.swing_obs.step(&residual, &a0, &sw, airborne, DT_S);
+        let mut g = g;
+        g.swing = sw;
+        let mut r = self.shaped_reference(&g);
+        self.swing_obs.step(&residual, &a0, &r.acc_ned_m_s2.xy(), &sw, airborne, DT_S);
         let swing = *self.swing_obs.estimate();
         if g.swing.estimate_cable && airborne {
             self.cable_est.step(&swing.q_meas, &a0.xy(), effective_gravity(a0.z), swing.gate, DT_S);
         }
-        let mut g = g;
-        g.swing = sw;
         let swing_acc = damping(&swing, &g.swing);
-        let mut r = self.shaped_reference(&g);
         let offset = reference_offset(&swing, &g.swing);
         r.pos_ned_m.x += offset.x;
         r.pos_ned_m.y += offset.y;

@@ -248,6 +248,7 @@ impl Gains {
             ref_wn_rad_s: v(P::PLB_SW_REF_WN),
             ref_vel_max_m_s: v(P::MPC_XY_VEL_MAX),
             ref_acc_max_m_s2: v(P::PLB_SW_REF_ACC),
+            ref_lag_s: v(P::PLB_SW_REF_LAG),
         };
         Gains {
             controller,

@@ -192,8 +192,9 @@ params! {
     PLB_VEL_WN: Float = 8.0, unit "rad/s", min 0.5, max 60.0, hover;
     /// Velocity command filter damping ratio.
     PLB_VEL_ZETA: Float = 1.0, unit "", min 0.3, max 2.0, hover;
-    /// Horizontal velocity limit of the IBKS velocity command filter.
-    MPC_XY_VEL_MAX: Float = 2.5, unit "m/s", min 0.1, max 20.0, hover;
+    /// Horizontal velocity limit: of the X-Y reference generator (a position step is flown at
+    /// up to this speed) and of the IBKS velocity command filter (PX4's default is 12).
+    MPC_XY_VEL_MAX: Float = 5.0, unit "m/s", min 0.1, max 20.0, hover;
     /// Vertical velocity limit of the IBKS velocity command filter.
     PLB_VZ_MAX: Float = 3.0, unit "m/s", min 0.1, max 10.0, hover;
     /// Horizontal acceleration limit of the IBKS velocity command filter.
@@ -272,10 +273,15 @@ params! {
     PLB_SW_OBS_K: Float = 2.0, unit "", min 0.5, max 10.0, hover;
     /// Bound of the swing-damping acceleration.
     PLB_SW_ACC_MAX: Float = 3.0, unit "m/s^2", min 0.0, max 10.0, hover;
-    /// Natural frequency of the X-Y reference generator (critically damped).
+    /// Final-approach rate of the X-Y reference generator (the linear part of its square-root
+    /// speed law; a step is otherwise flown in minimum time within the speed and acceleration limits).
     PLB_SW_REF_WN: Float = 3.0, unit "rad/s", min 0.2, max 10.0, hover;
     /// Acceleration limit of the X-Y reference generator (speed limit: MPC_XY_VEL_MAX).
     PLB_SW_REF_ACC: Float = 4.0, unit "m/s^2", min 0.1, max 15.0, hover;
+    /// The shaped X-Y position and velocity run this far behind the shaped acceleration: the
+    /// vehicle's acceleration lag (tilt dynamics), so feedback does not fight the feed-forward.
+    /// Default 0.25 s = 1/PLB_ATT_KE_RP, the attitude loop's time constant.
+    PLB_SW_REF_LAG: Float = 0.25, unit "s", min 0.0, max 0.5, hover;
 
     /// Takeoff altitude above home when a takeoff gives none (NAV_TAKEOFF with NaN altitude).
     MIS_TAKEOFF_ALT: Float = 2.5, unit "m", min 0.5, max 500.0;

@@ -49,6 +49,10 @@ pub const Y_GATE_HI: f32 = 0.8;
 /// (2π √(3.2/g) = 3.59 s), above the 3 m the `PLB_SW_L` range allows. 6 floats each: 8.6 KiB.
 pub const SHAPER_HISTORY: usize = 360;
 
+/// Damping ratio of the reference pendulum ([`SwingEstimate::q_ref`]): small, so it follows a
+/// shaped move as the payload does, and nonzero, so nothing stays in it once the move is over.
+const REF_PENDULUM_ZETA: f32 = 0.1;
+
 /// Which input shaper.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ShaperKind {
@@ -121,18 +125,20 @@ pub struct SwingGains {
     pub k_angle: f32,
     /// Rate gain k_r \[-\] (twice the damping ratio it gives an ideal acceleration source).
     pub k_rate: f32,
-    /// Payload-offset gain k_o \[-\]: the reference moves by k_o L (q − q̄).
+    /// Payload-offset gain k_o \[-\]: the reference moves by k_o L times the swing deviation.
     pub k_offset: f32,
     /// Observer poles at this multiple of ω₀ \[-\].
     pub obs_factor: f32,
     /// Bound of |Δa_h| \[m/s²\].
     pub acc_max_m_s2: f32,
-    /// Generator natural frequency \[rad/s\] (critically damped).
+    /// Generator final-approach rate k \[1/s\] (the square-root law's linear part).
     pub ref_wn_rad_s: f32,
     /// Generator horizontal speed limit \[m/s\].
     pub ref_vel_max_m_s: f32,
     /// Generator horizontal acceleration limit \[m/s²\].
     pub ref_acc_max_m_s2: f32,
+    /// How far the shaped position and velocity run behind its acceleration \[s\].
+    pub ref_lag_s: f32,
 }
 
 impl SwingGains {
@@ -153,23 +159,35 @@ pub struct SwingEstimate {
     pub q_meas: Vector2<f32>,
     /// 0..1: how much a payload is seen (|y| between the gates).
     pub gate: f32,
-    /// The slow part of q (a low-pass over one pendulum period): steady cable angles (wind,
-    /// drag, a steady acceleration), which are not swing \[-\].
-    pub q_slow: Vector2<f32>,
     /// |y| this step: the cable's pull per unit vehicle mass, T_c/m_Q \[m/s²\].
     pub pull_m_s2: f32,
+    /// The swing the reference itself asks for: the same pendulum driven by the shaped
+    /// reference's acceleration instead of the measured one \[-\]. A shaped move swings the
+    /// payload on purpose and leaves it at rest; damping that swing would fight the move.
+    pub q_ref: Vector2<f32>,
+    /// Its rate \[1/s\].
+    pub q_dot_ref: Vector2<f32>,
+    /// The slow part of `q − q_ref` (low-pass over one period): steady angles (wind, drag).
+    pub dev_slow: Vector2<f32>,
 }
 
 impl SwingEstimate {
-    /// The swinging part of the cable's pull on the vehicle \[m/s², North, East\]: what an
-    /// incremental law must not cancel (module doc).
+    /// The swinging part of the cable's pull on the vehicle \[m/s², North, East\]: all of it
+    /// but its steady part (wind, drag), the swing a move asks for included. What the GP must
+    /// not learn (module doc).
     pub fn swing_pull(&self) -> Vector2<f32> {
-        (self.q - self.q_slow) * (self.pull_m_s2 * self.gate)
+        (self.q - self.dev_slow) * (self.pull_m_s2 * self.gate)
     }
 
     /// The whole horizontal pull of the cable as the observer explains it \[m/s², North, East\].
     pub fn cable_pull(&self) -> Vector2<f32> {
         self.q * (self.pull_m_s2 * self.gate)
+    }
+
+    /// The swing the damper acts on: angle and rate apart from what the reference asks for
+    /// and from the steady angles (`q − q_ref − dev_slow`, `q̇ − q̇_ref`) \[-, 1/s\].
+    pub fn deviation(&self) -> (Vector2<f32>, Vector2<f32>) {
+        (self.q - self.q_ref - self.dev_slow, self.q_dot - self.q_dot_ref)
     }
 }
 
@@ -196,16 +214,18 @@ impl SwingObserver {
     }
 
     /// One period: `residual` is `y = a₀ − (g e3 + a_T,0)`, `acc` the measured `a₀` \[m/s²,
-    /// NED\]. `airborne` false (on the ground, idling) holds the estimate at zero.
+    /// NED\], `acc_ref` the horizontal acceleration of the reference the laws track.
+    /// `airborne` false (on the ground, idling) holds the estimate at zero.
     pub fn step(
         &mut self,
         residual: &Vector3<f32>,
         acc: &Vector3<f32>,
+        acc_ref: &Vector2<f32>,
         g: &SwingGains,
         airborne: bool,
         dt_s: f32,
     ) {
-        let finite = residual.iter().chain(acc.iter()).all(|x| x.is_finite());
+        let finite = residual.iter().chain(acc.iter()).chain(acc_ref.iter()).all(|x| x.is_finite());
         if !finite || !airborne {
             self.reset();
             return;
@@ -233,9 +253,18 @@ impl SwingObserver {
         let q = self.est.q + dt_s * (q_dot + l1 * e);
         // One-pole low-pass with a time constant of one pendulum period.
         let tau = 2.0 * core::f32::consts::PI / libm::sqrtf(w0_sq);
-        let q_slow = self.est.q_slow + (dt_s / (tau + dt_s)) * (q - self.est.q_slow);
-        if q.iter().chain(q_dot.iter()).chain(q_slow.iter()).all(|x| x.is_finite()) {
-            self.est = SwingEstimate { q, q_dot, q_meas, gate, q_slow, pull_m_s2: norm };
+        let lp = dt_s / (tau + dt_s);
+        // The reference pendulum: the same model at the shaper's frequency (so a shaped move
+        // leaves it at rest), driven by the reference's acceleration; lightly damped
+        // (`REF_PENDULUM_ZETA`) so what a changing cable estimate leaves in it dies out.
+        let wr = g.omega0();
+        let q_dot_ref = self.est.q_dot_ref
+            + dt_s * (-wr * wr * self.est.q_ref - 2.0 * REF_PENDULUM_ZETA * wr * self.est.q_dot_ref - acc_ref / l);
+        let q_ref = self.est.q_ref + dt_s * q_dot_ref;
+        let dev_slow = self.est.dev_slow + lp * (q - q_ref - self.est.dev_slow);
+        let est = SwingEstimate { q, q_dot, q_meas, gate, pull_m_s2: norm, q_ref, q_dot_ref, dev_slow };
+        if [q, q_dot, q_ref, q_dot_ref, dev_slow].iter().all(|v| v.iter().all(|x| x.is_finite())) {
+            self.est = est;
         } else {
             self.reset();
         }
@@ -341,24 +370,33 @@ pub fn effective_gravity(acc_down_m_s2: f32) -> f32 {
     clamp(GRAVITY_M_S2 - acc_down_m_s2, 0.3 * GRAVITY_M_S2, 2.0 * GRAVITY_M_S2)
 }
 
-/// The swing-damping acceleration Δa_h \[m/s², North, East\] (module doc, part 2).
+/// The swing-damping acceleration Δa_h \[m/s², North, East\] (module doc, part 2): the
+/// feed-forward of the pull the reference's own swing will exert (`−|y| q_ref`, so a shaped move
+/// is flown as planned with the payload on), plus feedback on the swing apart from it.
 pub fn damping(est: &SwingEstimate, g: &SwingGains) -> Vector2<f32> {
     if !g.damping {
         return Vector2::zeros();
     }
     let w0 = g.omega0();
-    let a = -g.k_angle * est.swing_pull() + GRAVITY_M_S2 * g.k_rate * est.gate * est.q_dot / w0;
+    let (dq, dq_dot) = est.deviation();
+    let fb = -g.k_angle * est.pull_m_s2 * est.gate * dq + GRAVITY_M_S2 * g.k_rate * est.gate * dq_dot / w0;
+    let ff = -est.pull_m_s2 * est.gate * est.q_ref;
+    bounded(fb, g.acc_max_m_s2) + bounded(ff, g.acc_max_m_s2)
+}
+
+/// `a` scaled down to at most `max` in norm; zero if not finite.
+fn bounded(a: Vector2<f32>, max: f32) -> Vector2<f32> {
     let n = a.norm();
     if !n.is_finite() {
         Vector2::zeros()
-    } else if n > g.acc_max_m_s2 {
-        a * (g.acc_max_m_s2 / n)
+    } else if n > max {
+        a * (max / n)
     } else {
         a
     }
 }
 
-/// The payload-offset term \[m, North, East\]: the X–Y reference moves by `k_o L (q − q̄)`,
+/// The payload-offset term \[m, North, East\]: the X–Y reference moves by `k_o L (q − q_ref − q̄)` (q̄ the steady part),
 /// toward where the payload swings out (ArduPilot's slung-payload idea). Through the position
 /// law's own stiffness this lets the vehicle follow a slow pendulum, which is where the
 /// acceleration terms of [`damping`] are weakest (long cables, light payloads).
@@ -366,7 +404,7 @@ pub fn reference_offset(est: &SwingEstimate, g: &SwingGains) -> Vector2<f32> {
     if !g.damping {
         return Vector2::zeros();
     }
-    let o = (est.q - est.q_slow) * (g.k_offset * g.cable_m * est.gate);
+    let o = est.deviation().0 * (g.k_offset * g.cable_m * est.gate);
     if o.iter().all(|x| x.is_finite()) { o } else { Vector2::zeros() }
 }
 
@@ -419,16 +457,38 @@ impl RefShaper {
 
     /// The generator: track `sp` (with its feed-forward) within the limits; a feasible smooth
     /// setpoint passes unchanged once the errors are zero.
+    ///
+    /// Time-optimal within the limits, so a move *ends*: the speed toward the setpoint is
+    /// ArduPilot's square-root law of the distance `d` left, `√(2 a_b (d − d_l/2))` (the speed
+    /// from which braking at `a_b` stops exactly there) down to `d_l = a_b/k²` and `k d` below
+    /// (`k` = `PLB_SW_REF_WN`), capped at the speed limit, and the acceleration brings the
+    /// velocity onto it at the rate 10k within the acceleration limit. A step becomes the
+    /// trapezoidal velocity profile of minimum time plus a short exponential tail at rate `k`
+    /// (d_l = 11 cm at the defaults), where a linear second-order filter's tail would leave
+    /// the payload following a slowly decaying acceleration for seconds. `a_b` is 90 % of the
+    /// limit so that braking along the curve never needs more than the limit in discrete time.
     fn generate(&mut self, sp: &RefXy, g: &SwingGains, dt_s: f32) -> RefXy {
         if !g.generator {
             return *sp;
         }
-        let w = g.ref_wn_rad_s;
         let s = self.gen_state;
-        let mut a = sp.acc + w * w * (sp.pos - s.pos) + 2.0 * w * (sp.vel - s.vel);
+        let a_max = g.ref_acc_max_m_s2;
+        let e = sp.pos - s.pos;
+        let d = e.norm();
+        let a_b = 0.9 * a_max;
+        let k = g.ref_wn_rad_s;
+        let d_lin = a_b / (k * k);
+        let speed = if d > d_lin { libm::sqrtf(2.0 * a_b * (d - 0.5 * d_lin)) } else { k * d };
+        let toward = if d > 1e-9 { e * (speed.min(g.ref_vel_max_m_s) / d) } else { Vector2::zeros() };
+        // The setpoint's own motion passes through; the approach rides on it. The velocity
+        // follows at the rate 10k: near the one-period response a move wants, overdamped with
+        // the linear part (poles at 1.1k and 8.9k), and a small position error does not become
+        // an acceleration spike as a one-period (dead-beat) response would make it.
+        let v_goal = sp.vel + toward;
+        let mut a = sp.acc + 10.0 * k * (v_goal - s.vel);
         let an = a.norm();
-        if an > g.ref_acc_max_m_s2 {
-            a *= g.ref_acc_max_m_s2 / an;
+        if an > a_max {
+            a *= a_max / an;
         }
         let mut v = s.vel + dt_s * a;
         let vn = v.norm();
@@ -467,15 +527,22 @@ impl RefShaper {
             *slot = r.to_array();
         }
         let (imp, n) = g.shaper.impulses();
-        if n <= 1 {
+        let period = if n <= 1 { 0.0 } else { 2.0 * core::f32::consts::PI / g.omega0() };
+        let lag = g.ref_lag_s;
+        if n <= 1 && lag <= 0.0 {
             return r;
         }
-        let period = 2.0 * core::f32::consts::PI / g.omega0();
+        // Position and velocity `lag` behind the acceleration: the vehicle's acceleration follows
+        // its command that late (tilt dynamics), and a feedback that compares with an on-time
+        // position makes it catch up later with an acceleration the shaper never planned.
         let mut out = [0.0f32; 6];
-        for (frac, amp) in imp.iter().take(n) {
-            let e = self.at(frac * period, dt_s);
-            for (o, x) in out.iter_mut().zip(e.iter()) {
-                *o += amp * x;
+        for (frac, amp) in imp.iter().take(n.max(1)) {
+            let t = if n <= 1 { 0.0 } else { frac * period };
+            let e = self.at(t + lag, dt_s);
+            let e_acc = self.at(t, dt_s);
+            for (k, o) in out.iter_mut().enumerate() {
+                let x = if k >= 4 { e_acc.get(k) } else { e.get(k) };
+                *o += amp * x.copied().unwrap_or_default();
             }
         }
         RefXy::from_array(&out)
@@ -505,6 +572,7 @@ mod tests {
             ref_wn_rad_s: 2.5,
             ref_vel_max_m_s: 3.0,
             ref_acc_max_m_s2: 4.0,
+            ref_lag_s: 0.0,
             k_offset: 0.3,
         }
     }
@@ -567,7 +635,7 @@ mod tests {
                 (tension * th.cos() / m_q) as f32 + noise * normal(),
             );
             let acc = Vector3::new(a as f32, 0.0, 0.0);
-            obs.step(&y, &acc, &gains, true, DT);
+            obs.step(&y, &acc, &Vector2::zeros(), &gains, true, DT);
             if t > 3.0 {
                 let e = obs.estimate();
                 worst_q = worst_q.max((e.q.x - th.sin() as f32).abs());
@@ -621,10 +689,10 @@ mod tests {
         // A residual of noise only (0.1 m/s²): below the gate.
         for k in 0..100 {
             let s = if k % 2 == 0 { 0.1 } else { -0.1 };
-            obs.step(&Vector3::new(s, -s, 0.05), &Vector3::zeros(), &g, true, DT);
+            obs.step(&Vector3::new(s, -s, 0.05), &Vector3::zeros(), &Vector2::zeros(), &g, true, DT);
             assert_eq!(damping(obs.estimate(), &g), Vector2::zeros());
         }
-        obs.step(&Vector3::new(f32::NAN, 0.0, 5.0), &Vector3::zeros(), &g, true, DT);
+        obs.step(&Vector3::new(f32::NAN, 0.0, 5.0), &Vector3::zeros(), &Vector2::zeros(), &g, true, DT);
         assert_eq!(*obs.estimate(), SwingEstimate::default());
     }
 

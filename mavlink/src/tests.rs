@@ -91,7 +91,7 @@ impl Mock {
                 mp("RTL_RETURN_ALT", ParamKind::Float, 30.0, 0.0, 500.0),
                 mp("COM_RC_IN_MODE", ParamKind::Int, 1.0, -1.0, 4.0),
                 mp("PLB_MASS", ParamKind::Float, 17.0, 0.5, 200.0),
-                mp("MPC_XY_VEL_MAX", ParamKind::Float, 2.5, 0.1, 20.0),
+                mp("MPC_XY_VEL_MAX", ParamKind::Float, 5.0, 0.1, 20.0),
                 mp("MPC_TILTMAX_AIR", ParamKind::Float, 30.0, 5.0, 60.0),
                 mp("PLB_MOT_DELAY", ParamKind::Int, 0.0, 0.0, 4.0),
                 mp("PLB_ATT_WN", ParamKind::Float, 12.0, 1.0, 60.0),

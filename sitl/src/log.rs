@@ -41,6 +41,13 @@ pub struct Row {
     pub gp_eff: [f64; 3],
     /// GP basis vectors in use per axis.
     pub gp_basis: [u16; 3],
+    /// The swing observer's estimate of the cable direction's horizontal components q
+    /// \[-, North, East\] (≈ swing angles; compare with the plant's α, β).
+    pub swing_q: [f64; 2],
+    /// The swing the shaped reference itself asks for, q_ref \[-, North, East\].
+    pub swing_q_ref: [f64; 2],
+    /// The swing-damping acceleration added to the command \[m/s², North, East\].
+    pub swing_acc_m_s2: [f64; 2],
 }
 
 /// Column names of [`Row`] in CSV order.
@@ -61,13 +68,15 @@ pub fn csv_header() -> String {
     cols.extend(v3("gp_corr", ["n_m_s2", "e_m_s2", "d_m_s2"]));
     cols.extend(v3("gp_eff", ["n", "e", "d"]));
     cols.extend(v3("gp_basis", ["n", "e", "d"]));
+    cols.extend(["swing_q_n", "swing_q_e", "swing_qref_n", "swing_qref_e"].map(String::from));
+    cols.extend(["swing_acc_n_m_s2", "swing_acc_e_m_s2"].map(String::from));
     cols.join(",")
 }
 
 impl Row {
     /// Every value of the row in [`csv_header`] order (the basis counts as floats).
     pub fn values(&self) -> Vec<f64> {
-        let mut f = Vec::with_capacity(51);
+        let mut f = Vec::with_capacity(57);
         f.push(self.t_s);
         f.extend(self.pos_ned_m);
         f.extend(self.vel_ned_m_s);
@@ -83,6 +92,9 @@ impl Row {
         f.extend(self.gp_corr_m_s2);
         f.extend(self.gp_eff);
         f.extend(self.gp_basis.map(f64::from));
+        f.extend(self.swing_q);
+        f.extend(self.swing_q_ref);
+        f.extend(self.swing_acc_m_s2);
         f
     }
 

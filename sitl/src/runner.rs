@@ -340,6 +340,9 @@ pub fn log_row(
         gp_corr_m_s2: v3(&tel.gp_correction_m_s2),
         gp_eff: v3(&tel.gp_effectiveness),
         gp_basis: tel.gp.basis,
+        swing_q: [tel.swing.q.x as f64, tel.swing.q.y as f64],
+        swing_q_ref: [tel.swing.q_ref.x as f64, tel.swing.q_ref.y as f64],
+        swing_acc_m_s2: [tel.swing_acc_m_s2.x as f64, tel.swing_acc_m_s2.y as f64],
     }
 }
 
