@@ -761,6 +761,68 @@ mod tests {
     }
 
     #[test]
+    fn generator_flies_a_step_in_near_minimum_time_without_overshoot() {
+        // Minimum time of a rest-to-rest move of D within v and a: D/v + v/a (v reached), or
+        // 2 sqrt(D/a) (triangle). The generator brakes at 0.9 a and ends on a short linear
+        // tail, so it may take a little longer, never less, and must not pass the target.
+        for (d, v, a) in [(5.0f32, 5.0f32, 4.0f32), (5.0, 2.5, 4.0), (1.0, 5.0, 2.0), (20.0, 3.0, 4.0)] {
+            let g = SwingGains {
+                shaper: ShaperKind::Off,
+                generator: true,
+                ref_vel_max_m_s: v,
+                ref_acc_max_m_s2: a,
+                ref_wn_rad_s: 3.0,
+                ..gains(0.5)
+            };
+            let t_min = if v * v / a < d { d / v + v / a } else { 2.0 * libm::sqrtf(d / a) };
+            let mut s = RefShaper::new(&Vector2::zeros());
+            let sp = RefXy { pos: Vector2::new(d, 0.0), ..Default::default() };
+            let mut arrive = None;
+            let mut max_x = 0.0f32;
+            for k in 1..3000 {
+                let r = s.step(&sp, &g, DT);
+                max_x = max_x.max(r.pos.x);
+                if arrive.is_none() && d - r.pos.x <= 0.01 * d {
+                    arrive = Some(k as f32 * DT);
+                }
+            }
+            let t = arrive.unwrap_or(f32::INFINITY);
+            println!("D {d} v {v} a {a}: 99 % at {t:.2} s, minimum {t_min:.2} s, max {max_x:.4}");
+            assert!(t >= 0.95 * t_min && t <= 1.15 * t_min + 0.3, "D {d}: {t} vs {t_min}");
+            assert!(max_x <= d + 1e-3, "overshoot {max_x}");
+        }
+    }
+
+    #[test]
+    fn reference_pendulum_ends_at_rest_after_a_shaped_move() {
+        // The same pendulum the damper compares with, driven by the ZVD-shaped reference's
+        // acceleration: the shaper cancels the swing at its design frequency, so q_ref swings
+        // during the move (about a/g) and is back at rest once the move is over.
+        let g = SwingGains { generator: true, ref_vel_max_m_s: 5.0, ..gains(0.5) };
+        let mut s = RefShaper::new(&Vector2::zeros());
+        let mut obs = SwingObserver::new();
+        let sp = RefXy { pos: Vector2::new(5.0, 0.0), ..Default::default() };
+        let hanging = Vector3::new(0.0, 0.0, 5.0);
+        let mut peak = 0.0f32;
+        let mut tail = 0.0f32;
+        for k in 0..800 {
+            let r = s.step(&sp, &g, DT);
+            obs.step(&hanging, &Vector3::zeros(), &r.acc, &g, true, DT);
+            let q = obs.estimate().q_ref.x;
+            peak = peak.max(q.abs());
+            if k >= 600 {
+                tail = tail.max(q.abs());
+            }
+        }
+        // Its own light damping (ζ 0.1) detunes the shaper a little: what is left is ≤ 2 % of
+        // the swing during the move (unshaped, a bang-bang move would leave most of it).
+        println!("q_ref peak {peak:.4}, after the move {tail:.5}");
+        assert!(tail < 0.02 * peak, "tail {tail} vs peak {peak}");
+        // a 4 m/s² reference swings a pendulum to about atan(a/g), less after the shaper.
+        assert!(peak > 0.1 && peak < 0.45, "peak {peak}");
+    }
+
+    #[test]
     fn generator_respects_its_limits_and_passes_a_feasible_setpoint() {
         let g = SwingGains { shaper: ShaperKind::Off, generator: true, ..gains(0.5) };
         let mut s = RefShaper::new(&Vector2::zeros());
@@ -781,7 +843,9 @@ mod tests {
             let r = s.step(&sp, &g, DT);
             // Within one period's travel (the generator integrates toward this step's setpoint).
             assert!((r.pos.x - t).abs() < 0.011, "t {t}: {}", r.pos.x);
-            assert!(r.acc.norm() < 0.5, "t {t}: {:?}", r.acc);
+            // The one-period offset kicks the first steps (≤ 10k · k · v dt); then it is smooth.
+            let acc_max = if k <= 10 { 1.0 } else { 0.05 };
+            assert!(r.acc.norm() < acc_max, "t {t}: {:?}", r.acc);
         }
     }
 }
