@@ -259,7 +259,10 @@ impl SwingObserver {
         // (`REF_PENDULUM_ZETA`) so what a changing cable estimate leaves in it dies out.
         let wr = g.omega0();
         let q_dot_ref = self.est.q_dot_ref
-            + dt_s * (-wr * wr * self.est.q_ref - 2.0 * REF_PENDULUM_ZETA * wr * self.est.q_dot_ref - acc_ref / l);
+            + dt_s
+                * (-wr * wr * self.est.q_ref
+                    - 2.0 * REF_PENDULUM_ZETA * wr * self.est.q_dot_ref
+                    - acc_ref / l);
         let q_ref = self.est.q_ref + dt_s * q_dot_ref;
         let dev_slow = self.est.dev_slow + lp * (q - q_ref - self.est.dev_slow);
         let est = SwingEstimate { q, q_dot, q_meas, gate, pull_m_s2: norm, q_ref, q_dot_ref, dev_slow };

@@ -169,6 +169,6 @@ mod tests {
     fn header_and_line_have_the_same_number_of_columns() {
         let n = csv_header().split(',').count();
         assert_eq!(Row::default().csv_line().split(',').count(), n);
-        assert_eq!(n, 1 + 6 * 3 + 1 + 3 + 8 + 4 + 3 * 3);
+        assert_eq!(n, 1 + 6 * 3 + 1 + 3 + 8 + 4 + 3 * 3 + 3 * 2);
     }
 }
