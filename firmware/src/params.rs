@@ -293,6 +293,20 @@ params! {
     COM_DISARM_PRFLT: Float = 10.0, unit "s", min -1.0, max 60.0;
     /// Offboard setpoints missing this long: leave OFFBOARD for Hold (AUTO.LOITER).
     COM_OF_LOSS_T: Float = 1.0, unit "s", min 0.1, max 60.0;
+    /// Datalink loss action (no ground-station heartbeat for COM_DL_LOSS_T, armed and in the air): 0 disabled, 1 Hold, 2 Return, 3 Land. PX4's default is 0, with RC as the pilot's link; Plumb has no RC receiver, so the ground station is the operator's only link and the default is PX4's RC-loss default, Return (PX4's SITL enables it too).
+    NAV_DLL_ACT: Int = 2.0, unit "", min 0.0, max 3.0;
+    /// Datalink loss: no ground-station (MAV_TYPE_GCS) heartbeat this long, in simulated time on the SITL.
+    COM_DL_LOSS_T: Int = 10.0, unit "s", min 5.0, max 300.0;
+    /// Modes the datalink loss action spares (bitmask): 1 Mission, 2 Hold, 4 Offboard.
+    COM_DLL_EXCEPT: Int = 0.0, unit "", min 0.0, max 7.0;
+    /// Battery low level (remaining fraction): a warning.
+    BAT_LOW_THR: Float = 0.15, unit "", min 0.12, max 0.5;
+    /// Battery critical level (remaining fraction): COM_LOW_BAT_ACT acts.
+    BAT_CRIT_THR: Float = 0.07, unit "", min 0.05, max 0.5;
+    /// Battery emergency level (remaining fraction): COM_LOW_BAT_ACT acts again.
+    BAT_EMERGEN_THR: Float = 0.05, unit "", min 0.03, max 0.5;
+    /// Battery failsafe: 0 warnings only, 1 Return, 2 Land at critical, 3 Return at critical and Land at emergency. PX4's default is 0 (a pilot acts on the warning); Plumb has no RC pilot, so 3.
+    COM_LOW_BAT_ACT: Int = 3.0, unit "", min 0.0, max 3.0;
     /// Attitude tilt above which arming is refused.
     PLB_ARM_TILT: Float = 15.0, unit "deg", min 1.0, max 90.0;
     /// Horizontal cruise speed of missions, RTL and reposition (capped at MPC_XY_VEL_MAX).

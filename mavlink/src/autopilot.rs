@@ -84,7 +84,7 @@ fn item_error(e: ItemError) -> MissionError {
 
 /// The STATUSTEXT of a navigator event, if it has one.
 fn event_text(e: NavEvent) -> Option<(Severity, &'static str)> {
-    use nav::{DisarmReason as Why, Failsafe as Fs};
+    use nav::{BatteryLevel as Lv, DisarmReason as Why, Failsafe as Fs, Reaction as Re};
     Some(match e {
         NavEvent::Armed => (Severity::Info, "Armed"),
         NavEvent::Disarmed(Why::Command) => (Severity::Info, "Disarmed"),
@@ -98,6 +98,26 @@ fn event_text(e: NavEvent) -> Option<(Severity, &'static str)> {
         NavEvent::Failsafe(Fs::OffboardLoss) => (Severity::Critical, "Failsafe: offboard lost, holding"),
         NavEvent::Failsafe(Fs::NavigationLoss) => (Severity::Critical, "Failsafe: navigation lost, landing"),
         NavEvent::Failsafe(Fs::External) => (Severity::Critical, "Failsafe"),
+        NavEvent::Failsafe(Fs::DatalinkLoss(r)) => (
+            Severity::Critical,
+            match r {
+                Re::Hold => "Failsafe: data link lost, holding",
+                Re::Rtl => "Failsafe: data link lost, returning",
+                Re::Land => "Failsafe: data link lost, landing",
+                Re::Warn | Re::Continue => "Failsafe: data link lost",
+            },
+        ),
+        NavEvent::DatalinkRegained => (Severity::Info, "Data link regained"),
+        // PX4's battery texts and severities (warning, critical, emergency).
+        NavEvent::Failsafe(Fs::Battery(level, r)) => match (level, r) {
+            (Lv::Ok | Lv::Low, _) => (Severity::Warning, "Low battery level! Return advised"),
+            (Lv::Critical, Re::Rtl) => (Severity::Critical, "Critical battery level! Returning"),
+            (Lv::Critical, Re::Land) => (Severity::Critical, "Critical battery level! Landing"),
+            (Lv::Critical, _) => (Severity::Critical, "Critical battery level! Land now"),
+            (Lv::Emergency, Re::Rtl) => (Severity::Emergency, "Emergency battery level! Returning"),
+            (Lv::Emergency, Re::Land) => (Severity::Emergency, "Emergency battery level! Landing"),
+            (Lv::Emergency, _) => (Severity::Emergency, "Emergency battery level! Land now"),
+        },
         NavEvent::ModeChanged(_)
         | NavEvent::LandedStateChanged(_)
         | NavEvent::MissionItemReached(_)
@@ -155,11 +175,19 @@ impl<const N: usize> AutopilotVehicle<N> {
 
     fn refresh_status(&mut self) {
         let armed = self.navigator.is_armed();
+        // PX4's HEARTBEAT: CRITICAL while armed with a failsafe in force; EMERGENCY at the
+        // battery's emergency level.
+        let state = match self.navigator.failsafe() {
+            _ if !armed => mav::SystemState::Standby,
+            Some(nav::Failsafe::Battery(nav::BatteryLevel::Emergency, _)) => mav::SystemState::Emergency,
+            Some(_) => mav::SystemState::Critical,
+            None => mav::SystemState::Active,
+        };
         self.status = VehicleStatus {
             armed,
             mode: self.navigator.mode().into(),
             landed: self.navigator.landed_state(),
-            state: if armed { mav::SystemState::Active } else { mav::SystemState::Standby },
+            state,
         };
     }
 
@@ -200,6 +228,8 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
             baro: ok && h.baro,
             gps: ok && h.gps,
             ahrs: ok && h.ahrs,
+            // As PX4's battery check: unhealthy at the critical level and below.
+            battery: h.battery && self.navigator.battery_level() < nav::BatteryLevel::Critical,
             ..h
         };
         t.health = mav::Health { sensors, rc: None, prearm: ok && !self.navigator.is_armed() };
@@ -525,6 +555,11 @@ impl<const N: usize> Stack for Autopilot<N> {
             v.last_sample = Some(*nav_sample);
         }
         let mass = v.core.gains().mass_kg;
+        // The failsafes' inputs: the ground station's last heartbeat, the board's battery.
+        if let Some(t) = self.endpoint.gcs_heartbeat() {
+            v.navigator.gcs_heartbeat(t);
+        }
+        v.navigator.set_battery_remaining(readings.status.battery.and_then(|b| b.remaining));
         let state = VehicleState::from_nav(nav_sample, v.thrust_0_n, mass);
         let out = v.navigator.step(&state, now);
         if out.armed && !v.core.is_armed() {

@@ -408,6 +408,8 @@ pub struct Endpoint {
     /// Frames refused by signing so far, and how many the last STATUSTEXT reported, when.
     sig_refused: u32,
     sig_reported: (u32, Option<Instant>),
+    /// When a ground station's (MAV_TYPE_GCS) HEARTBEAT was last received on any link.
+    gcs_heartbeat: Option<Instant>,
 }
 
 impl Endpoint {
@@ -424,6 +426,7 @@ impl Endpoint {
             unsigned_link: None,
             sig_refused: 0,
             sig_reported: (0, None),
+            gcs_heartbeat: None,
         }
     }
 
@@ -563,6 +566,12 @@ impl Endpoint {
     /// failsafe).
     pub fn peer(&self, link: Link) -> Option<(Peer, Instant)> {
         self.link(link).peer
+    }
+
+    /// When a ground station's HEARTBEAT (MAV_TYPE_GCS, as PX4's datalink check counts them) was
+    /// last received on any link; with signing on, only an authenticated one counts.
+    pub fn gcs_heartbeat(&self) -> Option<Instant> {
+        self.gcs_heartbeat
     }
 
     /// The interval \[µs\] of stream `msg_id` on `link`; `None` if disabled or not a stream.
@@ -816,7 +825,12 @@ impl Endpoint {
         vehicle: &mut impl Vehicle,
     ) {
         match msg {
-            MavMessage::HEARTBEAT(_) => self.link_mut(link).peer = Some((src, now)),
+            MavMessage::HEARTBEAT(h) => {
+                self.link_mut(link).peer = Some((src, now));
+                if h.mavtype == mav::MavType::MAV_TYPE_GCS {
+                    self.gcs_heartbeat = Some(now);
+                }
+            }
             MavMessage::PING(p) => {
                 // A request targets 0/0; a PING with a target is a reply to someone's request.
                 if p.target_system == 0 && p.target_component == 0 {

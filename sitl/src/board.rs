@@ -6,13 +6,14 @@ use plumb_hal::{
     NavSource, PayloadSample, PayloadSensor, SensorHealth, StatusSource,
 };
 
+use crate::battery::{Battery, electrical_power_w};
 use crate::ground::Ground;
 use crate::plant::{Plant, PlantInputs};
 use crate::sensors::Sensors;
 
-/// What the simulated vehicle's avionics report besides navigation: no battery or GPS model yet,
-/// so fixed figures a scenario may change (a 12S pack at storage voltage, full; a good 3D fix;
-/// every sensor healthy).
+/// What the simulated vehicle's avionics report besides navigation, at first: fixed figures a
+/// scenario may change (a 12S pack at storage voltage, full; a good 3D fix; every sensor
+/// healthy). With a [`Battery`] on the board (serve mode), the battery figures are its own.
 pub const SIM_STATUS: BoardStatus = BoardStatus {
     battery: Some(BatteryStatus {
         voltage_v: 46.8,
@@ -39,6 +40,8 @@ pub struct SimBoard {
     pub on_ground: bool,
     /// Battery, GPS receiver and health ([`SIM_STATUS`] at first).
     pub status: BoardStatus,
+    /// The flight battery, drained by the rotors (`None`: the fixed figures of `status`).
+    pub battery: Option<Battery>,
     now: Instant,
 }
 
@@ -57,6 +60,7 @@ impl SimBoard {
             ground: None,
             on_ground: false,
             status: SIM_STATUS,
+            battery: None,
             now: Instant::default(),
         }
     }
@@ -66,13 +70,29 @@ impl SimBoard {
         self.now = now;
     }
 
-    /// Integrate the plant for `steps` steps of `h_s` with the held inputs.
+    /// Put `battery` on the board: its figures replace the fixed ones.
+    pub fn with_battery(mut self, battery: Battery) -> Self {
+        self.status.battery = Some(battery.status());
+        self.battery = Some(battery);
+        self
+    }
+
+    /// Integrate the plant for `steps` steps of `h_s` with the held inputs (and drain the
+    /// battery by the rotors' power at each step).
     pub fn advance(&mut self, steps: u32, h_s: f64) {
         for _ in 0..steps {
             self.plant.step(&self.inputs, h_s);
             if let Some(g) = self.ground {
                 self.on_ground = g.constrain(&mut self.plant);
             }
+            if let Some(b) = self.battery.as_mut() {
+                let k_f = self.plant.params.k_f;
+                let thrust_n = self.plant.state.rotor_omega_rad_s.map(|w| k_f * w * w);
+                b.step(electrical_power_w(&thrust_n), h_s);
+            }
+        }
+        if let Some(b) = &self.battery {
+            self.status.battery = Some(b.status());
         }
     }
 }

@@ -1,6 +1,7 @@
 //! Plumb's software-in-the-loop simulator: the quadrotor + slung-payload plant, sensors, the
 //! lockstep runner around the flight core, the paper's scenarios, metrics, logs and plots.
 
+pub mod battery;
 pub mod board;
 pub mod flightlog;
 pub mod ground;

@@ -134,6 +134,12 @@ struct ServeArgs {
     /// which has no signing)
     #[arg(long, value_enum, requires = "signing_key")]
     signing_trusted_link: Option<TrustedLink>,
+    /// Flight battery capacity [mAh] (a 12S LiPo; 22000 by default)
+    #[arg(long, default_value_t = plumb_sitl::battery::DEFAULT_CAPACITY_MAH)]
+    battery_mah: f64,
+    /// Flight battery charge at boot [%] (e.g. 17 to try the low-battery failsafe)
+    #[arg(long, default_value_t = 100.0, value_name = "PCT")]
+    battery_start: f64,
 }
 
 /// A link that may stay unsigned while signing is on.
@@ -575,6 +581,8 @@ fn serve_mode(a: &ServeArgs) -> Result<(), String> {
             TrustedLink::Gcs => plumb_mavlink::Link::Gcs,
             TrustedLink::Api => plumb_mavlink::Link::Api,
         }),
+        battery_mah: a.battery_mah,
+        battery_start_pct: a.battery_start,
     };
     cfg.validate()?;
     let stop = Arc::new(AtomicBool::new(false));

@@ -23,6 +23,7 @@ use plumb_firmware::{Controller, Params};
 use plumb_hal::{ByteLink, Clock, ErrorKind, Instant};
 use plumb_mavlink::{Autopilot, Framing, Home, Link};
 
+use crate::battery::{Battery, BatteryParams, CAPACITY_RANGE_MAH};
 use crate::board::SimBoard;
 use crate::flightlog::{
     Estimate, FlightLog, LogFrame, LogMeta, Tlog, px4_nav_state, split_frames, statustext, unix_now_us,
@@ -88,6 +89,10 @@ pub struct ServeConfig {
     pub signing_key: Option<[u8; 32]>,
     /// The link that also takes unsigned frames while signing is on.
     pub signing_trusted_link: Option<Link>,
+    /// The flight battery's capacity \[mAh\] (`--battery-mah`).
+    pub battery_mah: f64,
+    /// Its charge at boot, percent (`--battery-start`).
+    pub battery_start_pct: f64,
 }
 
 /// What a serve run reports when it ends.
@@ -159,6 +164,13 @@ impl ServeConfig {
                 "--instance {}: 0 to {INSTANCE_MAX} (system id i+1 must stay below MAVSDK's 245)",
                 self.instance
             ));
+        }
+        let (lo, hi) = CAPACITY_RANGE_MAH;
+        if !(self.battery_mah.is_finite() && (lo..=hi).contains(&self.battery_mah)) {
+            return Err(format!("--battery-mah {}: must be within {lo} to {hi} mAh", self.battery_mah));
+        }
+        if !(self.battery_start_pct.is_finite() && (0.0..=100.0).contains(&self.battery_start_pct)) {
+            return Err(format!("--battery-start {}: must be within 0 to 100 %", self.battery_start_pct));
         }
         self.plant.validate().map_err(|e| e.to_string())?;
         self.sensors.validate()
@@ -281,7 +293,9 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     let mut initial = Plant::hover_state(&cfg.plant, false);
     initial.rotor_omega_rad_s = [0.0; 4];
     let plant = Plant::new(cfg.plant, initial).map_err(|e| e.to_string())?;
-    let mut board = SimBoard::new(plant, Sensors::new(cfg.sensors, 0));
+    let pack = BatteryParams { capacity_mah: cfg.battery_mah, ..BatteryParams::default() };
+    let mut board = SimBoard::new(plant, Sensors::new(cfg.sensors, 0))
+        .with_battery(Battery::new(pack, cfg.battery_start_pct / 100.0));
     board.ground = Some(Ground { z_ned_m: 0.0 });
     board.on_ground = true;
     board.inputs.wind_ned_m_s = nalgebra::Vector3::from(cfg.wind_ned_m_s);

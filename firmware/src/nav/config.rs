@@ -7,6 +7,7 @@
 
 use crate::params::{ParamId as P, Params};
 
+use super::failsafe::FailsafeConfig;
 use super::land_detector::LandDetectorConfig;
 use super::shaper::ShaperLimits;
 
@@ -61,6 +62,8 @@ pub struct NavConfig {
     pub alt_accept_m: f32,
     /// Land detector thresholds.
     pub land: LandDetectorConfig,
+    /// Datalink and battery failsafes.
+    pub failsafe: FailsafeConfig,
 }
 
 impl Default for NavConfig {
@@ -75,7 +78,7 @@ fn delay_us(s: f32) -> Option<u64> {
 }
 
 /// Seconds to microseconds, saturating (the table keeps `s` finite and small).
-fn secs_to_us(s: f32) -> u64 {
+pub(super) fn secs_to_us(s: f32) -> u64 {
     let us = libm::roundf(s.max(0.0) * 1.0e6);
     if us.is_finite() { us as u64 } else { 0 }
 }
@@ -121,6 +124,7 @@ impl NavConfig {
                 low_thrust_frac: v(P::LNDMC_LOW_T_THR),
                 trigger_us: secs_to_us(v(P::LNDMC_TRIG_TIME)),
             },
+            failsafe: FailsafeConfig::from_params(p),
         }
     }
 

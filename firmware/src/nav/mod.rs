@@ -38,7 +38,7 @@
 //! | any | `set_mode(Mission)`, `start_mission(k)` | Mission, if a mission is loaded (refused otherwise) |
 //! | any | `set_mode(Rtl)` | RTL, if home is set (at the first arming) |
 //! | any | `set_mode(Land)`, `land()` | Land |
-//! | any | `set_mode(Offboard)` | Offboard, if a setpoint is ≤ [`OFFBOARD_ACCEPT_US`] old |
+//! | any | `set_mode(Offboard)` | Offboard, if a setpoint is ≤ [`OFFBOARD_ACCEPT_US`] old (positions below home are refused) |
 //! | armed | `takeoff(alt)` | Takeoff to `alt` or `MIS_TAKEOFF_ALT` |
 //! | armed, in air | `reposition(p)` | Hold, flying to `p` |
 //! | disarmed | `arm()` passing the pre-arm checks | armed, same mode (Hold, Takeoff, Mission, Offboard) |
@@ -46,12 +46,15 @@
 //! | Mission | ReturnToLaunch item | RTL (mission COMPLETE) |
 //! | Offboard | no setpoint for `COM_OF_LOSS_T` | Hold (failsafe) |
 //! | armed, in air | navigation invalid for [`NAV_LOSS_FAILSAFE_US`] | Land (failsafe) |
+//! | armed, in air | no ground-station heartbeat for `COM_DL_LOSS_T` (after one) | `NAV_DLL_ACT`: Hold, RTL or Land (failsafe; [`failsafe`]) |
+//! | armed | battery below `BAT_LOW_THR` | warning only |
+//! | armed, in air | battery below `BAT_CRIT_THR`, `BAT_EMERGEN_THR` | `COM_LOW_BAT_ACT`: RTL or Land (failsafe) |
 //! | armed, idle on ground | `COM_DISARM_LAND` after a landing | disarmed, Hold |
 //! | armed, idle on ground | `COM_DISARM_PRFLT` without a takeoff | disarmed, same mode |
 //! | armed, in air | `disarm(false)` | refused; `disarm(true)` kills |
 //!
 //! Pre-arm checks, in order: navigation present and finite, recent ([`crate::flight::NAV_TIMEOUT_US`]),
-//! tilt ≤ `PLB_ARM_TILT`, no failsafe, a mode that allows arming (RTL and Land do not, as
+//! tilt ≤ `PLB_ARM_TILT`, no failsafe (a critical battery is one), a mode that allows arming (RTL and Land do not, as
 //! PX4; Mission needs items, Offboard recent setpoints).
 //!
 //! # Landed state
@@ -69,6 +72,7 @@
 //! is a trajectory its sender has shaped and is passed through.
 
 pub mod config;
+pub mod failsafe;
 pub mod land_detector;
 pub mod mission;
 pub mod mode;
@@ -80,6 +84,7 @@ mod types;
 mod tests;
 
 pub use config::NavConfig;
+pub use failsafe::{BatteryLevel, FailsafeConfig, Reaction};
 pub use mission::{ItemError, MISSION_CAPACITY, Mission, MissionItem, MissionProgress, MissionState};
 pub use mode::{FlightMode, LandedState};
 pub use navigator::{

@@ -2,6 +2,7 @@
 //! the shaper; the mission runner ([`mission_run`]) and the land/RTL phases ([`land`]) are its
 //! own files. See the [module docs](super) for the transition table.
 
+mod failsafes;
 mod land;
 mod mission_run;
 
@@ -14,6 +15,7 @@ use crate::pos_ibks::PosRef;
 use crate::timing::DT_S;
 
 use super::config::NavConfig;
+use super::failsafe::FailsafeMonitor;
 use super::land_detector::{LandDetector, LandDetectorInput, LandTransition};
 use super::mission::{
     ItemError, MAX_ITEM_ALT_M, MAX_ITEM_DISTANCE_M, Mission, MissionProgress, MissionState,
@@ -116,6 +118,7 @@ pub struct Navigator {
     offboard: Option<(OffboardSetpoint, Instant)>,
     failsafe: Option<Failsafe>,
     external_failsafe: bool,
+    failsafes: FailsafeMonitor,
     landed_state: LandedState,
     pending: NavEvents,
     stats: NavStats,
@@ -149,6 +152,7 @@ impl Navigator {
             offboard: None,
             failsafe: None,
             external_failsafe: false,
+            failsafes: FailsafeMonitor::new(),
             landed_state: LandedState::OnGround,
             pending: NavEvents::new(),
             stats: NavStats::default(),
@@ -204,7 +208,11 @@ impl Navigator {
 
     /// The failsafe in force, if any.
     pub fn failsafe(&self) -> Option<Failsafe> {
-        self.failsafe.or(if self.external_failsafe { Some(Failsafe::External) } else { None })
+        self.failsafe.or_else(|| self.monitor_failsafe()).or(if self.external_failsafe {
+            Some(Failsafe::External)
+        } else {
+            None
+        })
     }
 
     /// Counters.
@@ -382,6 +390,12 @@ impl Navigator {
             self.stats.setpoints_refused = self.stats.setpoints_refused.wrapping_add(1);
             return Err(NavRefusal::InvalidArgument);
         }
+        // Issue 11: a position 1e6 m down drove the vehicle into the ground. Home level is the
+        // only ground the navigator knows; a position at it (a landing) is accepted.
+        if sp.pos_ned_m.is_some_and(|p| p.z > self.home_z()) {
+            self.stats.setpoints_refused = self.stats.setpoints_refused.wrapping_add(1);
+            return Err(NavRefusal::BelowGround);
+        }
         self.offboard = Some((sp, now));
         Ok(())
     }
@@ -476,6 +490,7 @@ impl Navigator {
             self.emit(NavEvent::Failsafe(Failsafe::OffboardLoss));
             self.enter_mode(FlightMode::Hold);
         }
+        self.run_failsafes(now);
 
         let mut g = if self.armed { self.guidance(vs, now) } else { Guidance::GroundIdle };
         if self.detector.landed() && !self.wants_liftoff(&g, vs) {
@@ -591,6 +606,7 @@ impl Navigator {
 
     /// An operator's mode command ends the offboard-loss failsafe (its reaction is over).
     fn operator_took_over(&mut self) {
+        self.failsafes.operator_took_over();
         if self.failsafe == Some(Failsafe::OffboardLoss) {
             self.failsafe = None;
         }

@@ -20,6 +20,8 @@ const TAU_V_S: f32 = 0.2;
 /// Largest acceleration of the model \[m/s²\].
 const A_MAX_M_S2: f32 = 8.0;
 
+mod failsafes;
+
 struct Sim {
     nav: Navigator,
     p: Vector3<f32>,

@@ -7,6 +7,7 @@ use plumb_hal::{Instant, NavSample};
 use crate::flight::Setpoint;
 use crate::math::{GRAVITY_M_S2, finite3};
 
+use super::failsafe::{BatteryLevel, Reaction};
 use super::mission::MissionProgress;
 use super::mode::{FlightMode, LandedState};
 
@@ -112,6 +113,11 @@ pub enum Failsafe {
     NavigationLoss,
     /// Raised by the integrating layer (battery, data link, geofence); it chooses the reaction.
     External,
+    /// No ground-station heartbeat for `COM_DL_LOSS_T` in the air; `NAV_DLL_ACT` reacted.
+    DatalinkLoss(Reaction),
+    /// The battery fell below `BAT_LOW_THR`, `BAT_CRIT_THR` or `BAT_EMERGEN_THR`;
+    /// `COM_LOW_BAT_ACT` reacted (Low only warns and is never in force).
+    Battery(BatteryLevel, Reaction),
 }
 
 /// Why the motors were disarmed.
@@ -154,6 +160,8 @@ pub enum NavEvent {
     MissionComplete,
     /// A failsafe was raised.
     Failsafe(Failsafe),
+    /// Ground-station heartbeats came back after a datalink failsafe (its reaction stays).
+    DatalinkRegained,
 }
 
 /// What the navigator produces each period.
@@ -203,6 +211,8 @@ pub enum NavRefusal {
     InAir,
     /// A parameter was not finite or out of range.
     InvalidArgument,
+    /// A position setpoint below home (the ground).
+    BelowGround,
 }
 
 impl NavRefusal {
@@ -221,6 +231,7 @@ impl NavRefusal {
             NavRefusal::NotInAir => "Denied: not in air",
             NavRefusal::InAir => "Disarm: vehicle in air",
             NavRefusal::InvalidArgument => "Denied: invalid argument",
+            NavRefusal::BelowGround => "Denied: position below the ground",
         }
     }
 
