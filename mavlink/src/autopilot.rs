@@ -708,6 +708,43 @@ mod tests {
     }
 
     #[test]
+    fn only_ground_station_heartbeats_keep_the_datalink_and_its_loss_shows_in_heartbeat() {
+        use crate::frame::FrameWriter;
+        use mavlink::dialects::common::{HEARTBEAT_DATA, MavMessage, MavType};
+        let hb = |w: &mut FrameWriter, mavtype: MavType| {
+            let mut buf = [0u8; 64];
+            let msg = MavMessage::HEARTBEAT(HEARTBEAT_DATA { mavtype, ..HEARTBEAT_DATA::default() });
+            let n = w.encode(&msg, &mut buf).unwrap_or(0);
+            buf[..n].to_vec()
+        };
+        let (mut ap, mut t) = airborne(5.0, HOVER_M_S);
+        let mut gcs = FrameWriter::new(245, 190);
+        let mut other = FrameWriter::new(42, 1);
+        assert!(ap.receive(0, &hb(&mut gcs, MavType::MAV_TYPE_GCS)));
+        assert_eq!(ap.endpoint().gcs_heartbeat(), Some(t));
+        let mut s = NavSample::at_rest(t, GRAVITY_M_S2);
+        s.pos_ned_m.z = -5.0;
+        s.vel_ned_m_s = HOVER_M_S;
+        // 11 s of another vehicle's and a companion computer's heartbeats: not a ground station.
+        for k in 0..1100 {
+            t = t.add_micros(PERIOD_US);
+            s.t_valid = t;
+            ap.begin(t);
+            if k % 100 == 0 {
+                assert!(ap.receive(0, &hb(&mut other, MavType::MAV_TYPE_QUADROTOR)));
+                assert!(ap.receive(1, &hb(&mut other, MavType::MAV_TYPE_ONBOARD_CONTROLLER)));
+            }
+            ap.step(&Readings::nav(s));
+        }
+        assert_eq!(ap.navigator().mode(), FlightMode::Rtl, "NAV_DLL_ACT 2 (RTL)");
+        assert_eq!(ap.vehicle.status().state, mav::SystemState::Critical);
+        let said = core::iter::from_fn(|| ap.vehicle.next_event()).any(
+            |e| matches!(e, Event::StatusText(t) if t.text.as_str() == "Failsafe: data link lost, returning"),
+        );
+        assert!(said);
+    }
+
+    #[test]
     fn a_nan_takeoff_while_hovering_does_not_descend() {
         // Issue 11.6: a NaN takeoff at 5 m went down to MIS_TAKEOFF_ALT (2.5 m).
         let (mut ap, mut t) = airborne(5.0, HOVER_M_S);
