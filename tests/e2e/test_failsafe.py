@@ -33,6 +33,7 @@ class Gcs(Link):
         self.last_beat_wall = 0.0
         self.last_beat_boot_ms = None
         self.texts = []
+        self.consumed = []  # (boot_ms, mAh) from BATTERY_STATUS
         super().__init__(v)
 
     def _tick(self):
@@ -48,6 +49,17 @@ class Gcs(Link):
             self.boot_ms = msg.time_boot_ms
         elif msg.get_type() == "STATUSTEXT":
             self.texts.append((self.boot_ms, msg.severity, msg.text))
+        elif msg.get_type() == "BATTERY_STATUS" and self.boot_ms is not None:
+            self.consumed.append((self.boot_ms, msg.current_consumed))
+
+    def remaining_at(self, boot_ms, capacity_mah, start):
+        """The remaining fraction at `boot_ms`, from the charge used (BATTERY_STATUS at 1 Hz,
+        interpolated), or None outside the samples."""
+        for (t0, c0), (t1, c1) in zip(self.consumed, self.consumed[1:]):
+            if t0 <= boot_ms <= t1 and t1 > t0:
+                used = c0 + (c1 - c0) * (boot_ms - t0) / (t1 - t0)
+                return start - used / capacity_mah
+        return None
 
     def recv(self, kind, timeout_s=10.0, cond=None):
         kinds = [kind] if isinstance(kind, str) else list(kind)
@@ -195,16 +207,23 @@ def test_nearly_empty_battery_warns_at_bat_low_thr_and_returns_at_bat_crit_thr(v
     assert low is not None, f"no low-battery warning; texts {gcs.texts}, remaining {[r[1] for r in remaining]}"
     assert low.severity == M.MAV_SEVERITY_WARNING
     before = [r for r in remaining][-1][1]
-    print(f"low-battery warning with SYS_STATUS last at {before} %")
+    t_low = gcs.boot_ms
     assert 14 <= before <= 15, before  # BAT_LOW_THR 0.15
     hb = gcs.recv("HEARTBEAT", 3)
+    frac_low = gcs.remaining_at(t_low, 5000, 0.17)
+    print(f"low-battery warning at remaining {frac_low:.4f} (SYS_STATUS last at {before} %)")
+    assert frac_low is not None and abs(frac_low - 0.15) < 0.003, frac_low
     assert px4_mode(hb.custom_mode) == (PX4_MAIN_AUTO, PX4_SUB_LOITER), "a warning must not change the mode"
 
     rtl = watch(lambda m: m.get_type() == "HEARTBEAT" and px4_mode(m.custom_mode) == (PX4_MAIN_AUTO, PX4_SUB_RTL), 60)
     assert rtl is not None, f"no RTL at critical; texts {gcs.texts}"
     at = remaining[-1][1]
-    print(f"critical-battery action (RTL) with SYS_STATUS last at {at} %")
+    t_crit = gcs.boot_ms
     assert 6 <= at <= 7, at  # BAT_CRIT_THR 0.07
+    gcs.recv("BATTERY_STATUS", 3)
+    frac_crit = gcs.remaining_at(t_crit, 5000, 0.17)
+    print(f"critical-battery action (RTL) at remaining {frac_crit:.4f} (SYS_STATUS last at {at} %)")
+    assert frac_crit is not None and abs(frac_crit - 0.07) < 0.003, frac_crit
     assert rtl.system_status == M.MAV_STATE_CRITICAL
     t = gcs.text(lambda s: "critical battery" in s.lower(), 5)
     assert t is not None and t[1] == M.MAV_SEVERITY_CRITICAL, gcs.texts
