@@ -745,6 +745,43 @@ mod tests {
     }
 
     #[test]
+    fn battery_levels_show_in_heartbeat_and_sys_status_health_as_px4() {
+        use plumb_hal::{BatteryStatus, BoardStatus};
+        let (mut ap, mut t) = airborne(5.0, HOVER_M_S);
+        let mut s = NavSample::at_rest(t, GRAVITY_M_S2);
+        s.pos_ned_m.z = -5.0;
+        s.vel_ned_m_s = HOVER_M_S;
+        let mut fly = |ap: &mut Autopilot<8>, remaining: f32| {
+            t = t.add_micros(PERIOD_US);
+            s.t_valid = t;
+            ap.begin(t);
+            let battery =
+                BatteryStatus { voltage_v: 44.0, remaining: Some(remaining), ..BatteryStatus::default() };
+            let status =
+                BoardStatus { battery: Some(battery), health: Some(SensorHealth::ALL_OK), gps: None };
+            ap.step(&Readings { nav: s, payload: None, status });
+            (ap.vehicle.status().state, ap.vehicle.telemetry().health.sensors.battery)
+        };
+        // Low: a warning only; Critical: RTL, CRITICAL and unhealthy; Emergency: EMERGENCY.
+        assert_eq!(fly(&mut ap, 0.12), (mav::SystemState::Active, true));
+        assert_eq!(ap.navigator().mode(), FlightMode::Hold);
+        assert_eq!(fly(&mut ap, 0.06), (mav::SystemState::Critical, false));
+        assert_eq!(ap.navigator().mode(), FlightMode::Rtl);
+        assert_eq!(fly(&mut ap, 0.04), (mav::SystemState::Emergency, false));
+        assert_eq!(ap.navigator().mode(), FlightMode::Land);
+        let texts: heapless::Vec<_, 16> = core::iter::from_fn(|| ap.vehicle.next_event())
+            .filter_map(|e| match e {
+                Event::StatusText(t) => Some((t.severity, t.text)),
+                _ => None,
+            })
+            .collect();
+        let has = |sev: Severity, txt: &str| texts.iter().any(|(s, t)| *s == sev && t.as_str() == txt);
+        assert!(has(Severity::Warning, "Low battery level! Return advised"), "{texts:?}");
+        assert!(has(Severity::Critical, "Critical battery level! Returning"), "{texts:?}");
+        assert!(has(Severity::Emergency, "Emergency battery level! Landing"), "{texts:?}");
+    }
+
+    #[test]
     fn a_nan_takeoff_while_hovering_does_not_descend() {
         // Issue 11.6: a NaN takeoff at 5 m went down to MIS_TAKEOFF_ALT (2.5 m).
         let (mut ap, mut t) = airborne(5.0, HOVER_M_S);
