@@ -206,7 +206,8 @@ impl Navigator {
         &self.mission
     }
 
-    /// The failsafe in force, if any.
+    /// The failsafe in force, if any (a datalink or battery failsafe in force carries
+    /// [`Reaction::Continue`](super::failsafe::Reaction): its reaction was reported when raised).
     pub fn failsafe(&self) -> Option<Failsafe> {
         self.failsafe.or_else(|| self.monitor_failsafe()).or(if self.external_failsafe {
             Some(Failsafe::External)
