@@ -61,7 +61,8 @@ uint8_t system_id;uint8_t component_id",
     },
     Topic {
         name: "battery_status",
-        fields: "uint64_t timestamp;float voltage_v;float current_a;float discharged_mah;float remaining;bool connected",
+        fields: "uint64_t timestamp;float voltage_v;float current_a;float discharged_mah;float remaining;bool connected;\
+uint8_t warning",
     },
     Topic {
         name: "plumb_payload",
@@ -140,6 +141,9 @@ pub struct LogFrame {
     pub system_id: u8,
     /// The battery, if the board has a monitor.
     pub battery: Option<BatteryStatus>,
+    /// The core's battery level as PX4's `battery_status.warning`: 0 none, 1 low, 2 critical,
+    /// 3 emergency.
+    pub battery_warning: u8,
 }
 
 /// The global position of a local NED point about `home` (flat earth, as `Home::local_to_global`).
@@ -171,6 +175,7 @@ impl LogFrame {
             nav_state: px4_nav_state(FlightMode::Offboard),
             system_id: 1,
             battery: crate::board::SIM_STATUS.battery,
+            battery_warning: 0,
         }
     }
 }
@@ -350,7 +355,8 @@ impl FlightLog {
                 .f32(b.current_a.unwrap_or(-1.0))
                 .f32(b.consumed_ah.map_or(-1.0, |ah| ah * 1000.0))
                 .f32(b.remaining.unwrap_or(-1.0))
-                .bool(f.battery.is_some());
+                .bool(f.battery.is_some())
+                .u8(f.battery_warning);
             self.data(id::BATTERY, &r);
         }
 

@@ -16,6 +16,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+use plumb_firmware::nav::BatteryLevel;
 use plumb_firmware::params::ParamId;
 use plumb_firmware::tick::BoardLoop;
 use plumb_firmware::timing::PERIOD_US;
@@ -420,6 +421,12 @@ fn serve_frame(
         nav_state: px4_nav_state(ap.navigator().mode()),
         system_id: system_id(cfg.instance),
         battery,
+        battery_warning: match ap.navigator().battery_level() {
+            BatteryLevel::Ok => 0,
+            BatteryLevel::Low => 1,
+            BatteryLevel::Critical => 2,
+            BatteryLevel::Emergency => 3,
+        },
     }
 }
 

@@ -10,6 +10,8 @@ import math
 import struct
 import time
 
+from pyulog import ULog
+
 from conftest import wait_for
 from test_pymavlink import ALT_TOL_M, PX4_MAIN_AUTO, PX4_SUB_LAND, PX4_SUB_LOITER, TAKEOFF_ALT_M, M, Link, \
     arm_and_take_off, px4_mode, upload_mission
@@ -177,9 +179,9 @@ def test_datalink_loss_in_a_mission_lands_with_nav_dll_act_land_and_not_at_all_w
     assert changed is None, f"mode changed to {px4_mode(changed.custom_mode)} with NAV_DLL_ACT 0"
 
 
-def test_nearly_empty_battery_warns_at_bat_low_thr_and_returns_at_bat_crit_thr(vehicle_factory):
+def test_nearly_empty_battery_warns_at_bat_low_thr_and_returns_at_bat_crit_thr(vehicle_factory, tmp_path):
     # A 5 Ah pack started at 17 %: hover draws about 80 A, so 1 % lasts about 2.3 simulated seconds.
-    gcs = Gcs(vehicle_factory("--battery-mah", "5000", "--battery-start", "17"))
+    gcs = Gcs(vehicle_factory("--battery-mah", "5000", "--battery-start", "17", "--log", str(tmp_path)))
     st = gcs.recv("BATTERY_STATUS", 10)
     assert st is not None and 16 <= st.battery_remaining <= 17, st
     # The 12S pack at 17 % rests near 12 x 3.72 V.
@@ -231,6 +233,18 @@ def test_nearly_empty_battery_warns_at_bat_low_thr_and_returns_at_bat_crit_thr(v
     st = gcs.recv("SYS_STATUS", 5)
     bit = M.MAV_SYS_STATUS_SENSOR_BATTERY
     assert st.onboard_control_sensors_present & bit and not st.onboard_control_sensors_health & bit
+
+    # The ULog's battery_status (PX4's topic) shows the pack draining and the levels rising.
+    gcs.v.stop()
+    (ulg,) = tmp_path.glob("*.ulg")
+    bs = ULog(str(ulg), ["battery_status"]).get_dataset("battery_status").data
+    rem, warn, volt = bs["remaining"], bs["warning"], bs["voltage_v"]
+    assert all(b <= a + 1e-6 for a, b in zip(rem, rem[1:])), "remaining rose"
+    assert rem[-1] < 0.07 < 0.15 < rem[0] <= 0.17
+    assert set(warn) >= {0, 1, 2} and all(b >= a for a, b in zip(warn, warn[1:]))
+    first_low = next(i for i, w in enumerate(warn) if w >= 1)
+    assert rem[first_low] < 0.15 <= rem[first_low - 1]
+    assert max(volt) < 46.0 and min(volt) > 40.0
 
 
 def test_battery_options_are_validated_before_anything_prints(vehicle_factory):
