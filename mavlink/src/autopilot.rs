@@ -84,7 +84,7 @@ fn item_error(e: ItemError) -> MissionError {
 
 /// The STATUSTEXT of a navigator event, if it has one.
 fn event_text(e: NavEvent) -> Option<(Severity, &'static str)> {
-    use nav::{DisarmReason as Why, Failsafe as Fs};
+    use nav::{BatteryLevel as Lv, DisarmReason as Why, Failsafe as Fs, Reaction as Re};
     Some(match e {
         NavEvent::Armed => (Severity::Info, "Armed"),
         NavEvent::Disarmed(Why::Command) => (Severity::Info, "Disarmed"),
@@ -98,6 +98,26 @@ fn event_text(e: NavEvent) -> Option<(Severity, &'static str)> {
         NavEvent::Failsafe(Fs::OffboardLoss) => (Severity::Critical, "Failsafe: offboard lost, holding"),
         NavEvent::Failsafe(Fs::NavigationLoss) => (Severity::Critical, "Failsafe: navigation lost, landing"),
         NavEvent::Failsafe(Fs::External) => (Severity::Critical, "Failsafe"),
+        NavEvent::Failsafe(Fs::DatalinkLoss(r)) => (
+            Severity::Critical,
+            match r {
+                Re::Hold => "Failsafe: data link lost, holding",
+                Re::Rtl => "Failsafe: data link lost, returning",
+                Re::Land => "Failsafe: data link lost, landing",
+                Re::Warn | Re::Continue => "Failsafe: data link lost",
+            },
+        ),
+        NavEvent::DatalinkRegained => (Severity::Info, "Data link regained"),
+        // PX4's battery texts and severities (warning, critical, emergency).
+        NavEvent::Failsafe(Fs::Battery(level, r)) => match (level, r) {
+            (Lv::Ok | Lv::Low, _) => (Severity::Warning, "Low battery level! Return advised"),
+            (Lv::Critical, Re::Rtl) => (Severity::Critical, "Critical battery level! Returning"),
+            (Lv::Critical, Re::Land) => (Severity::Critical, "Critical battery level! Landing"),
+            (Lv::Critical, _) => (Severity::Critical, "Critical battery level! Land now"),
+            (Lv::Emergency, Re::Rtl) => (Severity::Emergency, "Emergency battery level! Returning"),
+            (Lv::Emergency, Re::Land) => (Severity::Emergency, "Emergency battery level! Landing"),
+            (Lv::Emergency, _) => (Severity::Emergency, "Emergency battery level! Land now"),
+        },
         NavEvent::ModeChanged(_)
         | NavEvent::LandedStateChanged(_)
         | NavEvent::MissionItemReached(_)
@@ -155,11 +175,19 @@ impl<const N: usize> AutopilotVehicle<N> {
 
     fn refresh_status(&mut self) {
         let armed = self.navigator.is_armed();
+        // PX4's HEARTBEAT: CRITICAL while armed with a failsafe in force; EMERGENCY at the
+        // battery's emergency level.
+        let state = match self.navigator.failsafe() {
+            _ if !armed => mav::SystemState::Standby,
+            Some(nav::Failsafe::Battery(nav::BatteryLevel::Emergency, _)) => mav::SystemState::Emergency,
+            Some(_) => mav::SystemState::Critical,
+            None => mav::SystemState::Active,
+        };
         self.status = VehicleStatus {
             armed,
             mode: self.navigator.mode().into(),
             landed: self.navigator.landed_state(),
-            state: if armed { mav::SystemState::Active } else { mav::SystemState::Standby },
+            state,
         };
     }
 
@@ -200,6 +228,8 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
             baro: ok && h.baro,
             gps: ok && h.gps,
             ahrs: ok && h.ahrs,
+            // As PX4's battery check: unhealthy at the critical level and below.
+            battery: h.battery && self.navigator.battery_level() < nav::BatteryLevel::Critical,
             ..h
         };
         t.health = mav::Health { sensors, rc: None, prearm: ok && !self.navigator.is_armed() };
@@ -525,6 +555,11 @@ impl<const N: usize> Stack for Autopilot<N> {
             v.last_sample = Some(*nav_sample);
         }
         let mass = v.core.gains().mass_kg;
+        // The failsafes' inputs: the ground station's last heartbeat, the board's battery.
+        if let Some(t) = self.endpoint.gcs_heartbeat() {
+            v.navigator.gcs_heartbeat(t);
+        }
+        v.navigator.set_battery_remaining(readings.status.battery.and_then(|b| b.remaining));
         let state = VehicleState::from_nav(nav_sample, v.thrust_0_n, mass);
         let out = v.navigator.step(&state, now);
         if out.armed && !v.core.is_armed() {
@@ -670,6 +705,80 @@ mod tests {
         // Disarmed: everything within range.
         let (mut ap, _) = ready();
         assert_eq!(ap.vehicle.param_set(ParamId::PLB_MASS.index() as u16, 20.0), Ok(()));
+    }
+
+    #[test]
+    fn only_ground_station_heartbeats_keep_the_datalink_and_its_loss_shows_in_heartbeat() {
+        use crate::frame::FrameWriter;
+        use mavlink::dialects::common::{HEARTBEAT_DATA, MavMessage, MavType};
+        let hb = |w: &mut FrameWriter, mavtype: MavType| {
+            let mut buf = [0u8; 64];
+            let msg = MavMessage::HEARTBEAT(HEARTBEAT_DATA { mavtype, ..HEARTBEAT_DATA::default() });
+            let n = w.encode(&msg, &mut buf).unwrap_or(0);
+            buf[..n].to_vec()
+        };
+        let (mut ap, mut t) = airborne(5.0, HOVER_M_S);
+        let mut gcs = FrameWriter::new(245, 190);
+        let mut other = FrameWriter::new(42, 1);
+        assert!(ap.receive(0, &hb(&mut gcs, MavType::MAV_TYPE_GCS)));
+        assert_eq!(ap.endpoint().gcs_heartbeat(), Some(t));
+        let mut s = NavSample::at_rest(t, GRAVITY_M_S2);
+        s.pos_ned_m.z = -5.0;
+        s.vel_ned_m_s = HOVER_M_S;
+        // 11 s of another vehicle's and a companion computer's heartbeats: not a ground station.
+        for k in 0..1100 {
+            t = t.add_micros(PERIOD_US);
+            s.t_valid = t;
+            ap.begin(t);
+            if k % 100 == 0 {
+                assert!(ap.receive(0, &hb(&mut other, MavType::MAV_TYPE_QUADROTOR)));
+                assert!(ap.receive(1, &hb(&mut other, MavType::MAV_TYPE_ONBOARD_CONTROLLER)));
+            }
+            ap.step(&Readings::nav(s));
+        }
+        assert_eq!(ap.navigator().mode(), FlightMode::Rtl, "NAV_DLL_ACT 2 (RTL)");
+        assert_eq!(ap.vehicle.status().state, mav::SystemState::Critical);
+        let said = core::iter::from_fn(|| ap.vehicle.next_event()).any(
+            |e| matches!(e, Event::StatusText(t) if t.text.as_str() == "Failsafe: data link lost, returning"),
+        );
+        assert!(said);
+    }
+
+    #[test]
+    fn battery_levels_show_in_heartbeat_and_sys_status_health_as_px4() {
+        use plumb_hal::{BatteryStatus, BoardStatus};
+        let (mut ap, mut t) = airborne(5.0, HOVER_M_S);
+        let mut s = NavSample::at_rest(t, GRAVITY_M_S2);
+        s.pos_ned_m.z = -5.0;
+        s.vel_ned_m_s = HOVER_M_S;
+        let mut fly = |ap: &mut Autopilot<8>, remaining: f32| {
+            t = t.add_micros(PERIOD_US);
+            s.t_valid = t;
+            ap.begin(t);
+            let battery =
+                BatteryStatus { voltage_v: 44.0, remaining: Some(remaining), ..BatteryStatus::default() };
+            let status =
+                BoardStatus { battery: Some(battery), health: Some(SensorHealth::ALL_OK), gps: None };
+            ap.step(&Readings { nav: s, payload: None, status });
+            (ap.vehicle.status().state, ap.vehicle.telemetry().health.sensors.battery)
+        };
+        // Low: a warning only; Critical: RTL, CRITICAL and unhealthy; Emergency: EMERGENCY.
+        assert_eq!(fly(&mut ap, 0.12), (mav::SystemState::Active, true));
+        assert_eq!(ap.navigator().mode(), FlightMode::Hold);
+        assert_eq!(fly(&mut ap, 0.06), (mav::SystemState::Critical, false));
+        assert_eq!(ap.navigator().mode(), FlightMode::Rtl);
+        assert_eq!(fly(&mut ap, 0.04), (mav::SystemState::Emergency, false));
+        assert_eq!(ap.navigator().mode(), FlightMode::Land);
+        let texts: heapless::Vec<_, 16> = core::iter::from_fn(|| ap.vehicle.next_event())
+            .filter_map(|e| match e {
+                Event::StatusText(t) => Some((t.severity, t.text)),
+                _ => None,
+            })
+            .collect();
+        let has = |sev: Severity, txt: &str| texts.iter().any(|(s, t)| *s == sev && t.as_str() == txt);
+        assert!(has(Severity::Warning, "Low battery level! Return advised"), "{texts:?}");
+        assert!(has(Severity::Critical, "Critical battery level! Returning"), "{texts:?}");
+        assert!(has(Severity::Emergency, "Emergency battery level! Landing"), "{texts:?}");
     }
 
     #[test]
