@@ -287,6 +287,13 @@ params! {
     RTL_CONE_ANG: Int = 45.0, unit "deg", min 0.0, max 90.0;
     /// RTL comes down over home to this altitude at the mission speeds before it lands.
     RTL_DESCEND_ALT: Float = 30.0, unit "m", min 2.0, max 100.0;
+    /// Geofence breach action (PX4 values): 0 none, 1 warning, 2 Hold, 3 RTL, 4 terminate
+    /// (Plumb lands instead), 5 Land.
+    GF_ACTION: Int = 2.0, unit "", min 0.0, max 5.0;
+    /// Geofence: largest horizontal distance from home (0: off).
+    GF_MAX_HOR_DIST: Float = 0.0, unit "m", min 0.0, max 10000.0;
+    /// Geofence: largest height above home (0: off).
+    GF_MAX_VER_DIST: Float = 0.0, unit "m", min 0.0, max 1000.0;
     /// Auto-disarm this long after landing is detected (0 or less: off).
     COM_DISARM_LAND: Float = 2.0, unit "s", min -1.0, max 20.0;
     /// Auto-disarm this long after arming if the vehicle never takes off (0 or less: off).

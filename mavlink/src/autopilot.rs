@@ -25,6 +25,7 @@ use plumb_firmware::params::{ChangeWhen, PARAM_COUNT, ParamError, ParamId, Param
 use plumb_firmware::tick::Stack;
 use plumb_hal::{GpsFix, GpsStatus, Instant, MOTOR_COUNT, NavSample, Readings, SensorHealth};
 
+use crate::fence::{self, PlanItem, PlanKind, PlanList, PlanRefusal};
 use crate::geo::check_lat_lon;
 use crate::{
     self as mav, Endpoint, Event, EventQueue, Framing, Home, Link, MissionCommand, MissionError, MissionList,
@@ -45,6 +46,11 @@ pub struct AutopilotVehicle<const N: usize> {
     home: Home,
     /// The accepted mission as uploaded, for download (one navigator item per MAVLink item).
     mission: MissionList,
+    /// The accepted fence and rally items as uploaded, for download.
+    fence_items: PlanList,
+    rally_items: PlanList,
+    /// When the last "offboard setpoint outside the fence" STATUSTEXT went out (one a second).
+    fence_text_at: Option<Instant>,
     last_sample: Option<NavSample>,
     /// The board's last readings besides navigation (payload, battery, GPS, health).
     board: Readings,
@@ -99,11 +105,36 @@ fn event_text(e: NavEvent) -> Option<(Severity, &'static str)> {
         NavEvent::Failsafe(Fs::NavigationLoss) => (Severity::Critical, "Failsafe: navigation lost, landing"),
         NavEvent::Failsafe(Fs::External) => (Severity::Critical, "Failsafe"),
         NavEvent::ModeChanged(_)
+        | NavEvent::GeofenceBreach(..)
         | NavEvent::LandedStateChanged(_)
         | NavEvent::MissionItemReached(_)
         | NavEvent::RepositionReached
         | NavEvent::MissionCurrent(_) => return None,
     })
+}
+
+/// "Mission item 3: outside the inclusion fence".
+fn mission_fence_text(index: usize, v: nav::FenceViolation) -> StatusText {
+    use core::fmt::Write as _;
+    let mut s: heapless::String<80> = heapless::String::new();
+    let _ = write!(s, "Mission item {index}: {}", v.reason());
+    StatusText::new(Severity::Warning, &s)
+}
+
+/// "Fence breach: outside the inclusion fence, hold" (≤ 50 bytes for every reason and action).
+fn breach_text(v: nav::FenceViolation, action: nav::FenceAction) -> Option<StatusText> {
+    use core::fmt::Write as _;
+    use nav::FenceAction as A;
+    let what = match action {
+        A::None => return None,
+        A::Warning => "",
+        A::Hold => ", hold",
+        A::Rtl => ", RTL",
+        A::Land => ", land",
+    };
+    let mut s: heapless::String<80> = heapless::String::new();
+    let _ = write!(s, "Fence breach: {}{what}", v.reason());
+    Some(StatusText::new(Severity::Critical, &s))
 }
 
 fn finite_or_none(v: f32) -> Option<f32> {
@@ -159,8 +190,49 @@ impl<const N: usize> AutopilotVehicle<N> {
             armed,
             mode: self.navigator.mode().into(),
             landed: self.navigator.landed_state(),
-            state: if armed { mav::SystemState::Active } else { mav::SystemState::Standby },
+            // A geofence breach in the air is a failsafe: MAV_STATE_CRITICAL, as PX4.
+            state: match (armed, self.navigator.fence_breach()) {
+                (true, Some(_)) => mav::SystemState::Critical,
+                (true, None) => mav::SystemState::Active,
+                (false, _) => mav::SystemState::Standby,
+            },
         };
+    }
+
+    /// Validate and store a whole fence or rally list (uploads and plan files alike); on a
+    /// refusal a STATUSTEXT names the item and the old list stays.
+    fn accept_plan(&mut self, kind: PlanKind, items: &[PlanItem]) -> Result<(), PlanRefusal> {
+        let r = self.store_plan(kind, items);
+        if let Err(e) = &r {
+            self.push(Event::StatusText(fence::refusal_text(kind, e.index, e.reason)));
+        }
+        r
+    }
+
+    fn store_plan(&mut self, kind: PlanKind, items: &[PlanItem]) -> Result<(), PlanRefusal> {
+        let no_space = PlanRefusal { index: 0, error: MissionError::NoSpace, reason: "too many items" };
+        let mut copy = PlanList::new();
+        if items.len() > kind.capacity() || copy.extend_from_slice(items).is_err() {
+            return Err(no_space);
+        }
+        match kind {
+            PlanKind::Fence => {
+                let f = fence::fence_from_items(items, &self.home)?;
+                self.navigator.load_fence(&f);
+                self.fence_items = copy;
+                // PX4 re-checks the mission against a new fence; it cannot start while outside.
+                if let Err((i, v)) = self.navigator.check_mission_fence(self.navigator.mission()) {
+                    let t = mission_fence_text(i, v);
+                    self.push(Event::StatusText(t));
+                }
+            }
+            PlanKind::Rally => {
+                let r = fence::rally_from_items(items, &self.home)?;
+                self.navigator.load_rally(&r);
+                self.rally_items = copy;
+            }
+        }
+        Ok(())
     }
 
     /// In the air in Hold, slower than [`SWITCH_MAX_SPEED_M_S`], with a fresh sample.
@@ -202,7 +274,8 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
             ahrs: ok && h.ahrs,
             ..h
         };
-        t.health = mav::Health { sensors, rc: None, prearm: ok && !self.navigator.is_armed() };
+        let geofence = self.navigator.fence_active().then(|| self.navigator.fence_breach().is_none());
+        t.health = mav::Health { sensors, rc: None, prearm: ok && !self.navigator.is_armed(), geofence };
         let gps = self.board.status.gps.unwrap_or_default();
         t.gps = if ok { gps } else { GpsStatus { fix: GpsFix::NoFix, satellites: 0, ..gps } };
         t.battery = self.board.status.battery.unwrap_or_default();
@@ -356,6 +429,11 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
         for item in items {
             copy.push(*item).map_err(|_| MissionError::NoSpace)?;
         }
+        // PX4 refuses a mission with an item outside the geofence.
+        if let Err((i, v)) = self.navigator.check_mission_fence(&mission) {
+            self.push(Event::StatusText(mission_fence_text(i, v)));
+            return Err(MissionError::Denied);
+        }
         self.navigator.load_mission(&mission);
         self.mission = copy;
         Ok(())
@@ -410,8 +488,40 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
         }
         let acc = if sp.accel_is_force { None } else { acc };
         let o = OffboardSetpoint { pos_ned_m: pos, vel_ned_m_s: vel, acc_ned_m_s2: acc, yaw_rad: sp.yaw_rad };
-        // A refused setpoint (non-finite, or neither position nor velocity) is dropped.
-        let _ = self.navigator.set_offboard_setpoint(o, sp.t_received);
+        // A refused setpoint (non-finite, neither position nor velocity, or outside the fence)
+        // is dropped and counted; outside the fence it is also said, once a second.
+        if let Err(r @ NavRefusal::TargetOutsideFence(_)) =
+            self.navigator.set_offboard_setpoint(o, sp.t_received)
+        {
+            let due = self.fence_text_at.is_none_or(|t| self.now.micros_since(t) >= 1_000_000);
+            if due {
+                self.fence_text_at = Some(self.now);
+                self.text(Severity::Warning, r.reason());
+            }
+        }
+    }
+
+    fn plans_supported(&self) -> bool {
+        true
+    }
+
+    fn plan_accept(&mut self, kind: PlanKind, items: &[PlanItem]) -> Result<(), MissionError> {
+        self.accept_plan(kind, items).map_err(|e| e.error)
+    }
+
+    fn plan_count(&self, kind: PlanKind) -> u16 {
+        match kind {
+            PlanKind::Fence => self.fence_items.len() as u16,
+            PlanKind::Rally => self.rally_items.len() as u16,
+        }
+    }
+
+    fn plan_item(&self, kind: PlanKind, seq: u16) -> Option<PlanItem> {
+        let list = match kind {
+            PlanKind::Fence => &self.fence_items,
+            PlanKind::Rally => &self.rally_items,
+        };
+        list.get(usize::from(seq)).copied()
     }
 
     fn next_event(&mut self) -> Option<Event> {
@@ -428,6 +538,9 @@ impl<const N: usize> Autopilot<N> {
             navigator,
             home,
             mission: MissionList::new(),
+            fence_items: PlanList::new(),
+            rally_items: PlanList::new(),
+            fence_text_at: None,
             last_sample: None,
             board: Readings::nav(NavSample::at_rest(Instant::default(), 0.0)),
             thrust_0_n: 0.0,
@@ -495,6 +608,20 @@ impl<const N: usize> Autopilot<N> {
         self.endpoint.cfg.unix_time_at_boot_us = us;
     }
 
+    /// Load a geofence from its items (mission type FENCE: polygon vertices 5001/5002 with
+    /// param1 the vertex count, circles 5003/5004 with param1 the radius), through the same
+    /// validation as an upload: on a refusal the old fence stays, a STATUSTEXT names the item
+    /// and the reason, and the [`PlanRefusal`] says the same. An empty list clears the fence.
+    /// For plan files (QGC `.plan` geofence sections) loaded at start.
+    pub fn load_fence_items(&mut self, items: &[PlanItem]) -> Result<(), PlanRefusal> {
+        self.vehicle.accept_plan(PlanKind::Fence, items)
+    }
+
+    /// Load the rally points (NAV_RALLY_POINT 5100 items), as [`load_fence_items`](Self::load_fence_items).
+    pub fn load_rally_items(&mut self, items: &[PlanItem]) -> Result<(), PlanRefusal> {
+        self.vehicle.accept_plan(PlanKind::Rally, items)
+    }
+
     /// The last navigation sample the core accepted: what the telemetry reports (for logs).
     pub fn last_sample(&self) -> Option<&NavSample> {
         self.vehicle.last_sample.as_ref()
@@ -541,6 +668,12 @@ impl<const N: usize> Stack for Autopilot<N> {
         for e in &out.events {
             match *e {
                 NavEvent::ModeChanged(_) | NavEvent::LandedStateChanged(_) => v.push(Event::StateChanged),
+                NavEvent::GeofenceBreach(why, action) => {
+                    if let Some(t) = breach_text(why, action) {
+                        v.push(Event::StatusText(t));
+                    }
+                    v.push(Event::StateChanged);
+                }
                 NavEvent::MissionItemReached(seq) => v.push(Event::MissionItemReached(seq)),
                 e => {
                     if let Some((severity, text)) = event_text(e) {
@@ -670,6 +803,78 @@ mod tests {
         // Disarmed: everything within range.
         let (mut ap, _) = ready();
         assert_eq!(ap.vehicle.param_set(ParamId::PLB_MASS.index() as u16, 20.0), Ok(()));
+    }
+
+    #[test]
+    fn every_breach_text_fits_a_statustext() {
+        use nav::{FenceAction as A, FenceViolation as V};
+        for v in [V::OutsideInclusion, V::InsideExclusion, V::MaxHorizontal, V::MaxVertical] {
+            for a in [A::Warning, A::Hold, A::Rtl, A::Land] {
+                let full = breach_text(v, a).map(|t| t.text.len());
+                assert!(full.is_some_and(|n| n < crate::STATUSTEXT_LEN), "{v:?} {a:?}: cut");
+            }
+            assert_eq!(breach_text(v, A::None), None);
+            assert!(nav::NavRefusal::TargetOutsideFence(v).reason().len() <= crate::STATUSTEXT_LEN);
+            assert!(nav::NavRefusal::OutsideFence(v).reason().len() <= crate::STATUSTEXT_LEN);
+        }
+    }
+
+    fn fence_item(cmd: fence::PlanCommand, p1: f32, north: f32, east: f32) -> PlanItem {
+        let g = HOME.local_to_global([north, east, 0.0]);
+        PlanItem {
+            command: cmd,
+            frame: mav::MissionFrame::GlobalInt,
+            params: [p1, 0.0, 0.0, 0.0],
+            lat_e7: g.lat_e7,
+            lon_e7: g.lon_e7,
+            alt_m: 0.0,
+        }
+    }
+
+    #[test]
+    fn fence_and_rally_lists_load_in_process_through_the_upload_validation() {
+        use fence::PlanCommand as C;
+        let (mut ap, _) = ready();
+        let square: [PlanItem; 4] = [(-30.0, -30.0), (30.0, -30.0), (30.0, 30.0), (-30.0, 30.0)]
+            .map(|(n, e)| fence_item(C::PolygonInclusion, 4.0, n, e));
+        assert_eq!(ap.load_fence_items(&square), Ok(()));
+        assert_eq!(ap.navigator().fence().shapes().len(), 1);
+        assert_eq!(ap.vehicle.plan_count(PlanKind::Fence), 4);
+        assert_eq!(ap.vehicle.plan_item(PlanKind::Fence, 2), Some(square[2]));
+        // A refusal names the item, keeps the old fence and says why.
+        let mut bad = square;
+        bad[1].params[0] = 5.0;
+        let r = ap.load_fence_items(&bad);
+        assert_eq!(r.map_err(|e| (e.index, e.error)), Err((1, MissionError::InvalidParam(1))));
+        assert_eq!(ap.vehicle.plan_count(PlanKind::Fence), 4);
+        let said = core::iter::from_fn(|| ap.vehicle.next_event())
+            .any(|e| matches!(e, Event::StatusText(t) if t.text.starts_with("Fence item 1:")));
+        assert!(said);
+        // Rally: one point 20 m north; a fence command there is refused.
+        let rally = [fence_item(C::RallyPoint, 0.0, 20.0, 0.0)];
+        assert_eq!(ap.load_rally_items(&rally), Ok(()));
+        assert!((ap.navigator().rally_points().points()[0].x - 20.0).abs() < 0.05);
+        assert!(ap.load_rally_items(&square[..1]).is_err());
+        // SYS_STATUS: the geofence is present and healthy (not breached, on the ground).
+        assert_eq!(ap.vehicle.telemetry().health.geofence, Some(true));
+        // A mission outside is refused with a text naming the item.
+        let wp = mav::MissionItem {
+            command: MissionCommand::Waypoint,
+            frame: mav::MissionFrame::GlobalRelativeAltInt,
+            params: [0.0; 4],
+            lat_e7: fence_item(C::RallyPoint, 0.0, 40.0, 0.0).lat_e7,
+            lon_e7: HOME.lon_e7,
+            alt_m: 5.0,
+            autocontinue: true,
+        };
+        assert_eq!(ap.vehicle.mission_accept(&[wp]), Err(MissionError::Denied));
+        let said = core::iter::from_fn(|| ap.vehicle.next_event())
+            .any(|e| matches!(e, Event::StatusText(t) if t.text.starts_with("Mission item 0: outside")));
+        assert!(said);
+        // An empty list clears the fence.
+        assert_eq!(ap.load_fence_items(&[]), Ok(()));
+        assert!(ap.navigator().fence().is_empty());
+        assert_eq!(ap.vehicle.telemetry().health.geofence, None);
     }
 
     #[test]

@@ -391,15 +391,18 @@ const V2_MAX_OVERHEAD: usize = crate::frame::V2_HEADER_LEN + crate::frame::CRC_L
 
 /// The vehicle-side MAVLink endpoint for [`LINK_COUNT`] links.
 ///
-/// Budget: about 12 KiB, mostly the per-link outbox ([`OUTBOX_BYTES`]), reply queue
+/// Budget: about 14 KiB, mostly the per-link outbox ([`OUTBOX_BYTES`]), reply queue
 /// ([`REPLY_BYTES`]) and receive buffer
-/// (280 B) and the mission upload staging list ([`crate::MISSION_CAPACITY`] × 32 B); no heap.
+/// (280 B), the mission upload staging list ([`crate::MISSION_CAPACITY`] × 32 B) and the fence
+/// and rally staging list ([`crate::fence::FENCE_ITEMS_MAX`] × 32 B); no heap.
 /// `new` is `const`, so the firmware can hold it in a `static`.
 pub struct Endpoint {
     pub(crate) cfg: Config,
     pub(crate) links: [LinkState; LINK_COUNT],
     pub(crate) upload: Option<Upload>,
     pub(crate) staging: MissionList,
+    /// Fence and rally upload staging ([`crate::fence::FENCE_ITEMS_MAX`] × 32 B).
+    pub(crate) plan_staging: crate::fence::PlanList,
     sent_status: Option<VehicleStatus>,
     sent_mission: Option<(u16, u16, MissionState)>,
     signing: Option<Signing>,
@@ -418,6 +421,7 @@ impl Endpoint {
             links: [LinkState::new(cfg.system_id), LinkState::new(cfg.system_id)],
             upload: None,
             staging: heapless::Vec::new(),
+            plan_staging: heapless::Vec::new(),
             sent_status: None,
             sent_mission: None,
             signing: None,

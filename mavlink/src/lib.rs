@@ -39,17 +39,18 @@
 //! | [`REPLY_BYTES`] per link | 2 KiB | replies a client waits on (ACKs, mission protocol, parameter answers), [`REPLY_QUOTA_BYTES`] per sender and tick |
 //! | receive buffer per link | 280 B | one signed v2 frame with a full payload ([`frame::MAX_RX_FRAME_LEN`]) |
 //! | [`MISSION_CAPACITY`] | 64 items × 32 B | upload staging; see the constant |
+//! | [`fence::FENCE_ITEMS_MAX`] | 72 items × 32 B | fence and rally upload staging (see [`fence`]) |
 //! | [`EVENT_QUEUE_LEN`] | 16 events | the vehicle's queue, drained [`EVENTS_PER_POLL`] per poll |
 //! | streams | [`STREAM_COUNT`] per link | the default set of mavsdk.md §11 |
 //!
-//! The whole [`Endpoint`] is about 12 KiB of RAM. Only the ~15 messages it receives and the
+//! The whole [`Endpoint`] is about 14 KiB of RAM. Only the ~15 messages it receives and the
 //! ~21 it sends are parsed and serialised, so the firmware does not link the whole dialect:
 //! a monomorphised endpoint is ~35 KB of Cortex-M4 code (opt-level "s", LTO).
 //!
 //! # Known limits
 //!
-//! FTP (every request gets a NAK at once), PARAM_EXT, SET_ATTITUDE_TARGET, geofence and rally
-//! points are not served; one mission upload at a time; STATUSTEXT is cut at 50 bytes (not
+//! FTP (every request gets a NAK at once), PARAM_EXT and SET_ATTITUDE_TARGET are not served;
+//! one mission, fence or rally upload at a time ([`fence`]: mission types 1 and 2); STATUSTEXT is cut at 50 bytes (not
 //! chunked). Signing ([`signing`], [`Endpoint::set_signing`]) keeps its key and time in RAM
 //! only: no key store behind the hal's storage yet, so the time is not persisted across a reboot.
 #![no_std]
@@ -63,6 +64,7 @@
 pub mod autopilot;
 mod commands;
 mod endpoint;
+pub mod fence;
 // The frame parser indexes its buffer at offsets checked against the frame length first
 // (left as it is: the resynchronising reader is proptested and the decode path is timed).
 #[allow(clippy::indexing_slicing)]

@@ -5,13 +5,16 @@
 //! (here, then by the vehicle) → after the last one the whole list goes to
 //! [`Vehicle::mission_accept`] → MISSION_ACK. Any refusal ends the transfer with the matching
 //! MISSION_ACK error and the old mission stays. Download, clear and set-current are stateless.
-//! Only mission type MISSION is stored; fence and rally are empty.
+//! Mission types MISSION, FENCE and RALLY ([`crate::fence`]) run the same transfer; a fence or
+//! rally list is checked as a whole after its last item ([`Vehicle::plan_accept`]), and every
+//! refusal of one is also a STATUSTEXT naming the item and the reason.
 
 // MAVSDK 4.1, QGC and pymavlink still use PING, MISSION_SET_CURRENT, BODY_NED and the *_INT
 // frames, which the dialect marks deprecated; a vehicle must keep answering them.
 #![allow(deprecated)]
 
 use crate::endpoint::{Endpoint, Link, Peer, bump};
+use crate::fence::{self, PlanKind};
 use crate::geo::check_lat_lon;
 use crate::streams;
 use crate::vehicle::{
@@ -34,6 +37,44 @@ pub(crate) struct Upload {
     next: u16,
     last_request: Instant,
     retries: u8,
+    /// `None`: the mission; else a fence or rally list.
+    kind: Option<PlanKind>,
+}
+
+/// The plan of a `mission_type`: `Ok(None)` the mission, `Err` a type not served.
+fn plan_of(mission_type: u8) -> Result<Option<PlanKind>, ()> {
+    match mission_type {
+        MISSION_TYPE_MISSION => Ok(None),
+        MISSION_TYPE_FENCE => Ok(Some(PlanKind::Fence)),
+        MISSION_TYPE_RALLY => Ok(Some(PlanKind::Rally)),
+        _ => Err(()),
+    }
+}
+
+fn type_of(kind: Option<PlanKind>) -> u8 {
+    match kind {
+        None => MISSION_TYPE_MISSION,
+        Some(PlanKind::Fence) => MISSION_TYPE_FENCE,
+        Some(PlanKind::Rally) => MISSION_TYPE_RALLY,
+    }
+}
+
+/// Clear a fence or rally list; a vehicle without that storage has nothing to clear.
+fn clear_plan(vehicle: &mut impl Vehicle, kind: PlanKind) -> Result<(), MissionError> {
+    match vehicle.plan_accept(kind, &[]) {
+        Err(MissionError::Unsupported) => Ok(()),
+        r => r,
+    }
+}
+
+fn convert_error_reason(e: MissionError) -> &'static str {
+    match e {
+        MissionError::Unsupported => "unsupported command",
+        MissionError::UnsupportedFrame => "unsupported frame",
+        MissionError::InvalidX | MissionError::InvalidY => "coordinate not on Earth",
+        MissionError::InvalidZ => "altitude not finite",
+        _ => "refused",
+    }
 }
 
 fn result_of(e: MissionError) -> MavMissionResult {
@@ -140,22 +181,19 @@ impl Endpoint {
     fn request_next_item(&mut self, now: Instant) {
         let Some(u) = &mut self.upload else { return };
         u.last_request = now;
-        let (link, msg) = (
-            u.link,
-            MavMessage::MISSION_REQUEST_INT(mav::MISSION_REQUEST_INT_DATA {
-                seq: u.next,
-                target_system: u.peer.system_id,
-                target_component: u.peer.component_id,
-            }),
-        );
-        self.queue(link, &msg);
+        let (link, u) = (u.link, *u);
+        // Raw: the dialect's struct has no `mission_type`, which a fence upload needs.
+        let req = wire::mission_request_int(u.next, u.peer.system_id, u.peer.component_id, type_of(u.kind));
+        let (id, crc) = (mav::MISSION_REQUEST_INT_DATA::ID, mav::MISSION_REQUEST_INT_DATA::EXTRA_CRC);
+        self.link_mut(link).push_raw(id, crc, &req);
     }
 
-    /// End the upload with an error ACK; the accepted mission is untouched.
+    /// End the upload with an error ACK; the accepted mission (fence, rally) is untouched.
     fn abort_upload(&mut self, e: MissionError) {
         if let Some(u) = self.upload.take() {
             self.staging.clear();
-            self.mission_ack(u.link, u.peer, result_of(e), MISSION_TYPE_MISSION);
+            self.plan_staging.clear();
+            self.mission_ack(u.link, u.peer, result_of(e), type_of(u.kind));
         }
     }
 
@@ -176,9 +214,13 @@ impl Endpoint {
         if !self.for_us(m.target_system, m.target_component) {
             return self.count_ignored(link);
         }
-        if mission_type != MISSION_TYPE_MISSION {
+        let kind = match plan_of(mission_type) {
+            Ok(Some(_)) if !vehicle.plans_supported() => Err(()),
+            k => k,
+        };
+        let Ok(kind) = kind else {
             return self.mission_ack(link, src, MavMissionResult::MAV_MISSION_UNSUPPORTED, mission_type);
-        }
+        };
         if self.upload.is_some() && !self.is_uploader(link, src) {
             // Another peer is uploading; it times out if it went away.
             return self.mission_ack(link, src, MavMissionResult::MAV_MISSION_DENIED, mission_type);
@@ -186,15 +228,22 @@ impl Endpoint {
         // A repeated MISSION_COUNT (our first request was lost) restarts the transfer.
         self.upload = None;
         self.staging.clear();
-        if usize::from(m.count) > MISSION_CAPACITY {
+        self.plan_staging.clear();
+        if usize::from(m.count) > kind.map_or(MISSION_CAPACITY, PlanKind::capacity) {
+            if let Some(k) = kind {
+                self.queue_text_all(&fence::refusal_text(k, m.count, "too many items"));
+            }
             return self.mission_ack(link, src, MavMissionResult::MAV_MISSION_NO_SPACE, mission_type);
         }
         if m.count == 0 {
-            let r = result(vehicle.mission_accept(&[]));
-            return self.mission_ack(link, src, r, mission_type);
+            let r = match kind {
+                None => vehicle.mission_accept(&[]),
+                Some(k) => vehicle.plan_accept(k, &[]),
+            };
+            return self.mission_ack(link, src, result(r), mission_type);
         }
         self.upload =
-            Some(Upload { link, peer: src, count: m.count, next: 0, last_request: now, retries: 0 });
+            Some(Upload { link, peer: src, count: m.count, next: 0, last_request: now, retries: 0, kind });
         self.request_next_item(now);
     }
 
@@ -209,7 +258,7 @@ impl Endpoint {
         let Some(mut u) = self.upload.filter(|_| self.is_uploader(link, src)) else {
             return bump(&mut self.link_mut(link).stats.unhandled);
         };
-        if raw.mission_type != MISSION_TYPE_MISSION {
+        if raw.mission_type != type_of(u.kind) {
             return self.count_ignored(link);
         }
         if raw.seq != u.next {
@@ -222,13 +271,26 @@ impl Endpoint {
             }
             return;
         }
-        let item =
-            match convert(raw).and_then(|item| vehicle.mission_check_item(raw.seq, &item).map(|()| item)) {
+        if let Some(kind) = u.kind {
+            let r = fence::convert(raw.command, raw.frame, raw.params, raw.x, raw.y, raw.z, kind);
+            match r.map(|item| self.plan_staging.push(item)) {
+                Ok(Ok(())) => {}
+                Ok(Err(_)) => return self.abort_upload(MissionError::NoSpace),
+                Err(e) => {
+                    self.queue_text_all(&fence::refusal_text(kind, raw.seq, convert_error_reason(e)));
+                    return self.abort_upload(e);
+                }
+            }
+        } else {
+            let item = match convert(raw)
+                .and_then(|item| vehicle.mission_check_item(raw.seq, &item).map(|()| item))
+            {
                 Ok(item) => item,
                 Err(e) => return self.abort_upload(e),
             };
-        if self.staging.push(item).is_err() {
-            return self.abort_upload(MissionError::NoSpace);
+            if self.staging.push(item).is_err() {
+                return self.abort_upload(MissionError::NoSpace);
+            }
         }
         u.next += 1;
         u.retries = 0;
@@ -237,9 +299,13 @@ impl Endpoint {
             return self.request_next_item(now);
         }
         self.upload = None;
-        let r = result(vehicle.mission_accept(&self.staging));
+        let r = match u.kind {
+            None => vehicle.mission_accept(&self.staging),
+            Some(k) => vehicle.plan_accept(k, &self.plan_staging),
+        };
         self.staging.clear();
-        self.mission_ack(link, src, r, MISSION_TYPE_MISSION);
+        self.plan_staging.clear();
+        self.mission_ack(link, src, result(r), type_of(u.kind));
     }
 
     /// Re-request a lost item, or give up on a silent uploader.
@@ -252,6 +318,7 @@ impl Endpoint {
             // No ACK: a late one could be taken as the answer to the peer's next upload.
             self.upload = None;
             self.staging.clear();
+            self.plan_staging.clear();
             let text = StatusText::new(Severity::Warning, "Mission upload timed out");
             return self.queue(u.link, &streams::status_text(&text));
         }
@@ -271,7 +338,11 @@ impl Endpoint {
         if !self.for_us(m.target_system, m.target_component) {
             return self.count_ignored(link);
         }
-        let count = if mission_type == MISSION_TYPE_MISSION { vehicle.mission_count() } else { 0 };
+        let count = match plan_of(mission_type) {
+            Ok(None) => vehicle.mission_count(),
+            Ok(Some(k)) => vehicle.plan_count(k),
+            Err(()) => 0,
+        };
         let reply = wire::mission_count(count, src.system_id, src.component_id, mission_type);
         self.link_mut(link).push_raw(mav::MISSION_COUNT_DATA::ID, mav::MISSION_COUNT_DATA::EXTRA_CRC, &reply);
     }
@@ -286,6 +357,30 @@ impl Endpoint {
     ) {
         if !self.for_us(m.target_system, m.target_component) {
             return self.count_ignored(link);
+        }
+        if let Ok(Some(k)) = plan_of(mission_type) {
+            return match vehicle.plan_item(k, m.seq) {
+                Some(item) => {
+                    let raw = RawMissionItem {
+                        params: item.params,
+                        x: item.lat_e7,
+                        y: item.lon_e7,
+                        z: item.alt_m,
+                        seq: m.seq,
+                        command: item.command.id(),
+                        target_system: src.system_id,
+                        target_component: src.component_id,
+                        frame: item.frame.id(),
+                        autocontinue: 0,
+                        mission_type,
+                    };
+                    let (id, crc) = (mav::MISSION_ITEM_INT_DATA::ID, mav::MISSION_ITEM_INT_DATA::EXTRA_CRC);
+                    self.link_mut(link).push_raw(id, crc, &wire::mission_item_int_payload(&raw, 0));
+                }
+                None => {
+                    self.mission_ack(link, src, MavMissionResult::MAV_MISSION_INVALID_SEQUENCE, mission_type)
+                }
+            };
         }
         let item = (mission_type == MISSION_TYPE_MISSION).then(|| vehicle.mission_item(m.seq)).flatten();
         match item {
@@ -329,6 +424,7 @@ impl Endpoint {
         {
             self.upload = None;
             self.staging.clear();
+            self.plan_staging.clear();
         }
     }
 
@@ -351,18 +447,24 @@ impl Endpoint {
         {
             return self.mission_ack(link, src, MavMissionResult::MAV_MISSION_DENIED, mission_type);
         }
+        let upload_type = self.upload.map(|u| type_of(u.kind));
+        if self.is_uploader(link, src)
+            && (mission_type == MISSION_TYPE_ALL || upload_type == Some(mission_type))
+        {
+            self.upload = None;
+            self.staging.clear();
+            self.plan_staging.clear();
+        }
         let r = match mission_type {
-            MISSION_TYPE_MISSION | MISSION_TYPE_ALL => {
-                if self.is_uploader(link, src) {
-                    self.upload = None;
-                    self.staging.clear();
-                }
-                result(vehicle.mission_clear())
-            }
-            // Nothing stored: already clear.
-            MISSION_TYPE_FENCE | MISSION_TYPE_RALLY => MavMissionResult::MAV_MISSION_ACCEPTED,
-            _ => MavMissionResult::MAV_MISSION_UNSUPPORTED,
+            MISSION_TYPE_FENCE => clear_plan(vehicle, PlanKind::Fence),
+            MISSION_TYPE_RALLY => clear_plan(vehicle, PlanKind::Rally),
+            MISSION_TYPE_ALL => clear_plan(vehicle, PlanKind::Fence)
+                .and_then(|()| clear_plan(vehicle, PlanKind::Rally))
+                .and_then(|()| vehicle.mission_clear()),
+            MISSION_TYPE_MISSION => vehicle.mission_clear(),
+            _ => Err(MissionError::Unsupported),
         };
+        let r = result(r);
         self.mission_ack(link, src, r, mission_type);
     }
 

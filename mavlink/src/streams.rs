@@ -228,6 +228,8 @@ pub fn capabilities() -> MavProtocolCapability {
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
 }
 
 /// Euler angles `[roll, pitch, yaw]` \[rad\] of `q = [w, x, y, z]` (body FRD → NED), with the
@@ -301,6 +303,13 @@ fn sys_status(t: &Telemetry, rx_errors: u32) -> MavMessage {
     ] {
         if ok {
             health |= bit;
+        }
+    }
+    // PX4: the geofence bit is present and enabled while a fence is in force, healthy unless breached.
+    if let Some(fence_ok) = t.health.geofence {
+        present |= S::MAV_SYS_STATUS_GEOFENCE;
+        if fence_ok {
+            health |= S::MAV_SYS_STATUS_GEOFENCE;
         }
     }
     if let Some(rc_ok) = t.health.rc {

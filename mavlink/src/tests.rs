@@ -371,7 +371,7 @@ fn p1(v: f32) -> [f32; 7] {
 fn the_endpoint_fits_its_documented_budget() {
     let size = core::mem::size_of::<Endpoint>();
     std::println!("Endpoint: {size} bytes");
-    assert!(size <= 14 * 1024, "{size} bytes; update the budget in lib.rs if this grows");
+    assert!(size <= 17 * 1024, "{size} bytes; update the budget in lib.rs if this grows");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -648,7 +648,11 @@ fn request_message_autopilot_version_advertises_mission_int() {
     ] {
         assert!(caps.contains(c), "{c:?}");
     }
-    assert!(!caps.contains(C::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE), "only what is implemented");
+    assert!(!caps.contains(C::MAV_PROTOCOL_CAPABILITY_FTP), "only what is implemented");
+    assert!(
+        caps.contains(C::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE)
+            && caps.contains(C::MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
+    );
     assert_eq!(av[0].flight_sw_version, sw_version(0, 1, 0, FIRMWARE_VERSION_TYPE_DEV));
 
     // PROTOCOL_VERSION handshake (older QGC): MAVLink 2.
@@ -1405,7 +1409,7 @@ fn mission_download_returns_what_was_uploaded() {
         .map(|f| f.payload_padded())
         .collect();
     assert_eq!(counts, [[0, 0, 245, 190, fence_type, 0, 0, 0, 0]], "count 0, type echoed");
-    // A fence upload is refused, as UNSUPPORTED, with its type.
+    // A vehicle that stores no fence (this mock) refuses a fence upload, as UNSUPPORTED, with its type.
     let upload_fence = rig.raw(
         mav::MISSION_COUNT_DATA::ID,
         mav::MISSION_COUNT_DATA::EXTRA_CRC,

@@ -4,6 +4,7 @@
 //! Latitude/longitude are integer degE7 (see [`crate::geo`] for why). MAVLink units (cm, mm,
 //! cdeg, mV, %) appear only in the endpoint, when messages are built.
 
+pub use crate::fence::{PlanItem, PlanKind};
 use crate::geo::Home;
 use crate::px4::Px4Mode;
 use plumb_hal::{BatteryStatus, GpsStatus, Instant, PayloadSample, SensorHealth};
@@ -205,11 +206,15 @@ pub struct Health {
     pub rc: Option<bool>,
     /// Arming would be accepted now (MAV_SYS_STATUS_PREARM_CHECK; MAVSDK `is_armable`).
     pub prearm: bool,
+    /// Geofence (MAV_SYS_STATUS_GEOFENCE): `None` if no fence rule is in force, else
+    /// `Some(false)` while breached, as PX4.
+    pub geofence: Option<bool>,
 }
 
 impl Health {
     /// Everything present and healthy, no RC receiver.
-    pub const ALL_OK: Health = Health { sensors: SensorHealth::ALL_OK, rc: None, prearm: true };
+    pub const ALL_OK: Health =
+        Health { sensors: SensorHealth::ALL_OK, rc: None, prearm: true, geofence: None };
 }
 
 /// One telemetry snapshot, read by the endpoint once per poll.
@@ -679,6 +684,28 @@ pub trait Vehicle {
 
     /// An offboard setpoint arrived (also outside OFFBOARD: keep its time).
     fn offboard_setpoint(&mut self, _sp: &OffboardSetpoint) {}
+
+    /// Fence and rally lists are stored (else their uploads are UNSUPPORTED at once and they
+    /// download empty). Default: no.
+    fn plans_supported(&self) -> bool {
+        false
+    }
+
+    /// A complete uploaded fence or rally list (each item structurally checked); on `Err`
+    /// the old list must stay. An empty list clears it. Default: UNSUPPORTED.
+    fn plan_accept(&mut self, _kind: PlanKind, _items: &[PlanItem]) -> Result<(), MissionError> {
+        Err(MissionError::Unsupported)
+    }
+
+    /// Number of items of the accepted fence or rally list.
+    fn plan_count(&self, _kind: PlanKind) -> u16 {
+        0
+    }
+
+    /// Item `seq` of the accepted fence or rally list.
+    fn plan_item(&self, _kind: PlanKind, _seq: u16) -> Option<PlanItem> {
+        None
+    }
 
     /// The next queued event, if any (see [`EventQueue`]).
     fn next_event(&mut self) -> Option<Event> {

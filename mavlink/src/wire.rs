@@ -213,6 +213,47 @@ pub(crate) fn mission_item_int(frame: &Frame) -> RawMissionItem {
     }
 }
 
+/// MISSION_ITEM_INT payload with `mission_type` (the dialect's struct has no extensions).
+pub(crate) fn mission_item_int_payload(item: &RawMissionItem, current: u8) -> [u8; 38] {
+    let mut p = [0u8; 38];
+    let mut put = |at: usize, b: &[u8]| {
+        if let Some(d) = p.get_mut(at..at + b.len()) {
+            d.copy_from_slice(b);
+        }
+    };
+    for (k, v) in item.params.iter().enumerate() {
+        put(4 * k, &v.to_le_bytes());
+    }
+    put(16, &item.x.to_le_bytes());
+    put(20, &item.y.to_le_bytes());
+    put(24, &item.z.to_le_bytes());
+    put(28, &item.seq.to_le_bytes());
+    put(30, &item.command.to_le_bytes());
+    put(
+        32,
+        &[
+            item.target_system,
+            item.target_component,
+            item.frame,
+            current,
+            item.autocontinue,
+            item.mission_type,
+        ],
+    );
+    p
+}
+
+/// MISSION_REQUEST_INT payload: seq (0), target sys/comp (2, 3), mission_type (4).
+pub(crate) fn mission_request_int(
+    seq: u16,
+    target_system: u8,
+    target_component: u8,
+    mission_type: u8,
+) -> [u8; 5] {
+    let s = seq.to_le_bytes();
+    [s[0], s[1], target_system, target_component, mission_type]
+}
+
 /// PARAM_SET fields, raw (`param_type` as sent, which the dialect's enum may not know).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct RawParamSet {

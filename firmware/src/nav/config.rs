@@ -7,6 +7,7 @@
 
 use crate::params::{ParamId as P, Params};
 
+use super::fence::FenceConfig;
 use super::land_detector::LandDetectorConfig;
 use super::shaper::ShaperLimits;
 
@@ -61,6 +62,8 @@ pub struct NavConfig {
     pub alt_accept_m: f32,
     /// Land detector thresholds.
     pub land: LandDetectorConfig,
+    /// Geofence settings (`GF_ACTION`, `GF_MAX_HOR_DIST`, `GF_MAX_VER_DIST`).
+    pub fence: FenceConfig,
 }
 
 impl Default for NavConfig {
@@ -121,6 +124,7 @@ impl NavConfig {
                 low_thrust_frac: v(P::LNDMC_LOW_T_THR),
                 trigger_us: secs_to_us(v(P::LNDMC_TRIG_TIME)),
             },
+            fence: FenceConfig::from_params(p),
         }
     }
 

@@ -69,6 +69,7 @@
 //! is a trajectory its sender has shaped and is passed through.
 
 pub mod config;
+pub mod fence;
 pub mod land_detector;
 pub mod mission;
 pub mod mode;
@@ -80,6 +81,10 @@ mod types;
 mod tests;
 
 pub use config::NavConfig;
+pub use fence::{
+    FENCE_MAX_SHAPES, FENCE_MAX_VERTICES, Fence, FenceAction, FenceConfig, FenceError, FenceKind, FenceShape,
+    FenceViolation, RALLY_CAPACITY, RallyPoints,
+};
 pub use mission::{ItemError, MISSION_CAPACITY, Mission, MissionItem, MissionProgress, MissionState};
 pub use mode::{FlightMode, LandedState};
 pub use navigator::{

@@ -2,6 +2,7 @@
 //! the shaper; the mission runner ([`mission_run`]) and the land/RTL phases ([`land`]) are its
 //! own files. See the [module docs](super) for the transition table.
 
+mod geofence;
 mod land;
 mod mission_run;
 
@@ -14,6 +15,7 @@ use crate::pos_ibks::PosRef;
 use crate::timing::DT_S;
 
 use super::config::NavConfig;
+use super::fence::Geofence;
 use super::land_detector::{LandDetector, LandDetectorInput, LandTransition};
 use super::mission::{
     ItemError, MAX_ITEM_ALT_M, MAX_ITEM_DISTANCE_M, Mission, MissionProgress, MissionState,
@@ -56,6 +58,8 @@ pub struct NavStats {
     pub setpoints_refused: u32,
     /// Steps whose new setpoint was not finite (the previous one was kept).
     pub setpoint_non_finite: u32,
+    /// Targets refused because they lie outside the geofence (offboard setpoints included).
+    pub fence_refused: u32,
 }
 
 /// What the mode asks of the shaper this period.
@@ -119,6 +123,7 @@ pub struct Navigator {
     landed_state: LandedState,
     pending: NavEvents,
     stats: NavStats,
+    geofence: Geofence,
 }
 
 impl Default for Navigator {
@@ -152,6 +157,7 @@ impl Navigator {
             landed_state: LandedState::OnGround,
             pending: NavEvents::new(),
             stats: NavStats::default(),
+            geofence: Geofence::default(),
         }
     }
 
@@ -285,6 +291,9 @@ impl Navigator {
         }
         match mode {
             FlightMode::Mission if self.mission.is_empty() => return Err(NavRefusal::NoMission),
+            FlightMode::Mission => {
+                self.check_mission_fence(&self.mission).map_err(|(_, v)| NavRefusal::TargetOutsideFence(v))?
+            }
             FlightMode::Rtl if self.home_ned_m.is_none() => return Err(NavRefusal::NoHome),
             FlightMode::Offboard
                 if !self.offboard_recent(now, OFFBOARD_ACCEPT_US.min(self.cfg.offboard_loss_us)) =>
@@ -309,6 +318,8 @@ impl Navigator {
             Some(a) if a.is_finite() && a > 0.0 && a <= MAX_ITEM_ALT_M => a,
             Some(_) => return Err(NavRefusal::InvalidArgument),
         };
+        let here = self.last_state.map_or_else(|| self.home_ned_m.unwrap_or_default(), |s| s.pos_ned_m);
+        self.fence_target(&Vector3::new(here.x, here.y, self.home_z() - alt_m))?;
         self.operator_took_over();
         match self.mode {
             ModeState::Takeoff { alt_m: a, .. } if a == alt_m => {}
@@ -349,6 +360,7 @@ impl Navigator {
         if !ok {
             return Err(NavRefusal::InvalidArgument);
         }
+        self.fence_target(&pos_ned_m)?;
         self.operator_took_over();
         if self.mode() != FlightMode::Hold {
             self.emit(NavEvent::ModeChanged(FlightMode::Hold));
@@ -381,6 +393,9 @@ impl Navigator {
         if !sp.is_valid() {
             self.stats.setpoints_refused = self.stats.setpoints_refused.wrapping_add(1);
             return Err(NavRefusal::InvalidArgument);
+        }
+        if let Some(p) = &sp.pos_ned_m {
+            self.fence_target(p)?;
         }
         self.offboard = Some((sp, now));
         Ok(())
@@ -470,6 +485,7 @@ impl Navigator {
         }
 
         self.detect_landing(vs, now);
+        self.fence_step(vs);
 
         if self.mode() == FlightMode::Offboard && !self.offboard_recent(now, self.cfg.offboard_loss_us) {
             self.failsafe = Some(Failsafe::OffboardLoss);
@@ -565,6 +581,7 @@ impl Navigator {
         if self.failsafe().is_some() {
             return Err(NavRefusal::FailsafeActive);
         }
+        self.fence_prearm(&vs)?;
         match self.mode() {
             FlightMode::Hold | FlightMode::Takeoff => Ok(vs),
             FlightMode::Mission if self.mission.is_empty() => Err(NavRefusal::NoMission),

@@ -857,3 +857,6 @@ proptest! {
         }
     }
 }
+
+/// The geofence and the rally points in flight (`tests/fence.rs`).
+mod fence;

@@ -7,6 +7,7 @@ use plumb_hal::{Instant, NavSample};
 use crate::flight::Setpoint;
 use crate::math::{GRAVITY_M_S2, finite3};
 
+use super::fence::{FenceAction, FenceViolation};
 use super::mission::MissionProgress;
 use super::mode::{FlightMode, LandedState};
 
@@ -154,6 +155,8 @@ pub enum NavEvent {
     MissionComplete,
     /// A failsafe was raised.
     Failsafe(Failsafe),
+    /// The vehicle left the geofence in the air; `action` (`GF_ACTION`) was taken.
+    GeofenceBreach(FenceViolation, FenceAction),
 }
 
 /// What the navigator produces each period.
@@ -203,6 +206,10 @@ pub enum NavRefusal {
     InAir,
     /// A parameter was not finite or out of range.
     InvalidArgument,
+    /// The vehicle is outside the geofence (pre-arm, with `GF_ACTION` not 0).
+    OutsideFence(FenceViolation),
+    /// The target (reposition, takeoff, offboard position, mission item) is outside the fence.
+    TargetOutsideFence(FenceViolation),
 }
 
 impl NavRefusal {
@@ -221,6 +228,18 @@ impl NavRefusal {
             NavRefusal::NotInAir => "Denied: not in air",
             NavRefusal::InAir => "Disarm: vehicle in air",
             NavRefusal::InvalidArgument => "Denied: invalid argument",
+            NavRefusal::OutsideFence(v) => match v {
+                FenceViolation::OutsideInclusion => "PreArm: vehicle outside geofence",
+                FenceViolation::InsideExclusion => "PreArm: vehicle in an exclusion fence",
+                FenceViolation::MaxHorizontal => "PreArm: vehicle beyond GF_MAX_HOR_DIST",
+                FenceViolation::MaxVertical => "PreArm: vehicle above GF_MAX_VER_DIST",
+            },
+            NavRefusal::TargetOutsideFence(v) => match v {
+                FenceViolation::OutsideInclusion => "Geofence: target outside the fence",
+                FenceViolation::InsideExclusion => "Geofence: target in an exclusion fence",
+                FenceViolation::MaxHorizontal => "Geofence: target beyond GF_MAX_HOR_DIST",
+                FenceViolation::MaxVertical => "Geofence: target above GF_MAX_VER_DIST",
+            },
         }
     }
 
@@ -234,6 +253,7 @@ impl NavRefusal {
                 | NavRefusal::NotLevel
                 | NavRefusal::FailsafeActive
                 | NavRefusal::ModeNotArmable
+                | NavRefusal::OutsideFence(_)
         )
     }
 }

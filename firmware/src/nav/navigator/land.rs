@@ -78,6 +78,11 @@ impl Navigator {
     pub(super) fn rtl_step(&mut self, phase: RtlPhase, vs: &VehicleState) -> Guidance {
         let auto = self.cfg.auto_limits(self.cruise_speed_m_s());
         let home = self.home_ned_m.unwrap_or(Vector3::new(vs.pos_ned_m.x, vs.pos_ned_m.y, 0.0));
+        // Home or the closest rally point, chosen when the RTL starts (PX4 RTL_TYPE 0).
+        if phase == RtlPhase::Start {
+            self.geofence.rtl_dest = Some(self.rtl_destination(&home, &vs.pos_ned_m));
+        }
+        let home = self.geofence.rtl_dest.unwrap_or(home);
         let mut phase = phase;
         if phase == RtlPhase::Start {
             if self.detector.landed() {
