@@ -285,6 +285,8 @@ def load_m4(raw_dir):
                     rec["sogp"] = d
                 elif k == "flop":
                     rec["flops"][d["op"]] = d["insns_x10"] / 10.0
+                elif k == "fence":
+                    rec["fence"] = d
                 elif k == "size":
                     sz = dict(d)
                     sz["flash"] = d["vector_table"] + d["text"] + d["rodata"] + d["data"]
@@ -908,6 +910,10 @@ def markdown(r, scenarios):
     for op, v in m50["flops"].items():
         m7 = m4.get("m7-n50", {}).get("flops", {}).get(op, float("nan"))
         f.append(f"| {op} | {v:.1f} | {m7:.1f} |")
+    if "fence" in m50:
+        m7 = m4.get("m7-n50", {}).get("fence", {}).get("check", float("nan"))
+        f.append(f"| geofence check, {m50['fence']['shapes']} shapes / 64 vertices + GF_MAX_* (one call) | "
+                 f"{m50['fence']['check']:.0f} | {m7:.0f} |")
     f.append("")
     z = m50["size"]
     f.append("## Image size\n")

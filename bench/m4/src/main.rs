@@ -328,6 +328,45 @@ fn flops(meter: &Meter) {
     chain!("f64_exp", b, |x| libm::exp(-x));
 }
 
+/// The geofence check at the navigator's budget (`plumb_firmware::nav::fence`): 8 shapes, 64
+/// vertices (a 40-vertex inclusion ring, three 8-vertex exclusion polygons, four exclusion
+/// circles) and both distance limits, at a point inside the ring and outside every exclusion,
+/// so every edge and circle is visited: the worst a step or a setpoint check does.
+fn fence(meter: &Meter) {
+    use nalgebra::{Vector2, Vector3};
+    use plumb_firmware::nav::{Fence, FenceAction, FenceConfig, FenceKind};
+    let mut f = Fence::new();
+    let ring = |c: Vector2<f32>, r: f32, n: usize, out: &mut [Vector2<f32>]| {
+        for (k, v) in out.iter_mut().enumerate().take(n) {
+            let a = k as f32 * core::f32::consts::TAU / n as f32;
+            *v = c + Vector2::new(r * libm::cosf(a), r * libm::sinf(a));
+        }
+    };
+    let mut buf = [Vector2::zeros(); 40];
+    ring(Vector2::zeros(), 500.0, 40, &mut buf);
+    let mut ok = f.push_polygon(FenceKind::Inclusion, &buf).is_ok();
+    for k in 0..3 {
+        let mut hole = [Vector2::zeros(); 8];
+        ring(Vector2::new(-200.0 + 100.0 * k as f32, 200.0), 20.0, 8, &mut hole);
+        ok &= f.push_polygon(FenceKind::Exclusion, &hole).is_ok();
+    }
+    for k in 0..4 {
+        ok &= f.push_circle(FenceKind::Exclusion, Vector2::new(-200.0 + 100.0 * k as f32, -200.0), 20.0).is_ok();
+    }
+    let cfg = FenceConfig { action: FenceAction::Hold, max_hor_m: Some(800.0), max_ver_m: Some(120.0) };
+    let home = Vector3::zeros();
+    let p = black_box(Vector3::new(30.0, 40.0, -10.0));
+    let (r, check) = meter.count(|| black_box(f.check(&cfg, black_box(&home), &p)));
+    hprintln!(
+        "{{\"kind\":\"fence\",\"shapes\":{},\"check\":{},\"inside\":{},\"built\":{},\"fence_bytes\":{}}}",
+        f.shapes().len(),
+        check,
+        r.is_ok(),
+        ok,
+        size_of::<Fence>()
+    );
+}
+
 fn sizes() {
     let span = |a: *const u32, b: *const u32| addr(b) - addr(a);
     let text = span(addr_of!(__stext), addr_of!(__etext));
@@ -387,6 +426,7 @@ fn main() -> ! {
         }
         sogp(&meter);
         flops(&meter);
+        fence(&meter);
         sizes();
     }
     hprintln!("{{\"kind\":\"end\"}}");

@@ -236,7 +236,13 @@ pub fn polygon_contains(v: &[Vector2<f32>], p: &Vector2<f32>) -> bool {
     let mut j = v.len().wrapping_sub(1);
     for (i, a) in v.iter().enumerate() {
         let Some(b) = v.get(j) else { return false };
-        if segment_distance(p, a, b) <= BOUNDARY_TOL_M {
+        // On the edge: only near its bounding box is the distance worth computing.
+        let t = BOUNDARY_TOL_M;
+        let near = p.x >= a.x.min(b.x) - t
+            && p.x <= a.x.max(b.x) + t
+            && p.y >= a.y.min(b.y) - t
+            && p.y <= a.y.max(b.y) + t;
+        if near && segment_distance(p, a, b) <= t {
             return true;
         }
         // The edge a–b crosses the horizontal (east) ray from p.
