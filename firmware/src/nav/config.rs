@@ -8,6 +8,7 @@
 use crate::params::{ParamId as P, Params};
 
 use super::failsafe::FailsafeConfig;
+use super::fence::FenceConfig;
 use super::land_detector::LandDetectorConfig;
 use super::shaper::ShaperLimits;
 
@@ -64,6 +65,8 @@ pub struct NavConfig {
     pub land: LandDetectorConfig,
     /// Datalink and battery failsafes.
     pub failsafe: FailsafeConfig,
+    /// Geofence settings (`GF_ACTION`, `GF_MAX_HOR_DIST`, `GF_MAX_VER_DIST`).
+    pub fence: FenceConfig,
 }
 
 impl Default for NavConfig {
@@ -125,6 +128,7 @@ impl NavConfig {
                 trigger_us: secs_to_us(v(P::LNDMC_TRIG_TIME)),
             },
             failsafe: FailsafeConfig::from_params(p),
+            fence: FenceConfig::from_params(p),
         }
     }
 

@@ -73,6 +73,7 @@
 
 pub mod config;
 pub mod failsafe;
+pub mod fence;
 pub mod land_detector;
 pub mod mission;
 pub mod mode;
@@ -85,6 +86,10 @@ mod tests;
 
 pub use config::NavConfig;
 pub use failsafe::{BatteryLevel, FailsafeConfig, Reaction};
+pub use fence::{
+    FENCE_MAX_SHAPES, FENCE_MAX_VERTICES, Fence, FenceAction, FenceConfig, FenceError, FenceKind, FenceShape,
+    FenceViolation, RALLY_CAPACITY, RallyPoints,
+};
 pub use mission::{ItemError, MISSION_CAPACITY, Mission, MissionItem, MissionProgress, MissionState};
 pub use mode::{FlightMode, LandedState};
 pub use navigator::{

@@ -859,3 +859,6 @@ proptest! {
         }
     }
 }
+
+/// The geofence and the rally points in flight (`tests/fence.rs`).
+mod fence;

@@ -8,6 +8,7 @@ use crate::flight::Setpoint;
 use crate::math::{GRAVITY_M_S2, finite3};
 
 use super::failsafe::{BatteryLevel, Reaction};
+use super::fence::{FenceAction, FenceViolation};
 use super::mission::MissionProgress;
 use super::mode::{FlightMode, LandedState};
 
@@ -162,6 +163,8 @@ pub enum NavEvent {
     Failsafe(Failsafe),
     /// Ground-station heartbeats came back after a datalink failsafe (its reaction stays).
     DatalinkRegained,
+    /// The vehicle left the geofence in the air; `action` (`GF_ACTION`) was taken.
+    GeofenceBreach(FenceViolation, FenceAction),
 }
 
 /// What the navigator produces each period.
@@ -213,6 +216,10 @@ pub enum NavRefusal {
     InvalidArgument,
     /// A position setpoint below home (the ground).
     BelowGround,
+    /// The vehicle is outside the geofence (pre-arm, with `GF_ACTION` not 0).
+    OutsideFence(FenceViolation),
+    /// The target (reposition, takeoff, offboard position, mission item) is outside the fence.
+    TargetOutsideFence(FenceViolation),
 }
 
 impl NavRefusal {
@@ -232,6 +239,18 @@ impl NavRefusal {
             NavRefusal::InAir => "Disarm: vehicle in air",
             NavRefusal::InvalidArgument => "Denied: invalid argument",
             NavRefusal::BelowGround => "Denied: position below the ground",
+            NavRefusal::OutsideFence(v) => match v {
+                FenceViolation::OutsideInclusion => "PreArm: vehicle outside geofence",
+                FenceViolation::InsideExclusion => "PreArm: vehicle in an exclusion fence",
+                FenceViolation::MaxHorizontal => "PreArm: vehicle beyond GF_MAX_HOR_DIST",
+                FenceViolation::MaxVertical => "PreArm: vehicle above GF_MAX_VER_DIST",
+            },
+            NavRefusal::TargetOutsideFence(v) => match v {
+                FenceViolation::OutsideInclusion => "Geofence: target outside the fence",
+                FenceViolation::InsideExclusion => "Geofence: target in an exclusion fence",
+                FenceViolation::MaxHorizontal => "Geofence: target beyond GF_MAX_HOR_DIST",
+                FenceViolation::MaxVertical => "Geofence: target above GF_MAX_VER_DIST",
+            },
         }
     }
 
@@ -245,6 +264,7 @@ impl NavRefusal {
                 | NavRefusal::NotLevel
                 | NavRefusal::FailsafeActive
                 | NavRefusal::ModeNotArmable
+                | NavRefusal::OutsideFence(_)
         )
     }
 }
