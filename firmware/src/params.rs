@@ -317,6 +317,12 @@ params! {
     MPC_ACC_DOWN_MAX: Float = 1.0, unit "m/s^2", min 0.1, max 15.0;
     /// Natural frequency of the navigator's setpoint filter (damping 1); its lag is 2/wn seconds.
     PLB_NAV_WN: Float = 2.0, unit "rad/s", min 0.2, max 10.0, hover;
+    /// The sprayer's servo output: a mission DO_SET_SERVO on this servo number (PX4 counts MAIN
+    /// 1-8, AUX from 9) switches the spray, on above 1500 us; any other servo is refused.
+    PLB_SPRAY_SERVO: Int = 9.0, unit "", min 1.0, max 16.0;
+    /// The sprayer's actuator set (PX4's "Peripheral via Actuator Set N"): a mission
+    /// DO_SET_ACTUATOR's paramN switches the spray, on above 0.5, NaN leaves it as it is.
+    PLB_SPRAY_ACT: Int = 1.0, unit "", min 1.0, max 4.0;
     /// Default horizontal acceptance radius of a waypoint.
     NAV_ACC_RAD: Float = 2.0, unit "m", min 0.05, max 200.0;
     /// Vertical acceptance of a waypoint, takeoff or altitude.

@@ -70,16 +70,32 @@ fn outcome(r: Result<(), NavRefusal>) -> Outcome {
 }
 
 fn item_error(e: ItemError) -> MissionError {
-    match e {
-        ItemError::Time => MissionError::InvalidParam(1),
-        ItemError::AcceptRadius | ItemError::Speed => MissionError::InvalidParam(2),
-        ItemError::Yaw => MissionError::InvalidParam(4),
-        ItemError::North => MissionError::InvalidX,
-        ItemError::East => MissionError::InvalidY,
-        ItemError::Altitude => MissionError::InvalidZ,
-        ItemError::NoSpace => MissionError::NoSpace,
-        ItemError::Sequence => MissionError::InvalidSequence,
+    MissionError::Item(e)
+}
+
+/// Which outputs are the sprayer (`PLB_SPRAY_SERVO`, `PLB_SPRAY_ACT`).
+#[derive(Debug, Clone, Copy)]
+struct Sprayer {
+    servo: f32,
+    /// Index of the DO_SET_ACTUATOR parameter (0 for param1).
+    actuator: usize,
+}
+
+impl Sprayer {
+    fn from_params(p: &Params) -> Self {
+        let act = p.get(ParamId::PLB_SPRAY_ACT);
+        Self { servo: p.get(ParamId::PLB_SPRAY_SERVO), actuator: (act.max(1.0) as usize).saturating_sub(1) }
     }
+}
+
+/// PWM above this switches the sprayer on \[µs\]: the midpoint of the 1000–2000 µs range.
+const SPRAY_ON_PWM_US: f32 = 1500.0;
+/// An actuator value above this switches the sprayer on (of −1..1).
+const SPRAY_ON_ACTUATOR: f32 = 0.5;
+
+/// A whole, non-negative number in a float parameter (DO_JUMP's target and count).
+fn whole(v: f32) -> Option<u16> {
+    (v.is_finite() && v >= 0.0 && v <= f32::from(u16::MAX) && libm::truncf(v) == v).then_some(v as u16)
 }
 
 /// The STATUSTEXT of a navigator event, if it has one.
@@ -111,7 +127,11 @@ fn finite_or_none(v: f32) -> Option<f32> {
 }
 
 /// The navigator's item for a MAVLink item (one to one, so sequence numbers agree).
-fn nav_item(item: &mav::MissionItem, home: &Home) -> Result<nav::MissionItem, MissionError> {
+fn nav_item(
+    item: &mav::MissionItem,
+    home: &Home,
+    sprayer: Sprayer,
+) -> Result<nav::MissionItem, MissionError> {
     let p = item.params;
     let pos = || -> Result<Vector3<f32>, MissionError> {
         check_lat_lon(item.lat_e7, item.lon_e7)?;
@@ -133,14 +153,85 @@ fn nav_item(item: &mav::MissionItem, home: &Home) -> Result<nav::MissionItem, Mi
         MissionCommand::ChangeSpeed => nav::MissionItem::ChangeSpeed { speed_m_s: p[1] },
         MissionCommand::LoiterTime => nav::MissionItem::LoiterTime { time_s: p[0], pos_ned_m: Some(pos()?) },
         MissionCommand::Delay => nav::MissionItem::LoiterTime { time_s: p[0], pos_ned_m: None },
-        #[allow(unreachable_patterns)]
-        _ => return Err(MissionError::Unsupported),
+        MissionCommand::Jump => nav::MissionItem::Jump {
+            target: whole(p[0]).ok_or(MissionError::Item(ItemError::JumpTarget))?,
+            repeat: whole(p[1]).ok_or(MissionError::Item(ItemError::JumpRepeat))?,
+        },
+        MissionCommand::SetServo => {
+            if p[0] != sprayer.servo {
+                return Err(MissionError::Item(ItemError::Servo));
+            }
+            let (lo, hi) = nav::SERVO_PWM_RANGE_US;
+            if !(p[1].is_finite() && (lo..=hi).contains(&p[1])) {
+                return Err(MissionError::Item(ItemError::Pwm));
+            }
+            nav::MissionItem::Spray { on: p[1] > SPRAY_ON_PWM_US }
+        }
+        MissionCommand::SetActuator => {
+            // param7 (z) offsets the sets (PX4: 1 makes set 1 set 7): only 0 is served.
+            let v = p.get(sprayer.actuator).copied().unwrap_or(f32::NAN);
+            if item.alt_m != 0.0 || v.is_infinite() || v.abs() > 1.0 {
+                return Err(MissionError::Item(ItemError::Actuator));
+            }
+            // NaN: the sprayer's set stays as it is (other sets: this vehicle has none).
+            if v.is_nan() {
+                nav::MissionItem::Ignored
+            } else {
+                nav::MissionItem::Spray { on: v > SPRAY_ON_ACTUATOR }
+            }
+        }
+        MissionCommand::LandStart => nav::MissionItem::LandStart,
+        MissionCommand::DigicamControl
+        | MissionCommand::CamTriggerDistance
+        | MissionCommand::ImageStartCapture
+        | MissionCommand::ImageStopCapture => nav::MissionItem::Ignored,
     };
     out.validate().map_err(item_error)?;
     Ok(out)
 }
 
 impl<const N: usize> AutopilotVehicle<N> {
+    /// Replace the mission with `items` (each already checked), or say which item is refused.
+    fn accept_mission(&mut self, items: &[mav::MissionItem]) -> Result<(), mav::MissionRefusal> {
+        let refusal = |seq: usize, error| mav::MissionRefusal {
+            seq: seq as u16,
+            command: items.get(seq).map_or(0, |i| i.command.id()),
+            error,
+        };
+        if self.navigator.is_armed()
+            && self.navigator.mode() == FlightMode::Mission
+            && !self.navigator.is_landed()
+        {
+            return Err(refusal(0, MissionError::Denied));
+        }
+        let sprayer = Sprayer::from_params(self.core.params());
+        let mut mission = nav::Mission::default();
+        for (seq, item) in items.iter().enumerate() {
+            let it = nav_item(item, &self.home, sprayer).map_err(|e| refusal(seq, e))?;
+            mission.push(it).map_err(|e| refusal(seq, item_error(e)))?;
+        }
+        mission.check().map_err(|(seq, e)| refusal(seq, item_error(e)))?;
+        let mut copy = MissionList::new();
+        for (seq, item) in items.iter().enumerate() {
+            copy.push(*item).map_err(|_| refusal(seq, MissionError::NoSpace))?;
+        }
+        self.navigator.load_mission(&mission);
+        self.mission = copy;
+        // Camera items fly as nothing: say so once per kind.
+        for (i, item) in items.iter().enumerate() {
+            let c = item.command;
+            if c.is_camera() && !items.iter().take(i).any(|x| x.command == c) {
+                let mut s = heapless::String::<64>::new();
+                let _ = core::fmt::Write::write_fmt(
+                    &mut s,
+                    format_args!("Mission: {} ignored (no camera)", c.name()),
+                );
+                self.text(Severity::Info, &s);
+            }
+        }
+        Ok(())
+    }
+
     fn push(&mut self, e: Event) {
         // A full queue drops the oldest: the newest state matters more.
         if self.events.is_full() {
@@ -338,27 +429,17 @@ impl<const N: usize> Vehicle for AutopilotVehicle<N> {
     }
 
     fn mission_check_item(&self, _seq: u16, item: &mav::MissionItem) -> Result<(), MissionError> {
-        nav_item(item, &self.home).map(|_| ())
+        nav_item(item, &self.home, Sprayer::from_params(self.core.params())).map(|_| ())
     }
 
     fn mission_accept(&mut self, items: &[mav::MissionItem]) -> Result<(), MissionError> {
-        if self.navigator.is_armed()
-            && self.navigator.mode() == FlightMode::Mission
-            && !self.navigator.is_landed()
-        {
-            return Err(MissionError::Denied);
-        }
-        let mut mission = nav::Mission::default();
-        for item in items {
-            mission.push(nav_item(item, &self.home)?).map_err(item_error)?;
-        }
-        let mut copy = MissionList::new();
-        for item in items {
-            copy.push(*item).map_err(|_| MissionError::NoSpace)?;
-        }
-        self.navigator.load_mission(&mission);
-        self.mission = copy;
-        Ok(())
+        self.accept_mission(items).map_err(|r| {
+            // The endpoint names the items it refuses one by one; this is the whole list's.
+            if r.error != MissionError::Denied {
+                self.push(Event::StatusText(r.text()));
+            }
+            r.error
+        })
     }
 
     fn mission_count(&self) -> u16 {
@@ -442,6 +523,36 @@ impl<const N: usize> Autopilot<N> {
         };
         vehicle.refresh_status();
         Self { endpoint: Endpoint::new(mav::Config::new(system_id)), vehicle }
+    }
+
+    /// Load a whole mission as an upload would (a mission file at start, `plumb-sitl mission
+    /// check`): every item through the upload's checks, then the vehicle's acceptance. On a
+    /// refusal the old mission stays, and the STATUSTEXT naming the item is queued.
+    pub fn load_mission(&mut self, items: &[mav::RawMissionItem]) -> Result<(), mav::MissionRefusal> {
+        let r = self.stage_mission(items).and_then(|list| self.vehicle.accept_mission(&list));
+        if let Err(r) = &r {
+            self.vehicle.push(Event::StatusText(r.text()));
+        }
+        r
+    }
+
+    fn stage_mission(&self, items: &[mav::RawMissionItem]) -> Result<MissionList, mav::MissionRefusal> {
+        let mut list = MissionList::new();
+        for (seq, raw) in items.iter().enumerate() {
+            let raw = mav::RawMissionItem { seq: seq as u16, ..*raw };
+            let item = crate::mission::check_item(&raw, &self.vehicle)?;
+            list.push(item).map_err(|_| mav::MissionRefusal {
+                seq: raw.seq,
+                command: raw.command,
+                error: MissionError::NoSpace,
+            })?;
+        }
+        Ok(list)
+    }
+
+    /// The sprayer's output, for the board to apply ([`Navigator::spray_on`]).
+    pub fn spray_on(&self) -> bool {
+        self.vehicle.navigator.spray_on()
     }
 
     /// The flight core.
@@ -560,6 +671,7 @@ impl<const N: usize> Stack for Autopilot<N> {
 
 #[cfg(test)]
 mod tests {
+    extern crate std;
     use super::*;
     use crate::CmdResult;
     use plumb_firmware::math::GRAVITY_M_S2;
@@ -576,6 +688,132 @@ mod tests {
             ap.step(&Readings::nav(NavSample::at_rest(now, GRAVITY_M_S2)));
         }
         (ap, now)
+    }
+
+    fn raw(command: u16, params: [f32; 4]) -> mav::RawMissionItem {
+        mav::RawMissionItem { command, params, frame: 2, autocontinue: 1, ..mav::RawMissionItem::default() }
+    }
+
+    fn raw_wp(north_e7: i32, alt_m: f32) -> mav::RawMissionItem {
+        mav::RawMissionItem {
+            command: 16,
+            frame: 3,
+            x: HOME.lat_e7 + north_e7,
+            y: HOME.lon_e7,
+            z: alt_m,
+            autocontinue: 1,
+            ..mav::RawMissionItem::default()
+        }
+    }
+
+    fn texts<const N: usize>(ap: &mut Autopilot<N>) -> std::vec::Vec<std::string::String> {
+        let mut out = std::vec::Vec::new();
+        while let Some(e) = ap.vehicle.next_event() {
+            if let Event::StatusText(t) = e {
+                out.push(std::string::String::from(t.text.as_str()));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn sprayer_items_map_to_spray_on_and_off_by_servo_pwm_and_actuator_value() {
+        let (mut ap, _) = ready();
+        let servo = ap.core().params().get(ParamId::PLB_SPRAY_SERVO);
+        let nan = f32::NAN;
+        let items = [
+            raw_wp(1000, 5.0),
+            raw(183, [servo, 1900.0, 0.0, 0.0]),
+            raw(183, [servo, 1100.0, 0.0, 0.0]),
+            raw(187, [0.8, nan, nan, nan]),
+            raw(187, [-1.0, nan, nan, nan]),
+            raw(187, [nan, 1.0, nan, nan]),
+            raw(189, [0.0; 4]),
+        ];
+        assert_eq!(ap.load_mission(&items), Ok(()));
+        let got: std::vec::Vec<_> = ap.navigator().mission().items().iter().skip(1).copied().collect();
+        use nav::MissionItem as I;
+        let want = [
+            I::Spray { on: true },
+            I::Spray { on: false },
+            I::Spray { on: true },
+            I::Spray { on: false },
+            // Only actuator set 1 is the sprayer: set 2 changes nothing here.
+            I::Ignored,
+            I::LandStart,
+        ];
+        assert_eq!(got, want);
+        assert_eq!(ap.vehicle.mission_count(), 7, "the MAVLink copy for download");
+    }
+
+    #[test]
+    fn refused_items_name_the_item_and_the_reason_and_keep_the_old_mission() {
+        let (mut ap, _) = ready();
+        let servo = ap.core().params().get(ParamId::PLB_SPRAY_SERVO);
+        assert_eq!(ap.load_mission(&[raw_wp(1000, 5.0)]), Ok(()));
+        let _ = texts(&mut ap);
+        let cases = [
+            (
+                raw(183, [servo + 1.0, 1900.0, 0.0, 0.0]),
+                ItemError::Servo,
+                "DO_SET_SERVO: not PLB_SPRAY_SERVO",
+            ),
+            (raw(183, [servo, 3000.0, 0.0, 0.0]), ItemError::Pwm, "DO_SET_SERVO: PWM not in 800..2200 us"),
+            (
+                raw(187, [2.0, 0.0, 0.0, 0.0]),
+                ItemError::Actuator,
+                "DO_SET_ACTUATOR: sprayer value not in -1..1",
+            ),
+            (raw(177, [0.5, 1.0, 0.0, 0.0]), ItemError::JumpTarget, "DO_JUMP: jump target not in mission"),
+            (raw(177, [0.0, -1.0, 0.0, 0.0]), ItemError::JumpRepeat, "DO_JUMP: repeat not in 0..1000"),
+            // Beyond the list: found once the whole list is there.
+            (raw(177, [9.0, 1.0, 0.0, 0.0]), ItemError::JumpTarget, "DO_JUMP: jump target not in mission"),
+        ];
+        for (bad, err, text) in cases {
+            let r = ap.load_mission(&[raw_wp(2000, 5.0), bad]);
+            assert_eq!(
+                r,
+                Err(mav::MissionRefusal { seq: 1, command: bad.command, error: MissionError::Item(err) })
+            );
+            assert_eq!(texts(&mut ap), [std::format!("Item 1 {text}")]);
+            assert_eq!(ap.navigator().mission().len(), 1, "old mission kept");
+        }
+        // A far-away waypoint: the reason says how (issue 12: "137 km from home").
+        let r = ap.load_mission(&[raw_wp(1_370_000_000 / 111, 5.0)]).map_err(|r| r.error);
+        assert_eq!(r, Err(MissionError::Item(ItemError::North)));
+        assert_eq!(texts(&mut ap), ["Item 0 NAV_WAYPOINT: latitude too far from home"]);
+        // An unknown command, by number.
+        let r = ap.load_mission(&[raw(31_000, [0.0; 4])]);
+        assert_eq!(r.map_err(|r| r.error), Err(MissionError::Unsupported));
+        assert_eq!(texts(&mut ap), ["Item 0 cmd 31000: unsupported command"]);
+        assert_eq!(crate::mission_result_code(MissionError::Item(ItemError::Servo)), 6, "INVALID_PARAM1");
+        assert_eq!(crate::mission_result_code(MissionError::Item(ItemError::Pwm)), 7, "INVALID_PARAM2");
+    }
+
+    #[test]
+    fn camera_items_are_accepted_with_one_text_per_kind() {
+        let (mut ap, _) = ready();
+        let items = [
+            raw_wp(1000, 5.0),
+            raw(206, [25.0, 0.0, 1.0, 0.0]),
+            raw(178, [1.0, 4.0, -1.0, 0.0]),
+            raw(2000, [0.0, 0.0, 0.0, 0.0]),
+            raw_wp(2000, 5.0),
+            raw(206, [0.0, 0.0, 1.0, 0.0]),
+            raw(2001, [0.0; 4]),
+            raw(203, [0.0; 4]),
+        ];
+        assert_eq!(ap.load_mission(&items), Ok(()));
+        assert_eq!(
+            texts(&mut ap),
+            [
+                "Mission: DO_SET_CAM_TRIGG_DIST ignored (no camera)",
+                "Mission: IMAGE_START_CAPTURE ignored (no camera)",
+                "Mission: IMAGE_STOP_CAPTURE ignored (no camera)",
+                "Mission: DO_DIGICAM_CONTROL ignored (no camera)",
+            ]
+        );
+        assert_eq!(ap.navigator().mission().get(2), Some(&nav::MissionItem::ChangeSpeed { speed_m_s: 4.0 }));
     }
 
     #[test]

@@ -85,12 +85,14 @@ pub use autopilot::{Autopilot, AutopilotVehicle};
 pub use commands::*;
 pub use endpoint::{Config, Endpoint, FIRMWARE_VERSION_TYPE_DEV, Framing, Link, LinkStats, Peer, sw_version};
 pub use geo::{GlobalPosition, Home};
+pub use mission::mission_result_code;
 pub use params::{int_to_wire, wire_to_int};
 pub use px4::Px4Mode;
 pub use streams::{
     NAME_PAYLOAD_MASS, NAME_SWING_ALPHA, NAME_SWING_BETA, STREAM_COUNT, STREAMS, StreamDefault, capabilities,
 };
 pub use vehicle::*;
+pub use wire::RawMissionItem;
 
 /// Our component id: the autopilot (QGC ignores a vehicle whose HEARTBEAT is not from
 /// component 1, and MAVSDK matches ACKs on it).

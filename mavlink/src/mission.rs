@@ -15,7 +15,8 @@ use crate::endpoint::{Endpoint, Link, Peer, bump};
 use crate::geo::check_lat_lon;
 use crate::streams;
 use crate::vehicle::{
-    AltRef, MissionCommand, MissionError, MissionFrame, MissionItem, Severity, StatusText, Vehicle,
+    AltRef, ItemError, MissionCommand, MissionError, MissionFrame, MissionItem, MissionRefusal, Severity,
+    StatusText, Vehicle,
 };
 use crate::wire::{
     self, MISSION_TYPE_ALL, MISSION_TYPE_FENCE, MISSION_TYPE_MISSION, MISSION_TYPE_RALLY, RawMissionItem,
@@ -54,7 +55,44 @@ fn result_of(e: MissionError) -> MavMissionResult {
         MissionError::InvalidZ => R::MAV_MISSION_INVALID_PARAM7,
         MissionError::InvalidSequence => R::MAV_MISSION_INVALID_SEQUENCE,
         MissionError::Denied => R::MAV_MISSION_DENIED,
+        MissionError::Item(e) => item_result(e),
     }
+}
+
+/// The MAV_MISSION_RESULT of the field a navigator refusal is about.
+fn item_result(e: ItemError) -> MavMissionResult {
+    use MavMissionResult as R;
+    match e {
+        ItemError::Time | ItemError::JumpTarget | ItemError::Servo | ItemError::Actuator => {
+            R::MAV_MISSION_INVALID_PARAM1
+        }
+        ItemError::AcceptRadius | ItemError::Speed | ItemError::JumpRepeat | ItemError::Pwm => {
+            R::MAV_MISSION_INVALID_PARAM2
+        }
+        ItemError::Yaw => R::MAV_MISSION_INVALID_PARAM4,
+        ItemError::North => R::MAV_MISSION_INVALID_PARAM5_X,
+        ItemError::East => R::MAV_MISSION_INVALID_PARAM6_Y,
+        ItemError::Altitude => R::MAV_MISSION_INVALID_PARAM7,
+        ItemError::NoSpace | ItemError::TooManyJumps => R::MAV_MISSION_NO_SPACE,
+        ItemError::Sequence => R::MAV_MISSION_INVALID_SEQUENCE,
+    }
+}
+
+/// The MISSION_ACK `type` of an error (public for the tools that load missions from files).
+pub fn mission_result_code(e: MissionError) -> u8 {
+    result_of(e) as u8
+}
+
+/// Every check an uploaded item passes before it is stored: the endpoint's structural checks,
+/// then the vehicle's. One function for a MAVLink upload and for a mission loaded from a file
+/// ([`crate::Autopilot::load_mission`]), so both refuse the same items for the same reasons.
+pub(crate) fn check_item(
+    raw: &RawMissionItem,
+    vehicle: &impl Vehicle,
+) -> Result<MissionItem, MissionRefusal> {
+    convert(raw)
+        .and_then(|item| vehicle.mission_check_item(raw.seq, &item).map(|()| item))
+        .map_err(|error| MissionRefusal { seq: raw.seq, command: raw.command, error })
 }
 
 fn result(r: Result<(), MissionError>) -> MavMissionResult {
@@ -95,6 +133,14 @@ fn mav_cmd(c: MissionCommand) -> MavCmd {
         MissionCommand::Takeoff => MavCmd::MAV_CMD_NAV_TAKEOFF,
         MissionCommand::Delay => MavCmd::MAV_CMD_NAV_DELAY,
         MissionCommand::ChangeSpeed => MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+        MissionCommand::Jump => MavCmd::MAV_CMD_DO_JUMP,
+        MissionCommand::SetServo => MavCmd::MAV_CMD_DO_SET_SERVO,
+        MissionCommand::SetActuator => MavCmd::MAV_CMD_DO_SET_ACTUATOR,
+        MissionCommand::LandStart => MavCmd::MAV_CMD_DO_LAND_START,
+        MissionCommand::DigicamControl => MavCmd::MAV_CMD_DO_DIGICAM_CONTROL,
+        MissionCommand::CamTriggerDistance => MavCmd::MAV_CMD_DO_SET_CAM_TRIGG_DIST,
+        MissionCommand::ImageStartCapture => MavCmd::MAV_CMD_IMAGE_START_CAPTURE,
+        MissionCommand::ImageStopCapture => MavCmd::MAV_CMD_IMAGE_STOP_CAPTURE,
     }
 }
 
@@ -157,6 +203,15 @@ impl Endpoint {
             self.staging.clear();
             self.mission_ack(u.link, u.peer, result_of(e), MISSION_TYPE_MISSION);
         }
+    }
+
+    /// End the upload refusing one item: a STATUSTEXT naming it and why, then the error ACK
+    /// (issue 12: an ACK code alone does not say which item or why).
+    fn refuse_item(&mut self, r: &MissionRefusal) {
+        if let Some(u) = self.upload {
+            self.queue(u.link, &streams::status_text(&r.text()));
+        }
+        self.abort_upload(r.error);
     }
 
     /// True if `src` on `link` owns the upload in progress.
@@ -222,13 +277,13 @@ impl Endpoint {
             }
             return;
         }
-        let item =
-            match convert(raw).and_then(|item| vehicle.mission_check_item(raw.seq, &item).map(|()| item)) {
-                Ok(item) => item,
-                Err(e) => return self.abort_upload(e),
-            };
+        let item = match check_item(raw, vehicle) {
+            Ok(item) => item,
+            Err(r) => return self.refuse_item(&r),
+        };
         if self.staging.push(item).is_err() {
-            return self.abort_upload(MissionError::NoSpace);
+            let r = MissionRefusal { seq: raw.seq, command: raw.command, error: MissionError::NoSpace };
+            return self.refuse_item(&r);
         }
         u.next += 1;
         u.retries = 0;

@@ -1247,7 +1247,7 @@ fn an_invalid_item_ends_the_upload_with_its_error_and_keeps_the_old_mission() {
     let mut bad_alt = three_waypoints();
     bad_alt[2].z = NAN;
     let mut bad_cmd = three_waypoints();
-    bad_cmd[1].command = mav::MavCmd::MAV_CMD_DO_SET_SERVO;
+    bad_cmd[1].command = mav::MavCmd::MAV_CMD_DO_SET_RELAY;
     bad_cmd[1].frame = mav::MavFrame::MAV_FRAME_MISSION;
     let mut bad_frame = three_waypoints();
     bad_frame[0].frame = mav::MavFrame::MAV_FRAME_LOCAL_NED;
@@ -1255,16 +1255,32 @@ fn an_invalid_item_ends_the_upload_with_its_error_and_keeps_the_old_mission() {
     no_position[0].frame = mav::MavFrame::MAV_FRAME_MISSION;
     let mut vehicle_refuses = three_waypoints();
     vehicle_refuses[2].param2 = -1.0;
-    for (items, expected) in [
-        (bad_lat, MavMissionResult::MAV_MISSION_INVALID_PARAM5_X),
-        (bad_alt, MavMissionResult::MAV_MISSION_INVALID_PARAM7),
-        (bad_cmd, MavMissionResult::MAV_MISSION_UNSUPPORTED),
-        (bad_frame, MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME),
-        (no_position, MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME),
-        (vehicle_refuses, MavMissionResult::MAV_MISSION_INVALID_PARAM2),
+    for (items, expected, text) in [
+        (bad_lat, MavMissionResult::MAV_MISSION_INVALID_PARAM5_X, "Item 1 NAV_WAYPOINT: latitude invalid"),
+        (bad_alt, MavMissionResult::MAV_MISSION_INVALID_PARAM7, "Item 2 NAV_WAYPOINT: altitude invalid"),
+        (bad_cmd, MavMissionResult::MAV_MISSION_UNSUPPORTED, "Item 1 cmd 181: unsupported command"),
+        (
+            bad_frame,
+            MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME,
+            "Item 0 NAV_WAYPOINT: unsupported frame",
+        ),
+        (
+            no_position,
+            MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME,
+            "Item 0 NAV_WAYPOINT: unsupported frame",
+        ),
+        (
+            vehicle_refuses,
+            MavMissionResult::MAV_MISSION_INVALID_PARAM2,
+            "Item 2 NAV_WAYPOINT: param2 invalid",
+        ),
     ] {
         let out = upload(&mut rig, Link::Api, &items);
         assert_eq!(mission_acks(&out, Link::Api), [expected]);
+        // Issue 12: the refusal names the item and the reason, on the uploader's link.
+        let texts: Vec<_> = received!(out, Link::Api, STATUSTEXT);
+        let texts: Vec<&str> = texts.iter().map(|t| t.text.to_str().unwrap_or("")).collect();
+        assert!(texts.contains(&text), "{texts:?} lacks {text:?}");
         assert!(!rig.ep.upload_in_progress());
         assert_same(&rig.v.mission, &old, expected);
     }

@@ -10,7 +10,7 @@ use plumb_hal::{BatteryStatus, GpsStatus, Instant, PayloadSample, SensorHealth};
 
 // The flight core's own types, sent as they are (the wire numbers are mapped where messages are
 // built, in `streams` and `params`).
-pub use plumb_firmware::nav::{LandedState, MISSION_CAPACITY, MissionState};
+pub use plumb_firmware::nav::{ItemError, LandedState, MISSION_CAPACITY, MissionState};
 pub use plumb_firmware::params::ParamKind;
 
 /// Longest STATUSTEXT text (the MAVLink field is 50 bytes; longer texts are cut, not chunked).
@@ -310,6 +310,22 @@ pub enum MissionCommand {
     Delay,
     /// MAV_CMD_DO_CHANGE_SPEED (178): p1 speed type, p2 speed \[m/s\].
     ChangeSpeed,
+    /// MAV_CMD_DO_JUMP (177): p1 target item, p2 repeat count.
+    Jump,
+    /// MAV_CMD_DO_SET_SERVO (183): p1 servo number, p2 PWM \[µs\] (the sprayer's servo).
+    SetServo,
+    /// MAV_CMD_DO_SET_ACTUATOR (187): p1..p6 actuator sets 1..6 (−1..1, NaN: unchanged).
+    SetActuator,
+    /// MAV_CMD_DO_LAND_START (189): marks the landing sequence.
+    LandStart,
+    /// MAV_CMD_DO_DIGICAM_CONTROL (203): accepted, ignored (no camera).
+    DigicamControl,
+    /// MAV_CMD_DO_SET_CAM_TRIGG_DIST (206): accepted, ignored (no camera).
+    CamTriggerDistance,
+    /// MAV_CMD_IMAGE_START_CAPTURE (2000): accepted, ignored (no camera).
+    ImageStartCapture,
+    /// MAV_CMD_IMAGE_STOP_CAPTURE (2001): accepted, ignored (no camera).
+    ImageStopCapture,
 }
 
 impl MissionCommand {
@@ -323,7 +339,47 @@ impl MissionCommand {
             MissionCommand::Takeoff => 22,
             MissionCommand::Delay => 93,
             MissionCommand::ChangeSpeed => 178,
+            MissionCommand::Jump => 177,
+            MissionCommand::SetServo => 183,
+            MissionCommand::SetActuator => 187,
+            MissionCommand::LandStart => 189,
+            MissionCommand::DigicamControl => 203,
+            MissionCommand::CamTriggerDistance => 206,
+            MissionCommand::ImageStartCapture => 2000,
+            MissionCommand::ImageStopCapture => 2001,
         }
+    }
+
+    /// The MAV_CMD name without its `MAV_CMD_` prefix (as QGC and MAVProxy show it).
+    pub const fn name(self) -> &'static str {
+        match self {
+            MissionCommand::Waypoint => "NAV_WAYPOINT",
+            MissionCommand::LoiterTime => "NAV_LOITER_TIME",
+            MissionCommand::ReturnToLaunch => "NAV_RETURN_TO_LAUNCH",
+            MissionCommand::Land => "NAV_LAND",
+            MissionCommand::Takeoff => "NAV_TAKEOFF",
+            MissionCommand::Delay => "NAV_DELAY",
+            MissionCommand::ChangeSpeed => "DO_CHANGE_SPEED",
+            MissionCommand::Jump => "DO_JUMP",
+            MissionCommand::SetServo => "DO_SET_SERVO",
+            MissionCommand::SetActuator => "DO_SET_ACTUATOR",
+            MissionCommand::LandStart => "DO_LAND_START",
+            MissionCommand::DigicamControl => "DO_DIGICAM_CONTROL",
+            MissionCommand::CamTriggerDistance => "DO_SET_CAM_TRIGG_DIST",
+            MissionCommand::ImageStartCapture => "IMAGE_START_CAPTURE",
+            MissionCommand::ImageStopCapture => "IMAGE_STOP_CAPTURE",
+        }
+    }
+
+    /// A camera item, accepted and ignored (with one STATUSTEXT per kind and upload).
+    pub const fn is_camera(self) -> bool {
+        matches!(
+            self,
+            MissionCommand::DigicamControl
+                | MissionCommand::CamTriggerDistance
+                | MissionCommand::ImageStartCapture
+                | MissionCommand::ImageStopCapture
+        )
     }
 
     /// The command for a MAV_CMD id, if supported in missions.
@@ -336,6 +392,14 @@ impl MissionCommand {
             22 => MissionCommand::Takeoff,
             93 => MissionCommand::Delay,
             178 => MissionCommand::ChangeSpeed,
+            177 => MissionCommand::Jump,
+            183 => MissionCommand::SetServo,
+            187 => MissionCommand::SetActuator,
+            189 => MissionCommand::LandStart,
+            203 => MissionCommand::DigicamControl,
+            206 => MissionCommand::CamTriggerDistance,
+            2000 => MissionCommand::ImageStartCapture,
+            2001 => MissionCommand::ImageStopCapture,
             _ => return None,
         })
     }
@@ -484,6 +548,57 @@ pub enum MissionError {
     InvalidSequence,
     /// MAV_MISSION_DENIED (e.g. changing the mission while flying it).
     Denied,
+    /// The navigator refused the item's values: the MAV_MISSION_INVALID_* of the field at
+    /// fault, with the navigator's reason.
+    Item(ItemError),
+}
+
+impl MissionError {
+    /// Why, in a few words (after the item's name in a STATUSTEXT).
+    pub const fn reason(self) -> &'static str {
+        match self {
+            MissionError::Error => "mission error",
+            MissionError::UnsupportedFrame => "unsupported frame",
+            MissionError::Unsupported => "unsupported command",
+            MissionError::NoSpace => "mission full (64 items)",
+            MissionError::Invalid => "invalid parameter",
+            MissionError::InvalidParam(1) => "param1 invalid",
+            MissionError::InvalidParam(2) => "param2 invalid",
+            MissionError::InvalidParam(3) => "param3 invalid",
+            MissionError::InvalidParam(4) => "param4 invalid",
+            MissionError::InvalidParam(_) => "invalid parameter",
+            MissionError::InvalidX => "latitude invalid",
+            MissionError::InvalidY => "longitude invalid",
+            MissionError::InvalidZ => "altitude invalid",
+            MissionError::InvalidSequence => "bad sequence number",
+            MissionError::Denied => "denied while flying it",
+            MissionError::Item(e) => e.reason(),
+        }
+    }
+}
+
+/// A refused mission item: its index, its MAV_CMD and why.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MissionRefusal {
+    /// Index (`seq`) of the item.
+    pub seq: u16,
+    /// Its MAV_CMD (the number, as it may be one the vehicle does not know).
+    pub command: u16,
+    /// Why.
+    pub error: MissionError,
+}
+
+impl MissionRefusal {
+    /// `Item 3 DO_SET_SERVO: not PLB_SPRAY_SERVO`: the STATUSTEXT (cut to 50 bytes).
+    pub fn text(&self) -> StatusText {
+        use core::fmt::Write as _;
+        let mut s = heapless::String::<96>::new();
+        let _ = match MissionCommand::from_id(self.command) {
+            Some(c) => write!(s, "Item {} {}: {}", self.seq, c.name(), self.error.reason()),
+            None => write!(s, "Item {} cmd {}: {}", self.seq, self.command, self.error.reason()),
+        };
+        StatusText::new(Severity::Error, &s)
+    }
 }
 
 /// Frame of an offboard setpoint.

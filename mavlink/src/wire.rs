@@ -178,19 +178,31 @@ pub(crate) fn command_ack(command: u16, result: u8, target_system: u8, target_co
     [c[0], c[1], result, 0, 0, 0, 0, 0, target_system, target_component]
 }
 
-/// MISSION_ITEM_INT fields, raw.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct RawMissionItem {
+/// MISSION_ITEM_INT fields, raw: what an upload carries, and what a mission file's item is
+/// turned into before the same checks ([`crate::Autopilot::load_mission`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RawMissionItem {
+    /// param1..param4, as the command defines them.
     pub params: [f32; 4],
+    /// Latitude \[degE7\] (or param5 as an integer).
     pub x: i32,
+    /// Longitude \[degE7\] (or param6 as an integer).
     pub y: i32,
+    /// Altitude \[m\] (or param7).
     pub z: f32,
+    /// Index in the list.
     pub seq: u16,
+    /// MAV_CMD.
     pub command: u16,
+    /// Target system.
     pub target_system: u8,
+    /// Target component.
     pub target_component: u8,
+    /// MAV_FRAME.
     pub frame: u8,
+    /// Continue to the next item when done (0 or 1).
     pub autocontinue: u8,
+    /// MAV_MISSION_TYPE (0 mission, 1 fence, 2 rally).
     pub mission_type: u8,
 }
 

@@ -27,6 +27,14 @@ pub const MAX_ITEM_TIME_S: f32 = 3_600.0;
 /// Largest mission speed \[m/s\] (the navigator caps it at `MPC_XY_VEL_MAX` in flight).
 pub const MAX_ITEM_SPEED_M_S: f32 = 50.0;
 
+/// Most [`MissionItem::Jump`] items in one mission: each has a repeat counter in a fixed table
+/// of this size (8 × 2 B; a survey repeats a lap or two, a nested loop needs two).
+pub const MAX_JUMPS: usize = 8;
+
+/// Largest jump repeat count: loops are bounded (ArduPilot's −1 "forever" is refused). 1000
+/// laps of a 64-item mission is 64 000 items, far beyond a battery.
+pub const MAX_JUMP_REPEAT: u16 = 1000;
+
 /// One mission item.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum MissionItem {
@@ -65,6 +73,24 @@ pub enum MissionItem {
         /// Position \[m, NED\]; `None`: the current position.
         pos_ned_m: Option<Vector3<f32>>,
     },
+    /// Switch the sprayer on or off (it sprays only while armed, in the air and flying the
+    /// mission: [`crate::nav::Navigator::spray_on`]).
+    Spray {
+        /// On.
+        on: bool,
+    },
+    /// Continue at item `target`, `repeat` times; then go on with the next item (PX4's
+    /// DO_JUMP: the items from `target` to here are flown `repeat + 1` times).
+    Jump {
+        /// Index of the item to continue at; not this item, within the mission.
+        target: u16,
+        /// How many times the jump is taken, ≤ [`MAX_JUMP_REPEAT`].
+        repeat: u16,
+    },
+    /// The start of the landing sequence (a marker: flying past it does nothing).
+    LandStart,
+    /// An item this vehicle accepts and does nothing with (a camera trigger: there is no camera).
+    Ignored,
 }
 
 /// Why an item was refused, by the MAVLink field that carries the value.
@@ -88,6 +114,44 @@ pub enum ItemError {
     NoSpace,
     /// No item has this index.
     Sequence,
+    /// Jump target (param1) is the jump itself or beyond the mission.
+    JumpTarget,
+    /// Jump repeat count (param2) negative, fractional or above [`MAX_JUMP_REPEAT`].
+    JumpRepeat,
+    /// More than [`MAX_JUMPS`] jumps.
+    TooManyJumps,
+    /// Servo (param1) is not the sprayer's (`PLB_SPRAY_SERVO`).
+    Servo,
+    /// Servo PWM (param2) outside [`SERVO_PWM_RANGE_US`].
+    Pwm,
+    /// The sprayer's actuator value (`PLB_SPRAY_ACT`) outside −1..1.
+    Actuator,
+}
+
+/// Servo pulse widths a DO_SET_SERVO may ask for \[µs\] (PX4's PWM_MAIN_MIN/MAX limits).
+pub const SERVO_PWM_RANGE_US: (f32, f32) = (800.0, 2200.0);
+
+impl ItemError {
+    /// Why, in a few words (the STATUSTEXT names the item before it; 50 bytes in all).
+    pub const fn reason(self) -> &'static str {
+        match self {
+            ItemError::Time => "time not in 0..3600 s",
+            ItemError::AcceptRadius => "bad acceptance radius",
+            ItemError::Speed => "speed not in 0..50 m/s",
+            ItemError::Yaw => "yaw not finite",
+            ItemError::North => "latitude too far from home",
+            ItemError::East => "longitude too far from home",
+            ItemError::Altitude => "altitude below home/too high",
+            ItemError::NoSpace => "mission full (64 items)",
+            ItemError::Sequence => "no such item",
+            ItemError::JumpTarget => "jump target not in mission",
+            ItemError::JumpRepeat => "repeat not in 0..1000",
+            ItemError::TooManyJumps => "more than 8 jumps",
+            ItemError::Servo => "not PLB_SPRAY_SERVO",
+            ItemError::Pwm => "PWM not in 800..2200 us",
+            ItemError::Actuator => "sprayer value not in -1..1",
+        }
+    }
 }
 
 fn check_ne(north: f32, east: f32) -> Result<(), ItemError> {
@@ -153,12 +217,28 @@ impl MissionItem {
                 check_time(time_s)?;
                 pos_ned_m.map_or(Ok(()), |p| check_pos(&p))
             }
+            MissionItem::Jump { repeat, .. } => {
+                if repeat <= MAX_JUMP_REPEAT {
+                    Ok(())
+                } else {
+                    Err(ItemError::JumpRepeat)
+                }
+            }
+            MissionItem::Spray { .. } | MissionItem::LandStart | MissionItem::Ignored => Ok(()),
         }
     }
 
     /// A navigation item (reported with `MISSION_ITEM_REACHED`), as opposed to a DO item.
     pub fn is_nav(&self) -> bool {
-        !matches!(self, MissionItem::ChangeSpeed { .. } | MissionItem::ReturnToLaunch)
+        !matches!(
+            self,
+            MissionItem::ChangeSpeed { .. }
+                | MissionItem::ReturnToLaunch
+                | MissionItem::Spray { .. }
+                | MissionItem::Jump { .. }
+                | MissionItem::LandStart
+                | MissionItem::Ignored
+        )
     }
 }
 
@@ -183,7 +263,31 @@ impl Mission {
         for (i, item) in items.iter().enumerate() {
             m.push(*item).map_err(|e| (i, e))?;
         }
+        m.check()?;
         Ok(m)
+    }
+
+    /// The checks that need the whole list: every jump targets another item of the mission,
+    /// and there are at most [`MAX_JUMPS`] jumps. The index and error of the first bad item.
+    pub fn check(&self) -> Result<(), (usize, ItemError)> {
+        let mut jumps = 0;
+        for (i, item) in self.items.iter().enumerate() {
+            if let MissionItem::Jump { target, .. } = *item {
+                jumps += 1;
+                if jumps > MAX_JUMPS {
+                    return Err((i, ItemError::TooManyJumps));
+                }
+                if usize::from(target) >= self.items.len() || usize::from(target) == i {
+                    return Err((i, ItemError::JumpTarget));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The jump's slot in the counter table: how many jumps come before item `index`.
+    pub fn jump_slot(&self, index: usize) -> usize {
+        self.items.iter().take(index).filter(|i| matches!(i, MissionItem::Jump { .. })).count()
     }
 
     /// Append a validated item.

@@ -80,7 +80,10 @@ mod types;
 mod tests;
 
 pub use config::NavConfig;
-pub use mission::{ItemError, MISSION_CAPACITY, Mission, MissionItem, MissionProgress, MissionState};
+pub use mission::{
+    ItemError, MAX_JUMP_REPEAT, MAX_JUMPS, MISSION_CAPACITY, Mission, MissionItem, MissionProgress,
+    MissionState, SERVO_PWM_RANGE_US,
+};
 pub use mode::{FlightMode, LandedState};
 pub use navigator::{
     GROUND_PUSH_M, LIFTOFF_INTENT_M, NAV_LOSS_FAILSAFE_US, NavStats, Navigator, OFFBOARD_ACCEPT_US,

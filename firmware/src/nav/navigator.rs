@@ -217,6 +217,18 @@ impl Navigator {
         self.speed_override_m_s.unwrap_or(self.cfg.xy_cruise_m_s)
     }
 
+    /// The sprayer's output: on while the mission's last Spray item left it on and the
+    /// vehicle is armed, in the air and flying the mission (not yet complete). Leaving Mission
+    /// (Hold, RTL, Land) stops it; coming back resumes it, as the item still stands. (PX4 has no
+    /// sprayer; ArduPilot's also stops outside Auto.)
+    pub fn spray_on(&self) -> bool {
+        self.exec.spray
+            && self.armed
+            && !self.detector.landed()
+            && self.mode() == FlightMode::Mission
+            && !self.exec.complete
+    }
+
     /// Mission progress (MISSION_CURRENT): once complete, `current` stays on the last item.
     pub fn mission_progress(&self) -> MissionProgress {
         let total = self.mission.len() as u16;
@@ -533,6 +545,7 @@ impl Navigator {
             landed_state: self.landed_state,
             mission: self.mission_progress(),
             failsafe: self.failsafe(),
+            spray_on: self.spray_on(),
             events: core::mem::take(&mut self.pending),
         }
     }

@@ -857,3 +857,108 @@ proptest! {
         }
     }
 }
+
+// ----- sprayer and jumps -----------------------------------------------------------------
+
+#[test]
+fn spray_is_on_only_between_its_on_and_off_items_in_the_air() {
+    let mut sim = Sim::new(NavConfig::default());
+    // Leg 1 (0,0)→(10,0) dry, leg 2 (10,0)→(10,10) sprayed, leg 3 back to (0,10) dry.
+    let items = [
+        wp(10.0, 0.0, 4.0),
+        MissionItem::Spray { on: true },
+        wp(10.0, 10.0, 4.0),
+        MissionItem::Spray { on: false },
+        wp(0.0, 10.0, 4.0),
+    ];
+    sim.nav.load_mission(&mission(&items));
+    sim.arm();
+    assert!(!sim.nav.spray_on(), "armed on the ground");
+    assert_eq!(sim.nav.start_mission(0, sim.now()), Ok(()));
+    let done = sim.run_until(150.0, |_, o| o.mission.state == MissionState::Complete);
+    assert!(done.is_some(), "mission did not complete");
+    // Whenever the sprayer was on, item 2 (the end of leg 2) was the current item.
+    let cfg = NavConfig::default();
+    let sprayed: Vec<&NavOutput> = sim.outputs.iter().filter(|o| o.spray_on).collect();
+    assert!(!sprayed.is_empty(), "never sprayed");
+    for o in &sprayed {
+        assert_eq!(o.mission.current, 2, "sprayed on item {}", o.mission.current);
+        assert!(o.armed && o.mode == FlightMode::Mission);
+    }
+    // On from item 1 (reached (10,0)) until item 3 (reached (10,10)): the time it took to fly
+    // 10 m at no more than the cruise speed.
+    let on_s = sprayed.len() as f32 * DT_S;
+    assert!(on_s >= 10.0 / cfg.xy_cruise_m_s - 2.0 * cfg.accept_radius_m / cfg.xy_cruise_m_s, "{on_s}");
+    let last = sim.outputs.last().map(|o| o.spray_on);
+    assert_eq!(last, Some(false));
+}
+
+#[test]
+fn spray_stops_when_the_mission_is_left_and_resumes_with_it() {
+    let mut sim = Sim::new(NavConfig::default());
+    let items = [MissionItem::Spray { on: true }, wp(30.0, 0.0, 4.0), MissionItem::Spray { on: false }];
+    sim.nav.load_mission(&mission(&items));
+    sim.arm();
+    assert_eq!(sim.nav.start_mission(0, sim.now()), Ok(()));
+    // The implicit takeoff: the spray item is passed, but on the ground nothing sprays.
+    let first = sim.run_until(20.0, |_, o| o.spray_on);
+    assert!(
+        first.is_some_and(|o| o.landed_state == LandedState::InAir || o.landed_state == LandedState::Takeoff)
+    );
+    assert!(sim.alt_m() > 0.0);
+    assert_eq!(sim.nav.set_mode(FlightMode::Hold, sim.now()), Ok(()));
+    assert!(!sim.step().spray_on, "Hold sprays");
+    assert_eq!(sim.nav.set_mode(FlightMode::Mission, sim.now()), Ok(()));
+    assert!(sim.step().spray_on, "the resumed mission does not spray");
+    assert!(sim.run_until(60.0, |_, o| o.mission.state == MissionState::Complete).is_some());
+    assert!(!sim.step().spray_on);
+}
+
+#[test]
+fn jump_repeats_the_items_from_its_target_then_continues() {
+    let mut sim = Sim::new(NavConfig::default());
+    // 0: A, 1: B, 2: jump to 0 twice, 3: C  →  A B A B A B C, as PX4 flies DO_JUMP.
+    let items =
+        [wp(5.0, 0.0, 3.0), wp(5.0, 5.0, 3.0), MissionItem::Jump { target: 0, repeat: 2 }, wp(0.0, 5.0, 3.0)];
+    sim.nav.load_mission(&mission(&items));
+    sim.arm();
+    assert_eq!(sim.nav.start_mission(0, sim.now()), Ok(()));
+    assert!(sim.run_until(200.0, |_, o| o.mission.state == MissionState::Complete).is_some());
+    assert_eq!(sim.reached(), [0, 1, 0, 1, 0, 1, 3]);
+    // A restart (after landing or a reload) starts with fresh counters.
+    sim.nav.load_mission(&mission(&items));
+    sim.events.clear();
+    assert_eq!(sim.nav.start_mission(0, sim.now()), Ok(()));
+    assert!(sim.run_until(200.0, |_, o| o.mission.state == MissionState::Complete).is_some());
+    assert_eq!(sim.reached(), [0, 1, 0, 1, 0, 1, 3]);
+}
+
+#[test]
+fn jumps_between_do_items_only_end_without_flying() {
+    // Two jumps chasing each other over no navigation item: bounded by their counters, and
+    // done across periods without a runaway loop.
+    let mut sim = Sim::new(NavConfig::default());
+    let items = [
+        MissionItem::Jump { target: 1, repeat: 1000 },
+        MissionItem::Jump { target: 0, repeat: 1000 },
+        wp(0.0, 0.0, 2.0),
+    ];
+    sim.nav.load_mission(&mission(&items));
+    sim.arm();
+    assert_eq!(sim.nav.start_mission(0, sim.now()), Ok(()));
+    assert!(sim.run_until(60.0, |_, o| o.mission.state == MissionState::Complete).is_some());
+    assert_eq!(sim.reached(), [2]);
+}
+
+#[test]
+fn jumps_are_refused_beyond_the_mission_onto_themselves_or_too_many() {
+    let a = wp(1.0, 0.0, 2.0);
+    let j = |target, repeat| MissionItem::Jump { target, repeat };
+    assert_eq!(Mission::from_items(&[a, j(2, 1)]).err(), Some((1, ItemError::JumpTarget)));
+    assert_eq!(Mission::from_items(&[a, j(1, 1)]).err(), Some((1, ItemError::JumpTarget)));
+    assert_eq!(Mission::from_items(&[a, j(0, MAX_JUMP_REPEAT + 1)]).err(), Some((1, ItemError::JumpRepeat)));
+    let mut many = vec![a];
+    many.extend(core::iter::repeat_n(j(0, 1), MAX_JUMPS + 1));
+    assert_eq!(Mission::from_items(&many).err(), Some((MAX_JUMPS + 1, ItemError::TooManyJumps)));
+    assert!(Mission::from_items(&many[..=MAX_JUMPS]).is_ok());
+}

@@ -172,6 +172,9 @@ pub struct NavOutput {
     pub mission: MissionProgress,
     /// A failsafe in force.
     pub failsafe: Option<Failsafe>,
+    /// The sprayer's output ([`Navigator::spray_on`](crate::nav::Navigator::spray_on)); the
+    /// board applies it.
+    pub spray_on: bool,
     /// Events since the last step.
     pub events: NavEvents,
 }

@@ -6,7 +6,7 @@ use plumb_hal::Instant;
 
 use super::land::LandPhase;
 use super::{Guidance, Navigator};
-use crate::nav::mission::{MISSION_CAPACITY, MissionItem};
+use crate::nav::mission::{MAX_JUMPS, MISSION_CAPACITY, MissionItem};
 use crate::nav::mode::FlightMode;
 use crate::nav::shaper::ShaperTarget;
 use crate::nav::types::{NavEvent, VehicleState};
@@ -47,11 +47,23 @@ pub(super) struct MissionExec {
     pub(super) complete: bool,
     /// Where to loiter once complete.
     pub(super) hold: Option<Vector3<f32>>,
+    /// The sprayer as the last Spray item left it.
+    pub(super) spray: bool,
+    /// Jumps taken so far, by jump slot ([`crate::nav::Mission::jump_slot`]).
+    pub(super) jumps: [u16; MAX_JUMPS],
 }
 
 impl MissionExec {
     pub(super) const fn new() -> Self {
-        Self { current: 0, phase: ItemPhase::Start, started: false, complete: false, hold: None }
+        Self {
+            current: 0,
+            phase: ItemPhase::Start,
+            started: false,
+            complete: false,
+            hold: None,
+            spray: false,
+            jumps: [0; MAX_JUMPS],
+        }
     }
 }
 
@@ -132,6 +144,12 @@ impl Navigator {
                 self.speed_override_m_s = Some(speed_m_s.min(self.cfg.xy_vel_max_m_s));
                 None
             }
+            MissionItem::Spray { on } => {
+                self.exec.spray = on;
+                None
+            }
+            // Jumps are taken in `mission_step`; one that is not taken passes like a marker.
+            MissionItem::Jump { .. } | MissionItem::LandStart | MissionItem::Ignored => None,
             MissionItem::LoiterTime { time_s, pos_ned_m } => match pos_ned_m {
                 Some(p) if landed => Some(climb_first(&p)),
                 Some(p) => {
@@ -147,6 +165,21 @@ impl Navigator {
                 }),
             },
         }
+    }
+
+    /// The jump at `idx`: taken (the mission continues at `target`) while it has been taken
+    /// fewer than `repeat` times, as PX4 counts (`do_jump_current_count`).
+    fn take_jump(&mut self, idx: u16, target: u16, repeat: u16) -> bool {
+        let slot = self.mission.jump_slot(usize::from(idx));
+        let Some(count) = self.exec.jumps.get_mut(slot) else { return false };
+        if *count >= repeat || usize::from(target) >= self.mission.len() {
+            return false;
+        }
+        *count += 1;
+        self.exec.current = target;
+        self.exec.phase = ItemPhase::Start;
+        self.emit(NavEvent::MissionCurrent(target));
+        true
     }
 
     /// The mission's guidance; DO items and finished items pass within the period.
@@ -173,6 +206,11 @@ impl Navigator {
                 self.exec.complete = true;
                 continue;
             };
+            if let (ItemPhase::Start, MissionItem::Jump { target, repeat }) = (self.exec.phase, item)
+                && self.take_jump(idx, target, repeat)
+            {
+                continue;
+            }
             match self.exec.phase {
                 ItemPhase::Start => match self.begin_item(item, vs, now) {
                     Some(p) => self.exec.phase = p,
