@@ -170,7 +170,7 @@ fn nav_item(
         MissionCommand::SetActuator => {
             // param7 (z) offsets the sets (PX4: 1 makes set 1 set 7): only 0 is served.
             let v = p.get(sprayer.actuator).copied().unwrap_or(f32::NAN);
-            if item.alt_m != 0.0 || v.is_infinite() || v.abs() > 1.0 {
+            if !(item.alt_m == 0.0 || item.alt_m.is_nan()) || v.is_infinite() || v.abs() > 1.0 {
                 return Err(MissionError::Item(ItemError::Actuator));
             }
             // NaN: the sprayer's set stays as it is (other sets: this vehicle has none).

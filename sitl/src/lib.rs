@@ -6,6 +6,7 @@ pub mod flightlog;
 pub mod ground;
 pub mod log;
 pub mod metrics;
+pub mod mission_file;
 pub mod pacer;
 pub mod paper;
 pub mod plant;

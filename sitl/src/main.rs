@@ -134,6 +134,13 @@ struct ServeArgs {
     /// which has no signing)
     #[arg(long, value_enum, requires = "signing_key")]
     signing_trusted_link: Option<TrustedLink>,
+    /// Load this mission at start: a QGroundControl .plan or a QGC WPL 110 file (checked as an
+    /// upload is; `plumb-sitl mission check FILE` shows what it flies)
+    #[arg(long, value_name = "FILE")]
+    mission: Option<PathBuf>,
+    /// Sprayer flow while the mission sprays [kg/s] (the tank empties only then, down to 1 kg)
+    #[arg(long, default_value_t = plumb_sitl::scenario::SPRAY_FLOW_KG_S)]
+    spray_flow_kg_s: f64,
 }
 
 /// A link that may stay unsigned while signing is on.
@@ -235,6 +242,9 @@ enum Command {
         #[command(flatten)]
         vehicle: VehicleArgs,
     },
+    /// Mission files (QGroundControl .plan, QGC WPL 110)
+    #[command(subcommand)]
+    Mission(MissionCommand),
     /// Fly a grid of cases on all cores and check them against the grid's limits
     ///
     /// Writes runs.csv and runs.jsonl (one row per run) and summary.txt into --out, prints the
@@ -251,6 +261,56 @@ enum Command {
         out: Option<PathBuf>,
     },
 }
+
+#[derive(Subcommand, Debug)]
+enum MissionCommand {
+    /// Check a mission file against the vehicle's rules and print what it would fly
+    ///
+    /// One line per item (seq, command, position from home in NED and lat/lon, sprayer), then
+    /// the path length and an estimated time; or the refused item and why, with exit code 1.
+    #[command(allow_negative_numbers = true)]
+    Check {
+        /// The .plan or WPL 110 file
+        file: PathBuf,
+        /// Home as LAT,LON,ALT [deg, deg, m AMSL], as serve mode takes it (PX4_HOME_LAT/LON/ALT
+        /// if not given)
+        #[arg(long)]
+        home: Option<String>,
+        /// Override a core parameter, NAME=VALUE (repeatable), e.g. --param PLB_SPRAY_SERVO=10
+        #[arg(long = "param", value_name = "NAME=VALUE")]
+        params: Vec<String>,
+    },
+}
+
+/// Read and parse a mission file; the error names the file.
+fn read_mission(path: &Path) -> Result<plumb_sitl::mission_file::MissionFile, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("--mission {}: {e}", path.display()))?;
+    plumb_sitl::mission_file::parse(&text).map(|(_, m)| m).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// `mission check`: Ok(true) if the vehicle takes the file.
+fn mission_check(file: &Path, home: Option<&str>, params: &[String]) -> Result<bool, String> {
+    let home = parse_home(home)?;
+    validate_home(home)?;
+    let mut p = Params::new();
+    for text in params {
+        let (id, v) = parse_param(text)?;
+        p.set(id, v).map_err(|e| format!("--param {text}: {e:?}"))?;
+    }
+    let m = read_mission(file)?;
+    match plumb_sitl::mission_file::check(&m, home, p) {
+        Ok(report) => {
+            print!("{report}");
+            Ok(true)
+        }
+        Err(e) => {
+            eprintln!("plumb-sitl: {}: {e}", file.display());
+            Ok(false)
+        }
+    }
+}
+
+use plumb_sitl::serve::validate_home;
 
 fn spec(scenario: ScenarioName, controller: Controller, v: &VehicleArgs) -> Result<RunSpec, String> {
     let mut s = RunSpec::new(scenario, controller);
@@ -361,6 +421,16 @@ fn main() -> ExitCode {
             }
         };
     }
+    if let Some(Command::Mission(MissionCommand::Check { file, home, params })) = &cli.command {
+        return match mission_check(file, home.as_deref(), params) {
+            Ok(true) => ExitCode::SUCCESS,
+            Ok(false) => ExitCode::from(1),
+            Err(msg) => {
+                eprintln!("plumb-sitl: error: {msg}");
+                ExitCode::from(2)
+            }
+        };
+    }
     match execute(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(msg) => {
@@ -410,6 +480,7 @@ fn execute(cli: Cli) -> Result<(), String> {
     match cli.command {
         None => serve_mode(&cli.serve),
         Some(Command::Sweep { .. }) => Err("sweep is handled before execute".into()),
+        Some(Command::Mission(_)) => Err("mission is handled before execute".into()),
         Some(Command::List) => {
             println!("scenarios:");
             for s in ScenarioName::ALL {
@@ -575,6 +646,8 @@ fn serve_mode(a: &ServeArgs) -> Result<(), String> {
             TrustedLink::Gcs => plumb_mavlink::Link::Gcs,
             TrustedLink::Api => plumb_mavlink::Link::Api,
         }),
+        mission: a.mission.as_deref().map(read_mission).transpose()?,
+        spray_flow_kg_s: a.spray_flow_kg_s,
     };
     cfg.validate()?;
     let stop = Arc::new(AtomicBool::new(false));

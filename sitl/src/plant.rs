@@ -52,6 +52,13 @@ pub const ROTOR_SPIN: [f64; 4] = [1.0, 1.0, -1.0, -1.0];
 /// 1 front-right, 2 rear-left, 3 front-left, 4 rear-right.
 pub const ROTOR_POS_SIGN: [(f64, f64); 4] = [(1.0, 1.0), (-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0)];
 
+/// The plant's spray flow input \[kg/s\] for a sprayer that is `on` and pumps `rate_kg_s`:
+/// the one rule of serve mode (the autopilot's sprayer output) and of the spraying scenario
+/// (its timer).
+pub fn spray_flow_kg_s(on: bool, rate_kg_s: f64) -> f64 {
+    if on { rate_kg_s } else { 0.0 }
+}
+
 /// Vehicle, motor, cable and payload parameters. Defaults: the paper's Table 3 spraying drone
 /// as completed in the sheet's §1.7.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -160,9 +160,15 @@ impl ScenarioName {
         }
     }
 
-    /// Spray flow at `t` \[kg/s\].
+    /// The sprayer at `t`: the spraying scenario switches it on at [`SPRAY_START_S`] on its
+    /// own timer (the paper's case), where serve mode follows the autopilot's output.
+    pub fn spray_on(self, t_s: f64) -> bool {
+        self == ScenarioName::Spraying && t_s >= SPRAY_START_S
+    }
+
+    /// Spray flow at `t` \[kg/s\]: the plant's one sprayer input, as serve mode drives it.
     pub fn flow_kg_s(self, t_s: f64) -> f64 {
-        if self == ScenarioName::Spraying && t_s >= SPRAY_START_S { SPRAY_FLOW_KG_S } else { 0.0 }
+        crate::plant::spray_flow_kg_s(self.spray_on(t_s), SPRAY_FLOW_KG_S)
     }
 
     /// The metric window of each axis (x, y, altitude), in the metric's units (altitude up).

@@ -30,7 +30,9 @@ use crate::flightlog::{
 };
 use crate::ground::Ground;
 use crate::log::{Row, csv_header, csv_metadata};
+use crate::mission_file::{MissionFile, load_into};
 use crate::pacer::{HostClock, LatenessStats, Pacer};
+use crate::plant::spray_flow_kg_s;
 use crate::plant::{Plant, PlantParams};
 use crate::runner::{GP_BUDGET, PERIOD_S, log_row, v3};
 use crate::sensors::{SensorConfig, Sensors};
@@ -88,6 +90,29 @@ pub struct ServeConfig {
     pub signing_key: Option<[u8; 32]>,
     /// The link that also takes unsigned frames while signing is on.
     pub signing_trusted_link: Option<Link>,
+    /// A mission (and fence/rally points) loaded at start, as an upload would load it.
+    pub mission: Option<MissionFile>,
+    /// Sprayer flow while the autopilot's sprayer output is on \[kg/s\].
+    pub spray_flow_kg_s: f64,
+}
+
+/// Largest sprayer flow accepted \[kg/s\] (a 40 L agricultural drone pumps about 0.1–0.2 kg/s
+/// per nozzle pair; 5 kg/s would empty the paper's tank in two seconds).
+pub const SPRAY_FLOW_MAX_KG_S: f64 = 5.0;
+
+/// Check a home as serve mode does (latitude, longitude, altitude plausible on Earth).
+pub fn validate_home(home: (f64, f64, f32)) -> Result<(), String> {
+    let (lat, lon, alt) = home;
+    if !(lat.is_finite() && lon.is_finite() && lat.abs() <= 90.0 && lon.abs() <= 180.0) {
+        return Err(format!("home {lat},{lon}: latitude must be within ±90°, longitude within ±180°"));
+    }
+    if !(alt.is_finite() && (HOME_ALT_RANGE_M.0..=HOME_ALT_RANGE_M.1).contains(&alt)) {
+        return Err(format!(
+            "home altitude {alt} m: must be within {} to {} m AMSL",
+            HOME_ALT_RANGE_M.0, HOME_ALT_RANGE_M.1
+        ));
+    }
+    Ok(())
 }
 
 /// What a serve run reports when it ends.
@@ -128,15 +153,10 @@ impl ServeConfig {
                 self.speed
             ));
         }
-        let (lat, lon, alt) = self.home;
-        if !(lat.is_finite() && lon.is_finite() && lat.abs() <= 90.0 && lon.abs() <= 180.0) {
-            return Err(format!("home {lat},{lon}: latitude must be within ±90°, longitude within ±180°"));
-        }
-        if !(alt.is_finite() && (HOME_ALT_RANGE_M.0..=HOME_ALT_RANGE_M.1).contains(&alt)) {
-            return Err(format!(
-                "home altitude {alt} m: must be within {} to {} m AMSL",
-                HOME_ALT_RANGE_M.0, HOME_ALT_RANGE_M.1
-            ));
+        validate_home(self.home)?;
+        let f = self.spray_flow_kg_s;
+        if !(f.is_finite() && (0.0..=SPRAY_FLOW_MAX_KG_S).contains(&f)) {
+            return Err(format!("--spray-flow-kg-s {f}: must be within 0 to {SPRAY_FLOW_MAX_KG_S} kg/s"));
         }
         let kg = self.plant.payload_kg;
         if !(kg.is_finite() && (0.0..=PAYLOAD_MAX_KG).contains(&kg)) {
@@ -161,7 +181,27 @@ impl ServeConfig {
             ));
         }
         self.plant.validate().map_err(|e| e.to_string())?;
-        self.sensors.validate()
+        self.sensors.validate()?;
+        // The mission as the vehicle will take it: a refused item stops serve mode here,
+        // before anything is printed or bound.
+        if let Some(m) = &self.mission {
+            let mut ap = Box::new(Autopilot::<GP_BUDGET>::new(self.boot_params()?, 1, self.home_point()));
+            load_into(&mut ap, m).map_err(|e| format!("--mission: {e}"))?;
+        }
+        Ok(())
+    }
+
+    /// The parameters at boot.
+    fn boot_params(&self) -> Result<Params, String> {
+        let mut params = Params::new();
+        params
+            .set(ParamId::PLB_CTRL, self.controller.param_value())
+            .map_err(|e| format!("PLB_CTRL: {e:?}"))?;
+        Ok(params)
+    }
+
+    fn home_point(&self) -> Home {
+        Home::from_degrees(self.home.0, self.home.1, self.home.2)
     }
 }
 
@@ -260,10 +300,11 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
         None => None,
     };
 
-    let mut params = Params::new();
-    params.set(ParamId::PLB_CTRL, cfg.controller.param_value()).map_err(|e| format!("PLB_CTRL: {e:?}"))?;
     let home = Home::from_degrees(lat, lon, alt);
-    let mut ap: Box<Autopilot<GP_BUDGET>> = Box::new(Autopilot::new(params, system_id(i), home));
+    let mut ap: Box<Autopilot<GP_BUDGET>> = Box::new(Autopilot::new(cfg.boot_params()?, system_id(i), home));
+    if let Some(m) = &cfg.mission {
+        load_into(&mut ap, m).map_err(|e| format!("--mission: {e}"))?;
+    }
     ap.set_unix_time_at_boot_us(unix_start_us);
     // UDP: each datagram is parsed on its own (a frame never spans two).
     for link in Link::ALL {
@@ -341,6 +382,8 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
                 l.finish()?;
             }
         }
+        // The sprayer as the autopilot drives it: the tank empties only while it sprays.
+        board.inputs.flow_kg_s = spray_flow_kg_s(ap.spray_on(), cfg.spray_flow_kg_s);
         board.advance(PLANT_SUBSTEPS, PERIOD_S / PLANT_SUBSTEPS as f64);
         if cfg.status_line && pacer.clock().now().micros_since(last_status) >= STATUS_PERIOD_US {
             last_status = pacer.clock().now();
