@@ -158,7 +158,7 @@ fn fence_error(e: FenceError) -> MissionError {
 
 /// Structural checks of one uploaded item of `kind`: command, a global frame, coordinates on
 /// Earth, a finite altitude.
-pub(crate) fn convert(
+pub fn convert(
     command: u16,
     frame: u8,
     params: [f32; 4],

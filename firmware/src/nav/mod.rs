@@ -90,7 +90,10 @@ pub use fence::{
     FENCE_MAX_SHAPES, FENCE_MAX_VERTICES, Fence, FenceAction, FenceConfig, FenceError, FenceKind, FenceShape,
     FenceViolation, RALLY_CAPACITY, RallyPoints,
 };
-pub use mission::{ItemError, MISSION_CAPACITY, Mission, MissionItem, MissionProgress, MissionState};
+pub use mission::{
+    ItemError, MAX_JUMP_REPEAT, MAX_JUMPS, MISSION_CAPACITY, Mission, MissionItem, MissionProgress,
+    MissionState, SERVO_PWM_RANGE_US,
+};
 pub use mode::{FlightMode, LandedState};
 pub use navigator::{
     GROUND_PUSH_M, LIFTOFF_INTENT_M, NAV_LOSS_FAILSAFE_US, NavStats, Navigator, OFFBOARD_ACCEPT_US,
