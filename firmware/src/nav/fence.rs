@@ -59,7 +59,7 @@ pub enum FenceKind {
 /// One shape of a fence.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum FenceShape {
-    /// A polygon: `len` vertices of [`Fence::vertices`] from `first`, in order (either sense).
+    /// A polygon: `len` vertices of the fence's vertex table from `first`, in order (either sense).
     Polygon {
         /// Inclusion or exclusion.
         kind: FenceKind,
