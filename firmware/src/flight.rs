@@ -291,7 +291,7 @@ impl<const N: usize> FlightCore<N> {
     pub fn arm_in_hover(&mut self) {
         let a = self.gains.airframe;
         let hover_f = self.gains.mass_kg * GRAVITY_M_S2 / 4.0;
-        let speed = clamp(libm::sqrtf(hover_f / a.k_f) / a.omega_max_rad_s(), 0.0, 1.0);
+        let speed = clamp(crate::math::sqrt(hover_f / a.k_f) / a.omega_max_rad_s(), 0.0, 1.0);
         self.motors.set_all(speed, &a);
         self.armed = true;
         self.engaged = false;

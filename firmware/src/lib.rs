@@ -17,7 +17,8 @@
     not(test),
     deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)
 )]
-#![forbid(unsafe_code)]
+// One audited exception: `math::sqrt`, the FPU's square-root instruction on Arm.
+#![deny(unsafe_code)]
 
 #[cfg(test)]
 extern crate std;

@@ -118,11 +118,47 @@ pub fn exp(x: f32) -> f32 {
 /// The tested relative error bound of [`exp`] over `[-87.3, 88.7]`.
 pub const EXP_MAX_REL_ERR: f32 = 1.5e-7;
 
+/// `√x` in f32, correctly rounded as IEEE 754 requires (so bit-identical on every target);
+/// NaN for `x < 0`. On the Cortex-M4F/M7 (`thumbv7em-none-eabihf`, an FPU) it is the single
+/// instruction `vsqrt.f32` (14 cycles, with two `vmov`s around it); libm's `sqrtf` has no Arm path and computes it in
+/// integer software (~60 instructions). Elsewhere it is libm's `sqrtf`, which the host test
+/// and the M4 image's self-check (`bench/m4`) compare against, bit for bit.
+#[inline]
+pub fn sqrt(x: f32) -> f32 {
+    #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+    {
+        let r: u32;
+        // The crate's one `unsafe`: an FPU instruction on registers. rustc gives `asm!` the
+        // FPU's register class only with the double-precision `vfp2` feature, which the
+        // Cortex-M4F lacks, so the operands pass through core registers and s14 is named as
+        // clobbered (LLVM then keeps nothing live in it; the `vmov`s cost 1 cycle each).
+        // SAFETY: `vmov`/`vsqrt.f32` read and write registers only (no memory, no stack); the
+        // eabihf targets always have the single-precision FPU they need; s14 is declared
+        // clobbered, and only the FPSCR's cumulative exception bits change besides.
+        #[allow(unsafe_code)]
+        unsafe {
+            core::arch::asm!(
+                "vmov s14, {x}",
+                "vsqrt.f32 s14, s14",
+                "vmov {r}, s14",
+                x = in(reg) x.to_bits(),
+                r = lateout(reg) r,
+                out("s14") _,
+                options(pure, nomem, nostack),
+            );
+        }
+        f32::from_bits(r)
+    }
+    #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+    {
+        libm::sqrtf(x)
+    }
+}
+
 /// `1/√x` in f32 for normal `x > 0`: the bit-level initial guess (magic constant 0x5f375a86)
 /// and three Newton steps, relative error at most [`RSQRT_MAX_REL_ERR`] (tested over
-/// `[1e-30, 1e30]`). libm's `sqrtf` is a 60-instruction software routine on the Cortex-M4
-/// (2026-12: the `vsqrt` instruction is not reachable without `unsafe` asm, which this crate
-/// forbids); this is about 15. Zero, negative, subnormal or non-finite `x` give garbage:
+/// `[1e-30, 1e30]`): about 15 instructions and no division, where [`sqrt`] and a divide
+/// would take two 14-cycle FPU instructions. Zero, negative, subnormal or non-finite `x` give garbage:
 /// callers guard.
 #[inline]
 pub fn rsqrt(x: f32) -> f32 {
@@ -198,6 +234,32 @@ fn guard_cos(c: f32) -> f32 {
 mod tests {
     use super::*;
     use core::f32::consts::PI;
+
+    /// `sqrt` is correctly rounded: equal, bit for bit, to libm's `sqrtf`, to std's, and to
+    /// the f64 square root rounded to f32 (exact: f64 carries more than 2·24 + 2 bits), over
+    /// one in 127 of every non-negative f32 bit pattern and the special values.
+    #[test]
+    fn sqrt_is_correctly_rounded() {
+        let check = |x: f32| {
+            let r = sqrt(x);
+            let want = (f64::from(x)).sqrt() as f32;
+            if want.is_nan() {
+                assert!(r.is_nan() && libm::sqrtf(x).is_nan(), "sqrt({x:e}) = {r:e}");
+            } else {
+                assert_eq!(r.to_bits(), want.to_bits(), "sqrt({x:e}) = {r:e}, want {want:e}");
+                assert_eq!(r.to_bits(), libm::sqrtf(x).to_bits(), "libm, {x:e}");
+                assert_eq!(r.to_bits(), x.sqrt().to_bits(), "std, {x:e}");
+            }
+        };
+        for bits in (0..=0x7f80_0000u32).step_by(127) {
+            check(f32::from_bits(bits));
+        }
+        for x in [0.0, -0.0, f32::MIN_POSITIVE, 1e-45, 1.0, 2.0, 4.0, f32::MAX, f32::INFINITY, -1.0, f32::NAN]
+        {
+            check(x);
+        }
+        assert_eq!(sqrt(-0.0).to_bits(), (-0.0f32).to_bits());
+    }
 
     #[test]
     fn euler_round_trip_and_sign_conventions() {

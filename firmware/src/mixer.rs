@@ -75,7 +75,7 @@ impl Airframe {
 
     /// Rotor speed at `f_max_n`, `ω_max = √(f_max/k_f)` \[rad/s\] (356 rad/s for [`Self::PAPER`]).
     pub fn omega_max_rad_s(&self) -> f32 {
-        libm::sqrtf(self.f_max_n / self.k_f)
+        crate::math::sqrt(self.f_max_n / self.k_f)
     }
 
     /// Checks the ranges documented on the fields. [`mix`] assumes a valid airframe; call this
@@ -219,7 +219,7 @@ pub fn mix(w: &Wrench, a: &Airframe) -> MixOutput {
     let f = f.map(|x| clamp(x, f_min, f_max));
     MixOutput {
         thrust_n: f,
-        speed_cmd: f.map(|x| fmin(libm::sqrtf(fmax(x / f_max, 0.0)), 1.0)),
+        speed_cmd: f.map(|x| fmin(crate::math::sqrt(fmax(x / f_max, 0.0)), 1.0)),
         achieved: effect(&f, a),
         saturated,
     }

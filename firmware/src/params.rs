@@ -34,8 +34,6 @@ pub struct ParamInfo {
     pub max: f32,
     /// Value at boot.
     pub default: f32,
-    /// One-line description.
-    pub description: &'static str,
     /// Changing it replaces the law in force (the controller configuration, the SOGP's
     /// settings): marked `law` in the table. The new law starts from empty integrators and
     /// filters, so the autopilot allows it only disarmed or hovering.
@@ -106,10 +104,14 @@ macro_rules! params {
             min: $min,
             max: $max,
             default: $default,
-            description: concat!($($doc),+),
             rebuilds_law: params!(@law $($law)?),
             change: params!(@when $($law)?),
         }, )+ ];
+
+        /// Each parameter's one-line description, in [`ParamId`] order ([`ParamId::description`]).
+        /// Not a [`ParamInfo`] field: the firmware reads the table at run time, and the
+        /// descriptions (~7 KB) would then come into every image with it.
+        pub const PARAM_DESCRIPTIONS: &[&str] = &[ $( concat!($($doc),+), )+ ];
 
         // Names fit MAVLink's 16-byte param_id, and every default lies in its range.
         const _: () = { $(
@@ -350,6 +352,11 @@ impl ParamId {
         self as usize
     }
 
+    /// One-line description (host tools; an image that never calls it holds none of them).
+    pub fn description(self) -> &'static str {
+        PARAM_DESCRIPTIONS.get(self as usize).copied().unwrap_or("")
+    }
+
     /// The table row.
     pub fn info(self) -> &'static ParamInfo {
         // ALL and PARAM_TABLE are generated from the same list, so every id has a row.
@@ -436,7 +443,7 @@ mod tests {
             assert!(info.name.len() <= PARAM_NAME_MAX, "{}", info.name);
             assert!(info.name.is_ascii());
             assert!(info.min <= info.default && info.default <= info.max, "{}", info.name);
-            assert!(!info.description.is_empty());
+            assert!(ParamId::from_index(i).is_some_and(|id| !id.description().is_empty()));
             assert_eq!(ParamId::from_index(i).map(|id| id.info().name), Some(info.name));
             assert_eq!(ParamId::from_name(info.name).map(ParamId::index), Some(i));
         }

@@ -99,7 +99,7 @@ impl ShaperKind {
             c += a * libm::cosf(phase);
             s += a * libm::sinf(phase);
         }
-        libm::sqrtf(c * c + s * s)
+        crate::math::sqrt(c * c + s * s)
     }
 }
 
@@ -138,7 +138,7 @@ pub struct SwingGains {
 impl SwingGains {
     /// ω₀ = √(g/L) \[rad/s\].
     pub fn omega0(&self) -> f32 {
-        libm::sqrtf(GRAVITY_M_S2 / fmax(self.cable_m, 0.05))
+        crate::math::sqrt(GRAVITY_M_S2 / fmax(self.cable_m, 0.05))
     }
 }
 
@@ -222,7 +222,7 @@ impl SwingObserver {
         let l = fmax(g.cable_m, 0.05);
         // Effective gravity of the pendulum: the suspension point's vertical acceleration adds.
         let w0_sq = effective_gravity(acc.z) / l;
-        let wo = g.obs_factor * libm::sqrtf(w0_sq);
+        let wo = g.obs_factor * crate::math::sqrt(w0_sq);
         // s² + l1 s + (ω₀² + l2) = s² + 2ζ ω_o s + ω_o², ζ = 0.7.
         let l1 = 1.4 * wo;
         let l2 = wo * wo - w0_sq;
@@ -232,7 +232,7 @@ impl SwingObserver {
         let q_dot = self.est.q_dot + dt_s * (-w0_sq * self.est.q - a_h / l + l2 * e);
         let q = self.est.q + dt_s * (q_dot + l1 * e);
         // One-pole low-pass with a time constant of one pendulum period.
-        let tau = 2.0 * core::f32::consts::PI / libm::sqrtf(w0_sq);
+        let tau = 2.0 * core::f32::consts::PI / crate::math::sqrt(w0_sq);
         let q_slow = self.est.q_slow + (dt_s / (tau + dt_s)) * (q - self.est.q_slow);
         if q.iter().chain(q_dot.iter()).chain(q_slow.iter()).all(|x| x.is_finite()) {
             self.est = SwingEstimate { q, q_dot, q_meas, gate, q_slow, pull_m_s2: norm };

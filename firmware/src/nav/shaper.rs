@@ -77,14 +77,14 @@ impl ShaperLimits {
 
     /// Largest speed along the unit vector `u` inside the limits.
     fn speed_along(&self, u: &Vector3<f32>) -> f32 {
-        let xy = libm::sqrtf(u.x * u.x + u.y * u.y);
+        let xy = crate::math::sqrt(u.x * u.x + u.y * u.y);
         let vert = if u.z < 0.0 { self.up_m_s } else { self.dn_m_s };
         ratio(self.xy_m_s, xy).min(ratio(vert, u.z.abs()))
     }
 
     /// Largest braking acceleration along the unit vector `u` inside the limits.
     fn brake_along(&self, u: &Vector3<f32>) -> f32 {
-        let xy = libm::sqrtf(u.x * u.x + u.y * u.y);
+        let xy = crate::math::sqrt(u.x * u.x + u.y * u.y);
         ratio(self.acc_xy_m_s2, xy).min(ratio(self.acc_up_m_s2.min(self.acc_dn_m_s2), u.z.abs()))
     }
 
@@ -101,7 +101,7 @@ impl ShaperLimits {
 /// tracking it needs exactly `a·dt` per step, and the stop lands on the target.
 fn brake_speed(d_m: f32, a_m_s2: f32, dt_s: f32) -> f32 {
     let a_dt = a_m_s2 * dt_s;
-    a_dt * (libm::sqrtf(0.25 + 2.0 * d_m / (a_dt * dt_s)) - 0.5)
+    a_dt * (crate::math::sqrt(0.25 + 2.0 * d_m / (a_dt * dt_s)) - 0.5)
 }
 
 /// `lim / part`, or infinity when `part` is zero.
