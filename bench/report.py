@@ -53,7 +53,7 @@ TARGET_SERVE_S = 600.0
 SERVE_RUNS = [("serve.json", 1.0), ("serve-speed10.json", 10.0)]
 # plumb-sitl's pacer keeps the lateness of at most this many ticks (sitl/src/pacer.rs).
 SERVE_MAX_SAMPLES = 60_000
-# The MAVLink cases of firmware/benches/icount.rs and core.rs: what one call does.
+# The MAVLink cases of mavlink/benches/icount.rs and mavlink.rs: what one call does.
 MAVLINK_CASES = {
     "mavlink_encode_telemetry": "encode: `Autopilot::transmit` when every default stream is due, both links",
     "mavlink_decode_telemetry": "decode: `FrameReader` + `Frame::decode` of every frame of that set",
@@ -221,7 +221,7 @@ def work_per_call(raw):
 def baseline(raw, path):
     cur = per_call(raw)
     data = {
-        "what": "callgrind instructions (Ir) per call of each case of firmware/benches/icount.rs, "
+        "what": "callgrind instructions (Ir) per call of each case of firmware/benches/icount.rs and mavlink/benches/icount.rs, "
                 "bench profile; tests/run.sh fails when a case grows past its figure by more than "
                 "margin_pct. Regenerate with bench/run.sh --update-baseline after a deliberate change.",
         "margin_pct": 10,
@@ -283,6 +283,8 @@ def load_m4(raw_dir):
                     rec["tick"][d["controller"]] = d
                 elif k == "sogp":
                     rec["sogp"] = d
+                elif k in ("signing", "sqrt_check"):
+                    rec[k] = d
                 elif k == "flop":
                     rec["flops"][d["op"]] = d["insns_x10"] / 10.0
                 elif k == "size":
@@ -484,8 +486,11 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
                why="three SOGPs of N² + N(D + 6) scalars each")
         harness = sum(v for k, v in syms.items() if k.startswith("benchmark") or k.startswith("core::fmt"))
         target("M4 image flash bytes", z50["flash"], TARGET_FLASH_BYTES, "B",
-               why="the image now holds the whole autopilot (MAVLink endpoint, navigator, board tick) besides the "
-                   "flight core, at the project's release profile (opt-level 3); code and data by crate (bytes): "
+               why="the image holds the whole autopilot (MAVLink endpoint with the common dialect's decode "
+                   "and encode of the messages it handles, navigator, board tick), the flight core and the benchmark "
+                   "harness; built fat LTO, opt-level 3, inline threshold 40 (opt-level \"s\" for every crate "
+                   "would save about a quarter of it and miss the tick gate: the SOGP quantum costs 35 % more); code and data "
+                   "by crate (bytes): "
                    + ", ".join(f"{k} {fmt(v)}" for k, v in syms.items())
                    + f"; without the benchmark harness and its semihosting output a board image would be about "
                      f"{(z50['flash'] - harness) / 1024:.0f} KiB")
@@ -520,8 +525,21 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
                       f"{100 * share:.0f} % of it at N = 50 is O(N): the kernel vector (one exp per basis vector), one "
                       f"rsqrt per rotation and the set-up of each of the seven O(N²) row loops; the cost is O(N²) with "
                       f"a large linear part, not worse than O(N²)")
-    for kind in ("update_worst", "quantum_update", "predict"):
-        vals = {n: m4[f"m4-n{n}"]["sogp"][kind] for n in BUDGETS if f"m4-n{n}" in m4}
+    # The SOGP's own share of the step, the N-independent cascade taken out: the mean step of
+    # each SOGP configuration minus that of the same law without the SOGP (same canned flight),
+    # averaged over the three laws. What is left is the three mean predictions (O(N·D)) and the
+    # one work quantum of the step (O(N²) with its O(N) terms).
+    def sogp_part(n):
+        st = m4[f"m4-n{n}"]["steps"]
+        d = [st[c]["mean"] - st[c.removesuffix("-sogp")]["mean"] for c in CONTROLLERS
+             if c.endswith("-sogp") and c in st and c.removesuffix("-sogp") in st]
+        return sum(d) / len(d) if d else None
+    for n in BUDGETS:
+        if f"m4-n{n}" in m4 and sogp_part(n) is not None:
+            m4[f"m4-n{n}"]["sogp"]["step_sogp_part"] = round(sogp_part(n))
+    for kind in ("update_worst", "quantum_update", "predict", "step_sogp_part"):
+        vals = {n: m4[f"m4-n{n}"]["sogp"][kind] for n in BUDGETS
+                if f"m4-n{n}" in m4 and kind in m4[f"m4-n{n}"]["sogp"]}
         for a, b in zip(BUDGETS, BUDGETS[1:]):
             if a in vals and b in vals:
                 g = growth(vals[a], vals[b], a, b)
@@ -626,7 +644,8 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
 
 def gate(jsonl, limit, tick_limit):
     """Exit 1 if a configuration's worst M4 step in JSONL (one image's output) exceeds LIMIT, or its
-    worst whole autopilot tick exceeds TICK_LIMIT."""
+    worst whole autopilot tick exceeds TICK_LIMIT; or if the image's self-checks failed (the FPU
+    square root against libm's, the signing case's verdicts)."""
     worst = {}
     tick = {}
     for line in open(jsonl):
@@ -639,6 +658,11 @@ def gate(jsonl, limit, tick_limit):
                 tick[d["controller"]] = d["worst"]
             elif d.get("kind") == "panic":
                 sys.exit(f"bench gate: the M4 image panicked: {d.get('msg')}")
+            elif d.get("kind") == "sqrt_check" and d["mismatches"] != 0:
+                sys.exit(f"bench gate: math::sqrt (vsqrt.f32) differs from libm's sqrtf on {d['mismatches']} of "
+                         f"{d['checked']} inputs")
+            elif d.get("kind") == "signing" and not (d["verify_ok"] and d["replay_refused"]):
+                sys.exit(f"bench gate: the signing case did not accept the signed frame and refuse its replay: {d}")
     if sorted(worst) != sorted(CONTROLLERS):
         sys.exit(f"bench gate: expected the six configurations, got {sorted(worst)}")
     if sorted(tick) != sorted(CONTROLLERS):
@@ -696,6 +720,22 @@ def tick_tables(m4):
                      f"{t['worst_k'] / 100:.2f} s | {t['stack_bytes'] / 1024:.1f} KiB | "
                      f"{fmt(t['rx_max_tick'])} / {fmt(t['tx_max_tick'])} |")
     s.append("")
+    sg = {cpu: m4.get(f"{cpu}-n50", {}).get("signing") for cpu in ("m4", "m7")}
+    if sg["m4"]:
+        g = sg["m4"]
+        m7 = sg["m7"] or {}
+        s.append(f"**MAVLink 2 signing** (`plumb_mavlink::signing`, SHA-256 of `sha2` without default features, its "
+                 f"compact software rounds; issue 11): one {g['message']} ({g['payload_bytes']}-byte payload, two "
+                 f"SHA-256 blocks), instructions on the M4F / M7. The verify is what every signed frame received "
+                 f"costs, once per frame in `Stack::receive`; a replay is refused only after the same hash.\n")
+        s.append("| operation | M4F | M7 |")
+        s.append("|---|---:|---:|")
+        for k, label in (("verify", "verify a signed frame (accepted)"), ("verify_replay", "verify the same frame again (a replay: refused)"),
+                         ("sign", "sign an outgoing frame")):
+            s.append(f"| {label} | {fmt(g[k])} | {fmt(m7[k]) if k in m7 else '–'} |")
+        s.append("")
+        if not (g.get("verify_ok") and g.get("replay_refused")):
+            s.append("**The signing case did not verify as it should** (accepted frame, refused replay): see the raw output.\n")
     s.append("Memory of the image (M4F; static RAM: `.data` + `.bss`, the benchmark's own buffers included; a board "
              "holds the autopilot and the tick's stack):\n")
     s.append("| N | flash | static RAM of the image | `Autopilot<N>` | `FlightCore<N>` | tick stack | core step stack "
@@ -778,8 +818,12 @@ def markdown(r, scenarios):
     s.append("")
     gr = r["sogp_growth"]
     if gr:
-        s.append("SOGP cost per doubling of N (M4; target × 3.5–4.5): " + "; ".join(
-            f"{g['kind'].replace('_', ' ')} {g['from']}→{g['to']} × {g['per_doubling']:.2f}" for g in gr) + ".\n")
+        s.append("SOGP cost per doubling of N (M4; target × 3.5–4.5; between budgets that are not a doubling, "
+                 "(c₂/c₁)^(1/log₂(N₂/N₁))): " + "; ".join(
+            f"{g['kind'].replace('_', ' ')} {g['from']}→{g['to']} × {g['per_doubling']:.2f}" for g in gr) + ". "
+                 "*step sogp part*: the SOGP's own share of the flight-core step, the mean step of each SOGP "
+                 "configuration minus the mean step of the same law without it (the N-independent cascade), "
+                 "averaged over the three laws.\n")
     s.append("**The M4 against the M7** (mps2-an500, `-C target-cpu=cortex-m7`). The SOGP runs in f32 on both "
              "(`Sogp<N, D, f32>`; the f64 oracle is `Sogp<N, D, f64>`, or the `sogp-f64` feature for the flight core). "
              "For reference, the M4's FPU is single precision, so each f64 operation is a call into "

@@ -55,7 +55,8 @@ BUDGETS=(16 32 50 100)
 SERVE_S=${BENCH_SERVE_S:-60}
 SERVE_FAST_S=60
 SERVE_INSTANCE=9
-# Step 1 with a filter: only the matching cases of firmware/benches/core.rs (criterion regex).
+# Step 1 with a filter: only the matching cases of firmware/benches/core.rs and
+# mavlink/benches/mavlink.rs (criterion regex).
 CRIT_FILTER=${BENCH_CRITERION_FILTER:-}
 
 FULL=0
@@ -169,10 +170,13 @@ print(json.dumps(d))' "$out" "$ir"
 host_icount() {
   local out=$1 subset=${2:-all} exe case
   need_valgrind
-  exe=$(bench_exe plumb-firmware icount)
   : >"$out"
-  for case in $("$exe" list); do
-    callgrind_case "$exe" "$case" >>"$out"
+  # The flight core's cases, then the MAVLink endpoint's (mavlink_*, plumb-mavlink's own bench).
+  for pkg in plumb-firmware plumb-mavlink; do
+    exe=$(bench_exe "$pkg" icount)
+    for case in $("$exe" list); do
+      callgrind_case "$exe" "$case" >>"$out"
+    done
   done
   if [ "$subset" = all ]; then
     exe=$(bench_exe plumb-sitl plant_icount)
@@ -190,8 +194,9 @@ m4_build() {
   # $1: cpu (m4|m7), $2: cargo features ("" for N = 50); prints the image's path
   local cpu=$1 features=$2 dir=bench/m4
   if [ "$cpu" = m7 ]; then
-    (cd "$dir" && RUSTFLAGS="-C link-arg=-Tlink.x -C target-cpu=cortex-m7" \
-      cargo build --locked --release --quiet --target-dir "$M4_TARGET_DIR/m7" ${features:+--features "$features"})
+    # --config appends to the rustflags of bench/m4/.cargo/config.toml (RUSTFLAGS would replace them).
+    (cd "$dir" && cargo build --config 'target.thumbv7em-none-eabihf.rustflags = ["-C", "target-cpu=cortex-m7"]' \
+      --locked --release --quiet --target-dir "$M4_TARGET_DIR/m7" ${features:+--features "$features"})
     echo "$M4_TARGET_DIR/m7/$MCU_TARGET/release/plumb-bench-m4"
   else
     (cd "$dir" && cargo build --locked --release --quiet --target-dir "$M4_TARGET_DIR" ${features:+--features "$features"})
@@ -362,10 +367,12 @@ fi
 if runs 1 && [ -n "$CRIT_FILTER" ]; then
   step "1. host wall clock (criterion), only the flight-core cases matching $CRIT_FILTER"
   cargo bench --locked -p plumb-firmware --bench core -- "$CRIT_FILTER"
+  cargo bench --locked -p plumb-mavlink --bench mavlink -- "$CRIT_FILTER"
 elif runs 1; then
   step "1. host wall clock (criterion)"
   rm -rf target/criterion
   cargo bench --locked -p plumb-firmware --bench core
+  cargo bench --locked -p plumb-mavlink --bench mavlink
   cargo bench --locked -p plumb-sitl --bench plant
 else
   step "1. host wall clock (criterion): not run (bench/run.sh --full); the last --full figures are kept"

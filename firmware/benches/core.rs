@@ -1,6 +1,6 @@
 //! Host wall-clock benchmarks of the flight core (criterion): the full 100 Hz step of the six
-//! configurations, the SOGP at budgets 16–100, each law of the cascade, and the MAVLink
-//! encode/decode of the autopilot's default telemetry set.
+//! configurations, the SOGP at budgets 16–100 and each law of the cascade (the MAVLink
+//! encode/decode cases are `plumb-mavlink`'s: `mavlink/benches/mavlink.rs`).
 //!
 //! `cargo bench -p plumb-firmware --bench core`; `bench/run.sh --full` runs it and tabulates the
 //! medians. Every figure is to be read against the 10 ms period (`timing::PERIOD_US`). The same
@@ -21,8 +21,7 @@ use plumb_firmware::pos_ibks::PositionIbks;
 use plumb_firmware::thrust_att::thrust_attitude;
 use plumb_firmware::timing::DT_S;
 
-use common::{TelemetrySet, armed_core, att_case, canned, flight_inputs, full_sogp, pos_case};
-use plumb_mavlink::frame::FrameReader;
+use common::{armed_core, att_case, canned, flight_inputs, full_sogp, pos_case};
 
 /// Time `iters` steps of the canned flight flown by `c` (replayed open loop, so only the step is
 /// timed; a fresh core starts each pass over the flight, outside the timed region).
@@ -114,47 +113,9 @@ fn laws(cr: &mut Criterion) {
     g.finish();
 }
 
-/// The telemetry set: `mavlink_encode_telemetry` times one transmit at an instant the whole
-/// default set is due (the step that leads there is outside the timed region); the decode cases
-/// read and decode its bytes with a fresh reader, alone and after [`common::GARBAGE_LEN`] bytes
-/// of garbage.
-fn mavlink(cr: &mut Criterion) {
-    let mut set = TelemetrySet::new();
-    let mut first = true;
-    cr.bench_function("mavlink_encode_telemetry", |b| {
-        b.iter_custom(|iters| {
-            let mut total = Duration::ZERO;
-            for _ in 0..iters {
-                if !first {
-                    set.advance();
-                }
-                first = false;
-                let t = Instant::now();
-                set.transmit(&mut |link, frame| {
-                    black_box((link, frame));
-                });
-                total += t.elapsed();
-            }
-            total
-        })
-    });
-    let bytes = common::telemetry_bytes().bytes;
-    let mut noisy = common::garbage();
-    noisy.extend_from_slice(&bytes);
-    for (id, input) in [("mavlink_decode_telemetry", &bytes), ("mavlink_decode_telemetry_resync", &noisy)] {
-        cr.bench_function(id, |b| {
-            b.iter_batched_ref(
-                FrameReader::new,
-                |r| black_box(common::decode_all(r, black_box(input))),
-                BatchSize::SmallInput,
-            )
-        });
-    }
-}
-
 criterion_group! {
     name = benches;
     config = Criterion::default().warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(3));
-    targets = step, sogp, laws, mavlink
+    targets = step, sogp, laws
 }
 criterion_main!(benches);

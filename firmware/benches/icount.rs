@@ -1,10 +1,10 @@
 //! Deterministic instruction counts of the flight core on the host, under valgrind's callgrind.
 //!
 //! `icount list` names the cases (`icount flight` describes the canned flight of each
-//! configuration, `icount telemetry` the MAVLink telemetry set); `icount CASE` sets the case up
-//! outside any measured region, then runs its work inside [`plumb_icount_region`] a known number
-//! of times and prints `{"case": …, "calls": …}` (the MAVLink cases add the `bytes` and `frames`
-//! of one call). Run it as
+//! configuration); `icount CASE` sets the case up outside any measured region, then runs its
+//! work inside [`plumb_icount_region`] a known number of times and prints
+//! `{"case": …, "calls": …}`. (The MAVLink endpoint's cases, `mavlink_*`, are `plumb-mavlink`'s
+//! own: `mavlink/benches/icount.rs`, the same protocol.) Run it as
 //!
 //! ```sh
 //! valgrind --tool=callgrind --collect-atstart=no --toggle-collect='*plumb_icount_region*' \
@@ -19,8 +19,12 @@
 //! testable.
 
 mod common;
+#[path = "../../bench/icount_common.rs"]
+mod icount_common;
 
 use std::hint::black_box;
+
+use icount_common::{on_case_thread, plumb_icount_region};
 
 use plumb_firmware::Controller;
 use plumb_firmware::cmd_filter::CommandFilter3;
@@ -31,26 +35,12 @@ use plumb_firmware::pos_ibks::PositionIbks;
 use plumb_firmware::thrust_att::thrust_attitude;
 use plumb_firmware::timing::DT_S;
 
-use common::{TelemetrySet, armed_core, att_case, flight_inputs, full_sogp, pos_case, replay};
-use plumb_mavlink::frame::FrameReader;
+use common::{armed_core, att_case, flight_inputs, full_sogp, pos_case, replay};
 
 /// Calls of the single-kernel cases (each call is one kernel step).
 const KERNEL_CALLS: u64 = 1000;
 /// Calls of the SOGP cases (each on a fresh copy of the full model).
 const SOGP_CALLS: u64 = 10;
-/// Telemetry sets encoded by `mavlink_encode_telemetry` (one transmit each).
-const ENCODE_CALLS: u64 = 20;
-/// Decodes of the telemetry set by the decode cases (each with a fresh reader).
-const DECODE_CALLS: u64 = 100;
-
-/// Stack of the thread a case runs on (the N = 100 SOGP cases hold several copies of the model).
-const CASE_STACK_BYTES: usize = 64 << 20;
-
-/// The one function callgrind counts in (inclusive of everything it calls).
-#[inline(never)]
-fn plumb_icount_region(f: &mut dyn FnMut()) {
-    f();
-}
 
 /// Every case, by name.
 fn cases() -> Vec<String> {
@@ -63,9 +53,6 @@ fn cases() -> Vec<String> {
         v.push(format!("sogp_update_worst/n{n}"));
     }
     for k in ["cmd_filter", "att_ibks", "pos_ibks", "pid", "ibs", "thrust_att", "mixer"] {
-        v.push(k.to_string());
-    }
-    for k in ["mavlink_encode_telemetry", "mavlink_decode_telemetry", "mavlink_decode_telemetry_resync"] {
         v.push(k.to_string());
     }
     v
@@ -99,35 +86,6 @@ fn sogp_case<const N: usize>(update: bool) -> u64 {
     SOGP_CALLS
 }
 
-/// `mavlink_encode_telemetry`: one [`TelemetrySet::transmit`] per call, each at an instant the
-/// whole default set is due (the step that leads there is outside the region).
-fn encode_case() -> u64 {
-    let mut set = TelemetrySet::new();
-    for k in 0..ENCODE_CALLS {
-        if k > 0 {
-            set.advance();
-        }
-        plumb_icount_region(&mut || {
-            set.transmit(&mut |link, frame| {
-                black_box((link, frame));
-            })
-        });
-    }
-    ENCODE_CALLS
-}
-
-/// The decode cases: every frame of `bytes` read and decoded, a fresh reader per call (made
-/// outside the region).
-fn decode_case(bytes: &[u8]) -> u64 {
-    for _ in 0..DECODE_CALLS {
-        let mut reader = FrameReader::new();
-        plumb_icount_region(&mut || {
-            black_box(common::decode_all(&mut reader, black_box(bytes)));
-        });
-    }
-    DECODE_CALLS
-}
-
 fn kernel(f: &mut dyn FnMut()) -> u64 {
     for _ in 0..KERNEL_CALLS {
         plumb_icount_region(f);
@@ -135,25 +93,10 @@ fn kernel(f: &mut dyn FnMut()) -> u64 {
     KERNEL_CALLS
 }
 
-/// Calls of `case`, and the bytes and frames of one call for the MAVLink cases.
-fn run(case: &str) -> Option<(u64, Option<(usize, usize)>)> {
+/// Calls of `case`.
+fn run(case: &str) -> Option<u64> {
     let ctrl = |name: &str| Controller::ALL.into_iter().find(|c| c.name() == name);
     let (est, r, g) = pos_case();
-    if let Some(kind) = case.strip_prefix("mavlink_") {
-        let set = common::telemetry_bytes();
-        let calls = match kind {
-            "encode_telemetry" => encode_case(),
-            "decode_telemetry" => decode_case(&set.bytes),
-            "decode_telemetry_resync" => {
-                let mut bytes = common::garbage();
-                bytes.extend_from_slice(&set.bytes);
-                let calls = decode_case(&bytes);
-                return Some((calls, Some((bytes.len(), set.frames))));
-            }
-            _ => return None,
-        };
-        return Some((calls, Some((set.bytes.len(), set.frames))));
-    }
     let calls = match case.split('/').collect::<Vec<_>>().as_slice() {
         ["step", "n50", c] => step_case::<50>(ctrl(c)?),
         ["step", "n16", "ibks-sogp"] => step_case::<16>(Controller::IbksSogp),
@@ -214,45 +157,7 @@ fn run(case: &str) -> Option<(u64, Option<(usize, usize)>)> {
         }
         _ => return None,
     };
-    Some((calls, None))
-}
-
-/// What the MAVLink cases encode and decode: the set per link, and the decoder's counters.
-fn telemetry_lines() {
-    let set = common::telemetry_bytes();
-    println!(
-        "telemetry set: {} frames, {} bytes, after {} s at rest on the ground (streams due at most {} ms apart)",
-        set.frames,
-        set.bytes.len(),
-        common::TELEMETRY_WARMUP_S,
-        common::longest_stream_interval_us() / 1000
-    );
-    for link in plumb_mavlink::Link::ALL {
-        let ids = &set.link_ids[link.index()];
-        println!(
-            "  {link:?}: {} frames, {} bytes, message ids {ids:?}",
-            ids.len(),
-            set.link_bytes[link.index()]
-        );
-    }
-    let mut later = common::TelemetrySet::new();
-    let sizes: Vec<usize> = (0..ENCODE_CALLS)
-        .map(|k| {
-            if k > 0 {
-                later.advance();
-            }
-            let mut n = 0;
-            later.transmit(&mut |_, f| n += f.len());
-            n
-        })
-        .collect();
-    println!("bytes of the {ENCODE_CALLS} sets of mavlink_encode_telemetry: {sizes:?}");
-    let (n, st) = common::decode_stats(&set.bytes);
-    println!("decode: {n} of {} frames decoded; reader {st:?}", set.frames);
-    let mut noisy = common::garbage();
-    noisy.extend_from_slice(&set.bytes);
-    let (n, st) = common::decode_stats(&noisy);
-    println!("decode after {} bytes of garbage: {n} frames decoded; reader {st:?}", common::GARBAGE_LEN);
+    Some(calls)
 }
 
 /// One line about the canned flight flown by `c` at budget `N`.
@@ -284,29 +189,14 @@ fn main() {
             flight_line::<32>(Controller::IbksSogp);
             flight_line::<100>(Controller::IbksSogp);
         }
-        Some("telemetry") => telemetry_lines(),
         Some("list") => {
             for c in cases() {
                 println!("{c}");
             }
         }
-        // On a thread of its own: its stack is a fresh mapping, so where the case's locals fall
-        // (and with that the path glibc's memcpy takes, which counts differently with the
-        // alignment) does not move with the length of the environment or of the program's path.
-        Some(case) => match std::thread::Builder::new()
-            .stack_size(CASE_STACK_BYTES)
-            .spawn({
-                let case = case.to_string();
-                move || run(&case)
-            })
-            .ok()
-            .and_then(|t| t.join().ok())
-            .flatten()
-        {
-            Some((calls, None)) => println!("{{\"case\": \"{case}\", \"calls\": {calls}}}"),
-            Some((calls, Some((bytes, frames)))) => println!(
-                "{{\"case\": \"{case}\", \"calls\": {calls}, \"bytes\": {bytes}, \"frames\": {frames}}}"
-            ),
+        // On a thread of its own (see `on_case_thread`).
+        Some(case) => match on_case_thread(case, run) {
+            Some(calls) => println!("{{\"case\": \"{case}\", \"calls\": {calls}}}"),
             None => {
                 eprintln!("icount: unknown case {case:?} (try `icount list`)");
                 std::process::exit(2);

@@ -126,11 +126,9 @@ fn bump(counter: &mut u32, by: usize) {
     *counter = counter.saturating_add(u32::try_from(by).unwrap_or(u32::MAX));
 }
 
-/// CRC_EXTRA of a message id of the common dialect, or `None` if the dialect does not know it.
-pub(crate) fn extra_crc(msg_id: u32) -> Option<u8> {
-    // `extra_crc` alone returns 0 for unknown ids, and 0 is also a valid CRC_EXTRA.
-    MavMessage::default_message_from_id(msg_id).map(|_| MavMessage::extra_crc(msg_id))
-}
+/// CRC_EXTRA of a message id of the common dialect, or `None` if the dialect does not know it
+/// (a sorted table, [`crate::dialect`]).
+pub(crate) use crate::dialect::extra_crc;
 
 /// A byte-stream reader that yields CRC-checked frames from arbitrary chunks.
 ///

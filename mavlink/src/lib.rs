@@ -62,6 +62,7 @@
 
 pub mod autopilot;
 mod commands;
+mod dialect;
 mod endpoint;
 // The frame parser indexes its buffer at offsets checked against the frame length first
 // (left as it is: the resynchronising reader is proptested and the decode path is timed).

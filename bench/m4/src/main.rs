@@ -16,7 +16,7 @@
 //! cost of reading the timer is subtracted. These are instructions, not cycles: a real M4 takes
 //! about 1–1.5 cycles per instruction on this code (more with flash wait states).
 //!
-//! Output: one JSON object per line (`"kind"`: meta, step, sogp, flop, size, end), which
+//! Output: one JSON object per line (`"kind"`: meta, step, tick, sogp, signing, flop, sqrt_check, size, end), which
 //! `bench/run.sh` collects. With the `profile` feature it samples the program counter instead
 //! (see [`profile`]) and prints the samples.
 #![no_std]
@@ -171,6 +171,22 @@ fn cpu_name() -> &'static str {
     }
 }
 
+/// Sort ascending (Shell's sort, Ciura's gaps): the harness's percentiles. core's
+/// `sort_unstable` would bring ~5 KB of code into the image for a few thousand counts.
+pub fn sort_counts(v: &mut [u32]) {
+    for gap in [701usize, 301, 132, 57, 23, 10, 4, 1] {
+        for i in gap..v.len() {
+            let x = v[i];
+            let mut j = i;
+            while j >= gap && v[j - gap] > x {
+                v[j] = v[j - gap];
+                j -= gap;
+            }
+            v[j] = x;
+        }
+    }
+}
+
 /// Paint the free stack below the caller's stack pointer (inlined, so that is the caller's
 /// frame); returns the painted top. What a non-inlined callee then uses is measured to within the
 /// 16-byte margin.
@@ -230,7 +246,7 @@ fn fly(meter: &Meter, c: Controller) {
     let (worst_k, worst) =
         counts.iter().enumerate().fold((0, 0), |b, (k, &n)| if n > b.1 { (k, n) } else { b });
     let hover: u64 = counts[..canned::FIRST_STEP_AT].iter().map(|&n| u64::from(n)).sum();
-    counts.sort_unstable();
+    sort_counts(counts);
     let pct = |p: usize| counts[(canned::STEPS - 1) * p / 100];
     hprintln!(
         "{{\"kind\":\"step\",\"controller\":\"{}\",\"steps\":{},\"mean\":{},\"hover_mean\":{},\"p50\":{},\"p99\":{},\"worst\":{},\"worst_k\":{},\"best\":{},\"stack_bytes\":{},\"basis\":{:?},\"updates\":{}}}",
@@ -320,12 +336,74 @@ fn flops(meter: &Meter) {
     chain!("f32_mul", af, |x| x * af);
     chain!("f32_div", af, |x| x / af);
     chain!("f32_sqrt", af, |x| libm::sqrtf(x + bf));
+    chain!("f32_sqrt_fpu", af, |x| plumb_firmware::math::sqrt(x + bf));
     chain!("f32_exp", bf, |x| libm::expf(-x));
     chain!("f64_add", a, |x| x + b);
     chain!("f64_mul", a, |x| x * a);
     chain!("f64_div", a, |x| x / a);
     chain!("f64_sqrt", a, |x| libm::sqrt(x + b));
     chain!("f64_exp", b, |x| libm::exp(-x));
+}
+
+/// `plumb_firmware::math::sqrt` (the FPU's `vsqrt.f32`) against libm's software `sqrtf`, bit for
+/// bit, over one in 8,191 of the non-negative f32 bit patterns (both are correctly rounded).
+fn sqrt_check() {
+    const STEP: u32 = 8_191;
+    let (mut checked, mut mismatches) = (0u32, 0u32);
+    let mut bits = 0u32;
+    while bits <= 0x7f80_0000 {
+        let x = black_box(f32::from_bits(bits));
+        checked += 1;
+        if plumb_firmware::math::sqrt(x).to_bits() != libm::sqrtf(x).to_bits() {
+            mismatches += 1;
+        }
+        bits += STEP;
+    }
+    hprintln!("{{\"kind\":\"sqrt_check\",\"checked\":{},\"mismatches\":{}}}", checked, mismatches);
+}
+
+/// The cost of MAVLink 2 signing (`plumb_mavlink::signing`, SHA-256 of `sha2` without default
+/// features): sign, then verify, one COMMAND_LONG (MAV_CMD_COMPONENT_ARM_DISARM) as a ground
+/// station sends it.
+fn signing(meter: &Meter) {
+    use mavlink::MessageData;
+    use mavlink::dialects::common::COMMAND_LONG_DATA as CMD;
+    use plumb_mavlink::frame::FrameWriter;
+    use plumb_mavlink::signing::{IFLAG_SIGNED, SecretKey, Signing, Verdict};
+    const HEADER: usize = 10;
+    // 2026-12-16 00:00 UTC in 10 µs since 2015.
+    const T0: u64 = 40_884_480_000_000;
+    let key = SecretKey([0x5a; 32]);
+    let mut p = [0u8; 33];
+    p[0..4].copy_from_slice(&1.0f32.to_le_bytes());
+    p[28..30].copy_from_slice(&400u16.to_le_bytes());
+    p[30] = 1;
+    p[31] = 1;
+    let mut frame = [0u8; 280];
+    let Some(n) = FrameWriter::new(255, 190).encode_raw(CMD::ID, CMD::EXTRA_CRC, &p, &mut frame) else {
+        return;
+    };
+    let body = n - 2;
+    frame[2] = IFLAG_SIGNED;
+    let crc = mavlink::calculate_crc(&frame[1..body], CMD::EXTRA_CRC).to_le_bytes();
+    let (header, payload) = frame[..body].split_at(HEADER);
+    let mut signer = Signing::new(key.clone(), T0);
+    let (trailer, sign) = meter.count(|| black_box(signer.sign(black_box(header), payload, crc, 0)));
+    let mut verifier = Signing::new(key, T0);
+    let (verdict, verify) =
+        meter.count(|| black_box(verifier.verify(black_box(header), payload, crc, Some(&trailer))));
+    // The same frame again: a replay, refused after the same hash.
+    let (replay, verify_replay) =
+        meter.count(|| black_box(verifier.verify(black_box(header), payload, crc, Some(&trailer))));
+    hprintln!(
+        "{{\"kind\":\"signing\",\"message\":\"COMMAND_LONG\",\"payload_bytes\":{},\"sign\":{},\"verify\":{},\"verify_ok\":{},\"verify_replay\":{},\"replay_refused\":{}}}",
+        payload.len(),
+        sign,
+        verify,
+        verdict == Verdict::Ok,
+        verify_replay,
+        replay == Verdict::Replay
+    );
 }
 
 fn sizes() {
@@ -386,7 +464,9 @@ fn main() -> ! {
             tick::fly(&meter, c);
         }
         sogp(&meter);
+        signing(&meter);
         flops(&meter);
+        sqrt_check();
         sizes();
     }
     hprintln!("{{\"kind\":\"end\"}}");
@@ -398,7 +478,11 @@ fn main() -> ! {
 
 #[panic_handler]
 fn panic(info: &core::panic::PanicInfo) -> ! {
-    hprintln!("{{\"kind\":\"panic\",\"msg\":\"{}\"}}", info);
+    // The location only: formatting the message would pull every panic payload's Display into flash.
+    match info.location() {
+        Some(l) => hprintln!("{{\"kind\":\"panic\",\"msg\":\"{}:{}\"}}", l.file(), l.line()),
+        None => hprintln!("{{\"kind\":\"panic\",\"msg\":\"?\"}}"),
+    }
     debug::exit(debug::EXIT_FAILURE);
     loop {
         cortex_m::asm::bkpt();

@@ -388,7 +388,7 @@ pub fn fly(meter: &Meter, c: Controller) {
     for (f, c) in fig.iter_mut().zip(counts.iter_mut()) {
         let sum: u64 = c.iter().map(|&n| u64::from(n)).sum();
         let (worst_k, _) = c.iter().enumerate().fold((0, 0), |b, (k, &n)| if n > b.1 { (k, n) } else { b });
-        c.sort_unstable();
+        crate::sort_counts(c);
         *f = (sum / TICKS as u64, c[(TICKS - 1) * 99 / 100], c[TICKS - 1], worst_k);
     }
     let nav = ap.navigator();
