@@ -489,7 +489,7 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
                why="the image holds the whole autopilot (MAVLink endpoint with the common dialect's decode "
                    "and encode of the messages it handles, navigator, board tick), the flight core and the benchmark "
                    "harness; built fat LTO, opt-level 3, inline threshold 40 (opt-level \"s\" for every crate "
-                   "would save about a quarter of it and miss the tick gate: the SOGP quantum costs 35 % more); code and data "
+                   "would save about a fifth of it and miss the tick gate: the SOGP quantum costs 35 % more); code and data "
                    "by crate (bytes): "
                    + ", ".join(f"{k} {fmt(v)}" for k, v in syms.items())
                    + f"; without the benchmark harness and its semihosting output a board image would be about "

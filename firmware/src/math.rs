@@ -87,6 +87,7 @@ pub const SIN_COS_MAX_ERR: f32 = 1.5e-7;
 /// `r`, and `2^n` built from its bits. Relative error at most [`EXP_MAX_REL_ERR`] over
 /// `[-87.3, 88.7]` (tested on a dense grid against f64). Below −87.3 the result is 0 (the exact
 /// value is below the smallest normal f32, 1.2e-38); above 88.72 it is +∞; NaN gives NaN.
+#[inline(always)]
 pub fn exp(x: f32) -> f32 {
     const LN2_HI: f32 = 0.693_359_4;
     const LN2_LO: f32 = -2.121_944_4e-4;

@@ -160,6 +160,8 @@ impl Scalar for f32 {
     fn rsqrt(self) -> Self {
         crate::math::rsqrt(self)
     }
+    // The kernel's exp, once per basis vector: inlined whatever the image's inline threshold.
+    #[inline(always)]
     fn exp_neg(self) -> Self {
         crate::math::exp(-self)
     }
@@ -975,6 +977,7 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
     }
 
     /// (3.1): `K0(a, b) = σ_f² exp(−|a − b|² / (2ℓ²))` on normalised inputs.
+    #[inline(always)]
     fn kernel(&self, a: &[S; D], b: &[S; D]) -> S {
         let mut d2 = S::ZERO;
         for d in 0..D {
