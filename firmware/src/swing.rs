@@ -103,7 +103,7 @@ impl ShaperKind {
             c += a * libm::cosf(phase);
             s += a * libm::sinf(phase);
         }
-        libm::sqrtf(c * c + s * s)
+        crate::math::sqrt(c * c + s * s)
     }
 }
 
@@ -144,7 +144,7 @@ pub struct SwingGains {
 impl SwingGains {
     /// ω₀ = √(g/L) \[rad/s\].
     pub fn omega0(&self) -> f32 {
-        libm::sqrtf(GRAVITY_M_S2 / fmax(self.cable_m, 0.05))
+        crate::math::sqrt(GRAVITY_M_S2 / fmax(self.cable_m, 0.05))
     }
 }
 
@@ -242,7 +242,7 @@ impl SwingObserver {
         let l = fmax(g.cable_m, 0.05);
         // Effective gravity of the pendulum: the suspension point's vertical acceleration adds.
         let w0_sq = effective_gravity(acc.z) / l;
-        let wo = g.obs_factor * libm::sqrtf(w0_sq);
+        let wo = g.obs_factor * crate::math::sqrt(w0_sq);
         // s² + l1 s + (ω₀² + l2) = s² + 2ζ ω_o s + ω_o², ζ = 0.7.
         let l1 = 1.4 * wo;
         let l2 = wo * wo - w0_sq;
@@ -252,7 +252,7 @@ impl SwingObserver {
         let q_dot = self.est.q_dot + dt_s * (-w0_sq * self.est.q - a_h / l + l2 * e);
         let q = self.est.q + dt_s * (q_dot + l1 * e);
         // One-pole low-pass with a time constant of one pendulum period.
-        let tau = 2.0 * core::f32::consts::PI / libm::sqrtf(w0_sq);
+        let tau = 2.0 * core::f32::consts::PI / crate::math::sqrt(w0_sq);
         let lp = dt_s / (tau + dt_s);
         // The reference pendulum: the same model at the shaper's frequency (so a shaped move
         // leaves it at rest), driven by the reference's acceleration; lightly damped
@@ -481,7 +481,7 @@ impl RefShaper {
         let a_b = 0.9 * a_max;
         let k = g.ref_wn_rad_s;
         let d_lin = a_b / (k * k);
-        let speed = if d > d_lin { libm::sqrtf(2.0 * a_b * (d - 0.5 * d_lin)) } else { k * d };
+        let speed = if d > d_lin { crate::math::sqrt(2.0 * a_b * (d - 0.5 * d_lin)) } else { k * d };
         let toward = if d > 1e-9 { e * (speed.min(g.ref_vel_max_m_s) / d) } else { Vector2::zeros() };
         // The setpoint's own motion passes through; the approach rides on it. The velocity
         // follows at the rate 10k: near the one-period response a move wants, overdamped with

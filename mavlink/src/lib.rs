@@ -63,6 +63,7 @@
 
 pub mod autopilot;
 mod commands;
+mod dialect;
 mod endpoint;
 pub mod fence;
 // The frame parser indexes its buffer at offsets checked against the frame length first
