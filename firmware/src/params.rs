@@ -312,6 +312,8 @@ params! {
     COM_DL_LOSS_T: Int = 10.0, unit "s", min 5.0, max 300.0;
     /// Modes the datalink loss action spares (bitmask): 1 Mission, 2 Hold, 4 Offboard.
     COM_DLL_EXCEPT: Int = 0.0, unit "", min 0.0, max 7.0;
+    /// MAVLink 2 signing policy (PX4 1.15-1.17's name and values): 0 off, 1 required on every link but the board's trusted link (PX4: except USB; the SITL's API link unless --signing-trusted-link says gcs), 2 required on every link. On without a key, nothing but the unsigned allowlist passes (fails closed). While on, only a signed PARAM_SET changes it.
+    MAV_SIGN_CFG: Int = 0.0, unit "", min 0.0, max 2.0, disarmed;
     /// Battery low level (remaining fraction): a warning.
     BAT_LOW_THR: Float = 0.15, unit "", min 0.12, max 0.5;
     /// Battery critical level (remaining fraction): COM_LOW_BAT_ACT acts.

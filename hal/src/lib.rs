@@ -316,6 +316,58 @@ pub trait ParamStorage {
     fn store(&mut self, index: u16, value: f32) -> Result<(), Self::Error>;
 }
 
+/// A link-authentication secret and how far its counter has gone: the MAVLink signing key and
+/// the last signing timestamp, as a board persists them (40 bytes: key, then the timestamp).
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct KeyRecord {
+    /// The 32-byte secret key.
+    pub key: [u8; 32],
+    /// The last timestamp used or accepted with it (the signing clock's units).
+    pub timestamp: u64,
+}
+
+impl core::fmt::Debug for KeyRecord {
+    /// Never prints the key.
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("KeyRecord").field("timestamp", &self.timestamp).finish_non_exhaustive()
+    }
+}
+
+/// Persistent storage of the link-authentication key (a flash page or SD file on a board, a file
+/// in SITL). Write-mostly: the key is read back only at boot, and nothing exposes it to a link.
+pub trait KeyStore {
+    /// The board's error type.
+    type Error: Error;
+    /// The stored record, or `Ok(None)` if none is stored.
+    fn load(&mut self) -> Result<Option<KeyRecord>, Self::Error>;
+    /// Store `record`, or erase the stored one (`None`).
+    fn store(&mut self, record: Option<&KeyRecord>) -> Result<(), Self::Error>;
+}
+
+/// A [`KeyStore`] in RAM: for a board without persistent storage (the key is lost at reset, so
+/// it has to be provisioned again) and for tests.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RamKeyStore {
+    /// The record held.
+    pub record: Option<KeyRecord>,
+    /// Stores so far.
+    pub writes: u32,
+}
+
+impl KeyStore for RamKeyStore {
+    type Error = ErrorKind;
+
+    fn load(&mut self) -> Result<Option<KeyRecord>, ErrorKind> {
+        Ok(self.record)
+    }
+
+    fn store(&mut self, record: Option<&KeyRecord>) -> Result<(), ErrorKind> {
+        self.record = record.copied();
+        self.writes = self.writes.saturating_add(1);
+        Ok(())
+    }
+}
+
 /// A monotonic clock. Only the board's loop runner reads it, never the flight core.
 pub trait Clock {
     /// The current time.

@@ -23,7 +23,10 @@ use plumb_firmware::nav::{
 };
 use plumb_firmware::params::{ChangeWhen, PARAM_COUNT, ParamError, ParamId, Params};
 use plumb_firmware::tick::Stack;
-use plumb_hal::{GpsFix, GpsStatus, Instant, MOTOR_COUNT, NavSample, Readings, SensorHealth};
+use plumb_hal::{
+    Error as _, ErrorKind, GpsFix, GpsStatus, Instant, KeyStore, MOTOR_COUNT, NavSample, Readings,
+    SensorHealth,
+};
 
 use crate::fence::{self, PlanItem, PlanKind, PlanList, PlanRefusal};
 use crate::geo::check_lat_lon;
@@ -64,7 +67,14 @@ pub struct AutopilotVehicle<const N: usize> {
 pub struct Autopilot<const N: usize = DEFAULT_GP_BUDGET> {
     endpoint: Endpoint,
     vehicle: AutopilotVehicle<N>,
+    /// When the signing time last went to the key store.
+    key_saved_at: Option<Instant>,
 }
+
+/// How often the signing time goes to the key store while a key is set: the spec asks for at
+/// least once a minute; ArduPilot saves every 30 s (a flash page lasts ~10⁵ writes: 35 days of
+/// flight at this rate). A key change is stored at once.
+pub const KEY_SAVE_PERIOD_US: u64 = 30_000_000;
 
 fn refusal(r: NavRefusal) -> Outcome {
     // Pre-arm failures are FAILED and critical, as PX4 and ArduPilot send them.
@@ -662,7 +672,7 @@ impl<const N: usize> Autopilot<N> {
             now: Instant::default(),
         };
         vehicle.refresh_status();
-        Self { endpoint: Endpoint::new(mav::Config::new(system_id)), vehicle }
+        Self { endpoint: Endpoint::new(mav::Config::new(system_id)), vehicle, key_saved_at: None }
     }
 
     /// Load a whole mission as an upload would (a mission file at start, `plumb-sitl mission
@@ -723,6 +733,47 @@ impl<const N: usize> Autopilot<N> {
         unsigned_link: Option<Link>,
     ) {
         self.endpoint.set_signing(key, timestamp, unsigned_link);
+        self.set_signing_policy(self.endpoint.signing_policy());
+    }
+
+    /// `MAV_SIGN_CFG` (e.g. from the command line at start; a PARAM_SET later changes it).
+    pub fn set_signing_policy(&mut self, policy: crate::signing::SignPolicy) {
+        // In range by construction (0..=2).
+        let _ = self.vehicle.core.set_param(ParamId::MAV_SIGN_CFG, policy.param_value());
+        self.endpoint.set_signing_policy(policy);
+    }
+
+    /// The board's trusted link (PX4: USB): see [`Endpoint::set_trusted_link`].
+    pub fn set_trusted_link(&mut self, link: Option<Link>) {
+        self.endpoint.set_trusted_link(link);
+    }
+
+    /// At boot: the key of `store`, if one is stored, with signing time max(`clock`, stored
+    /// time) (so a frame signed more than 60 s before the stored time is refused as stale, even
+    /// without a clock). The policy is `MAV_SIGN_CFG`'s. Returns whether a key was found.
+    pub fn load_signing_key<S: KeyStore>(&mut self, store: &mut S, clock: u64) -> Result<bool, ErrorKind> {
+        let record = store.load().map_err(|e| e.kind())?;
+        if let Some(r) = record {
+            let key = crate::signing::SecretKey(r.key);
+            self.endpoint.set_signing_key(Some(key), r.timestamp.max(clock));
+        }
+        Ok(record.is_some())
+    }
+
+    /// Keep `store` current, once per tick: a key that SETUP_SIGNING changed (or removed) at
+    /// once, and the newest signing time every [`KEY_SAVE_PERIOD_US`]. Returns whether it
+    /// wrote; a failed write is retried at the next period.
+    pub fn sync_key_store<S: KeyStore>(&mut self, store: &mut S, now: Instant) -> Result<bool, ErrorKind> {
+        let dirty = self.endpoint.take_key_dirty();
+        let record = self.endpoint.key_record();
+        let due =
+            record.is_some() && self.key_saved_at.is_none_or(|t| now.micros_since(t) >= KEY_SAVE_PERIOD_US);
+        if !(dirty || due) {
+            return Ok(false);
+        }
+        self.key_saved_at = Some(now);
+        store.store(record.as_ref()).map_err(|e| e.kind())?;
+        Ok(true)
     }
 
     /// Signing time from the board's clock: see [`Endpoint::signing_clock`].
@@ -1110,6 +1161,144 @@ mod tests {
             |e| matches!(e, Event::StatusText(t) if t.text.as_str() == "Failsafe: data link lost, returning"),
         );
         assert!(said);
+    }
+
+    /// Frames from a ground station (245/190), unsigned or signed with `sig` on link id 0.
+    fn gcs_frame(
+        w: &mut crate::frame::FrameWriter,
+        msg: &mavlink::dialects::common::MavMessage,
+        sig: Option<&mut crate::signing::Signing>,
+    ) -> std::vec::Vec<u8> {
+        let mut buf = [0u8; crate::frame::MAX_RX_FRAME_LEN];
+        let n = w.encode(msg, &mut buf).unwrap_or(0);
+        match sig {
+            None => buf[..n].to_vec(),
+            Some(sig) => {
+                let mut out = [0u8; crate::frame::MAX_RX_FRAME_LEN];
+                let m = crate::frame::sign_frame(&buf[..n], sig, 0, &mut out).unwrap_or(0);
+                out[..m].to_vec()
+            }
+        }
+    }
+
+    fn sign_cfg(value: f32) -> mavlink::dialects::common::MavMessage {
+        use mavlink::dialects::common::{MavMessage, MavParamType, PARAM_SET_DATA};
+        // PX4's bytewise integer encoding: the int's bits in the float field.
+        MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: f32::from_bits(value as u32),
+            target_system: 1,
+            target_component: crate::COMP_ID,
+            param_id: "MAV_SIGN_CFG".into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_INT32,
+        })
+    }
+
+    fn hold_cmd() -> mavlink::dialects::common::MavMessage {
+        use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd, MavMessage};
+        // An unknown user command: answered UNSUPPORTED, changes nothing.
+        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            target_system: 1,
+            target_component: crate::COMP_ID,
+            command: MavCmd::MAV_CMD_WAYPOINT_USER_1,
+            ..COMMAND_LONG_DATA::default()
+        })
+    }
+
+    #[test]
+    fn the_signing_policy_is_mav_sign_cfg_and_changes_only_over_a_signed_link_without_restart() {
+        use crate::signing::{Refusal, SecretKey, SignPolicy, Signing, TICKS_PER_S};
+        let (mut ap, now) = ready();
+        let t0 = 380_000_000 * TICKS_PER_S;
+        let key = SecretKey([0x42; 32]);
+        let cfg = |ap: &Autopilot<8>| ap.core().params().get(ParamId::MAV_SIGN_CFG);
+        assert_eq!(cfg(&ap), 0.0, "PX4's default: off");
+        ap.set_trusted_link(Some(Link::Api));
+        ap.set_signing(Some(key.clone()), t0, None);
+        assert_eq!(cfg(&ap), 2.0, "a key from the command line: required everywhere");
+        let mut w = crate::frame::FrameWriter::new(245, 190);
+        let mut gcs = Signing::new(key.clone(), t0);
+        ap.begin(now);
+        // 2: unsigned refused on both links, the trusted one too.
+        assert!(!ap.receive(1, &gcs_frame(&mut w, &hold_cmd(), None)));
+        assert!(!ap.receive(0, &gcs_frame(&mut w, &sign_cfg(0.0), None)));
+        assert_eq!(ap.endpoint().signing_refused_for(Refusal::Unsigned), 2);
+        assert_eq!(cfg(&ap), 2.0, "an unsigned PARAM_SET cannot turn signing off");
+        // A signed PARAM_SET to 1: the trusted link takes unsigned frames at the next frame.
+        assert!(ap.receive(0, &gcs_frame(&mut w, &sign_cfg(1.0), Some(&mut gcs))));
+        assert_eq!(cfg(&ap), 1.0);
+        assert!(ap.receive(1, &gcs_frame(&mut w, &hold_cmd(), None)));
+        assert!(!ap.receive(0, &gcs_frame(&mut w, &hold_cmd(), None)));
+        // Over the unsigned trusted link the policy itself does not change.
+        assert!(ap.receive(1, &gcs_frame(&mut w, &sign_cfg(0.0), None)));
+        assert_eq!(cfg(&ap), 1.0, "the trusted link is not authenticated");
+        // Signed over the trusted link: verified, so it may.
+        assert!(ap.receive(1, &gcs_frame(&mut w, &sign_cfg(2.0), Some(&mut gcs))));
+        assert_eq!(cfg(&ap), 2.0);
+        assert!(ap.receive(0, &gcs_frame(&mut w, &sign_cfg(1.0), Some(&mut gcs))));
+        // A forged one over the trusted link: taken as unsigned, so not for the policy.
+        let mut forger = Signing::new(SecretKey([0x43; 32]), t0 + 1_000_000);
+        assert!(ap.receive(1, &gcs_frame(&mut w, &sign_cfg(0.0), Some(&mut forger))));
+        assert_eq!(cfg(&ap), 1.0);
+        // Signed, to 0: everything accepted as without signing.
+        assert!(ap.receive(0, &gcs_frame(&mut w, &sign_cfg(0.0), Some(&mut gcs))));
+        assert_eq!(ap.endpoint().signing_policy(), SignPolicy::Off);
+        assert!(ap.receive(0, &gcs_frame(&mut w, &hold_cmd(), None)));
+        // Off: anyone may turn it back on (as PARAM_SET of any other value), disarmed only.
+        assert!(ap.receive(0, &gcs_frame(&mut w, &sign_cfg(2.0), None)));
+        assert_eq!(ap.endpoint().signing_policy(), SignPolicy::Always);
+        assert!(!ap.receive(0, &gcs_frame(&mut w, &hold_cmd(), None)));
+        // The key is not a parameter: no row of the table holds it.
+        assert!(ap.vehicle.param_index("MAV_SIGN_KEY").is_none());
+    }
+
+    #[test]
+    fn the_key_and_its_time_persist_through_the_key_store_and_old_frames_stay_refused_after_a_reboot() {
+        use crate::signing::{NEW_STREAM_WINDOW, Refusal, SecretKey, Signing, TICKS_PER_S};
+        use plumb_hal::RamKeyStore;
+        let (mut ap, now) = ready();
+        let t0 = 380_000_000 * TICKS_PER_S;
+        let key = SecretKey([0x17; 32]);
+        let mut store = RamKeyStore::default();
+        ap.set_signing(Some(key.clone()), t0, None);
+        assert_eq!(ap.sync_key_store(&mut store, now), Ok(true), "a new key is stored at once");
+        assert_eq!(ap.sync_key_store(&mut store, now.add_micros(1_000_000)), Ok(false));
+        // The ground station's frames move signing time on; the next periodic save keeps it.
+        let mut w = crate::frame::FrameWriter::new(245, 190);
+        let late = t0 + 600 * TICKS_PER_S;
+        let mut gcs = Signing::new(key.clone(), late);
+        ap.begin(now);
+        assert!(ap.receive(0, &gcs_frame(&mut w, &hold_cmd(), Some(&mut gcs))));
+        assert_eq!(ap.sync_key_store(&mut store, now.add_micros(KEY_SAVE_PERIOD_US)), Ok(true));
+        let rec = store.record.unwrap();
+        assert_eq!(rec.key, key.0);
+        assert!(rec.timestamp > late, "the stored time is the newest seen");
+        // Reboot without a clock (0): the stored time is local time.
+        let (mut ap2, now2) = ready();
+        assert_eq!(ap2.load_signing_key(&mut store, 0), Ok(true));
+        ap2.set_signing_policy(crate::signing::SignPolicy::Always);
+        ap2.begin(now2);
+        let mut old = Signing::new(key.clone(), rec.timestamp - NEW_STREAM_WINDOW - 2);
+        assert!(!ap2.receive(0, &gcs_frame(&mut w, &hold_cmd(), Some(&mut old))));
+        assert_eq!(ap2.endpoint().signing_refused_for(Refusal::Replay), 1);
+        assert!(ap2.receive(0, &gcs_frame(&mut w, &hold_cmd(), Some(&mut gcs))));
+        // SETUP_SIGNING with a new key: stored at once; an all-zero key erases it.
+        let setup = |k: [u8; 32], ts: u64| {
+            use mavlink::dialects::common::{MavMessage, SETUP_SIGNING_DATA};
+            MavMessage::SETUP_SIGNING(SETUP_SIGNING_DATA {
+                initial_timestamp: ts,
+                target_system: 1,
+                target_component: crate::COMP_ID,
+                secret_key: k,
+            })
+        };
+        ap2.receive(0, &gcs_frame(&mut w, &setup([0x99; 32], late), Some(&mut gcs)));
+        assert_eq!(ap2.sync_key_store(&mut store, now2), Ok(true));
+        assert_eq!(store.record.map(|r| r.key), Some([0x99; 32]));
+        let mut gcs2 = Signing::new(SecretKey([0x99; 32]), late + 10 * TICKS_PER_S);
+        ap2.receive(0, &gcs_frame(&mut w, &setup([0; 32], 0), Some(&mut gcs2)));
+        assert_eq!(ap2.sync_key_store(&mut store, now2), Ok(true));
+        assert_eq!(store.record, None);
+        assert_eq!(ap2.core().params().get(ParamId::MAV_SIGN_CFG), 0.0, "no key: signing off");
     }
 
     #[test]

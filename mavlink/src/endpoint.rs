@@ -14,7 +14,9 @@ use crate::frame::{
     sign_frame, v2_frame_len,
 };
 use crate::services;
-use crate::signing::{SecretKey, Signing, UNSIGNED_ALLOWED, Verdict};
+use crate::signing::{
+    REFUSAL_NAMES, Refusal, SIGN_CFG_NAME, SecretKey, SignPolicy, Signing, UNSIGNED_ALLOWED, Verdict,
+};
 use crate::streams::{self, Emit, STREAM_COUNT, STREAMS, Snapshot};
 use crate::vehicle::{
     Event, MissionList, MissionState, OffboardSetpoint, StatusText, Vehicle, VehicleStatus,
@@ -25,7 +27,7 @@ use crate::{
 };
 use mavlink::dialects::common::{self as mav, MavMessage};
 use mavlink::{MavlinkVersion, MessageData};
-use plumb_hal::Instant;
+use plumb_hal::{Instant, KeyRecord};
 
 /// MAVLink FIRMWARE_VERSION_TYPE_DEV.
 pub const FIRMWARE_VERSION_TYPE_DEV: u8 = 0;
@@ -173,6 +175,7 @@ fn serialize_sent(msg: &MavMessage, payload: &mut [u8; MAX_PAYLOAD_LEN]) -> Opti
         BATTERY_STATUS => BATTERY_STATUS_DATA,
         VFR_HUD => VFR_HUD_DATA,
         NAMED_VALUE_FLOAT => NAMED_VALUE_FLOAT_DATA,
+        NAMED_VALUE_INT => NAMED_VALUE_INT_DATA,
         AUTOPILOT_VERSION => AUTOPILOT_VERSION_DATA,
         PROTOCOL_VERSION => PROTOCOL_VERSION_DATA,
         STATUSTEXT => STATUSTEXT_DATA,
@@ -405,12 +408,25 @@ pub struct Endpoint {
     pub(crate) plan_staging: crate::fence::PlanList,
     sent_status: Option<VehicleStatus>,
     sent_mission: Option<(u16, u16, MissionState)>,
+    /// The key and signing time (`None`: no key).
     signing: Option<Signing>,
-    /// The link where unsigned frames are accepted while signing is on (a trusted link).
-    unsigned_link: Option<Link>,
-    /// Frames refused by signing so far, and how many the last STATUSTEXT reported, when.
-    sig_refused: u32,
+    /// Where signing is required (`MAV_SIGN_CFG` when the vehicle has it).
+    policy: SignPolicy,
+    /// The board's trusted link (PX4: USB), unsigned under [`SignPolicy::ExceptTrusted`].
+    trusted_link: Option<Link>,
+    /// Index of `MAV_SIGN_CFG` in the vehicle's table, once looked up (`Some(None)`: none).
+    sign_cfg_index: Option<Option<u16>>,
+    /// Frames refused by signing, per [`Refusal`], the newest refusal's reason, and the total
+    /// the last STATUSTEXT reported, when.
+    sig_refused: [u32; 3],
+    sig_last: Refusal,
     sig_reported: (u32, Option<Instant>),
+    /// When the refusal counters last went out as NAMED_VALUE_INTs.
+    sig_counters_sent: Option<Instant>,
+    /// The key changed (SETUP_SIGNING) and is not in the key store yet.
+    key_dirty: bool,
+    /// The frame being handled was correctly signed with the key.
+    frame_authenticated: bool,
     /// When a ground station's (MAV_TYPE_GCS) HEARTBEAT was last received on any link.
     gcs_heartbeat: Option<Instant>,
 }
@@ -427,21 +443,77 @@ impl Endpoint {
             sent_status: None,
             sent_mission: None,
             signing: None,
-            unsigned_link: None,
-            sig_refused: 0,
+            policy: SignPolicy::Off,
+            trusted_link: None,
+            sign_cfg_index: None,
+            sig_refused: [0; 3],
+            sig_last: Refusal::Unsigned,
             sig_reported: (0, None),
+            sig_counters_sent: None,
+            key_dirty: false,
+            frame_authenticated: false,
             gcs_heartbeat: None,
         }
     }
 
-    /// Signing policy: `None` off (every frame accepted, as without signing); `Some(key)`
-    /// required on every link except `unsigned_link` (a trusted link, e.g. localhost MAVSDK,
+    /// Signing with `key` (`None`: none), and the policy: off without a key, else required on
+    /// every link except `unsigned_link` (which becomes the trusted link; e.g. localhost MAVSDK,
     /// which has no signing). `timestamp` is the signing time now \[10 µs since 2015\]: the
     /// stored time or a clock, never below what the key already used. Outgoing frames are
-    /// signed on the links where signing is required.
+    /// signed on the links where signing is required. A vehicle with `MAV_SIGN_CFG` takes the
+    /// policy from that parameter at the next frame: set it too
+    /// ([`crate::Autopilot::set_signing`] does).
     pub fn set_signing(&mut self, key: Option<SecretKey>, timestamp: u64, unsigned_link: Option<Link>) {
+        self.policy = match (&key, unsigned_link) {
+            (None, _) => SignPolicy::Off,
+            (Some(_), None) => SignPolicy::Always,
+            (Some(_), Some(_)) => SignPolicy::ExceptTrusted,
+        };
+        if unsigned_link.is_some() {
+            self.trusted_link = unsigned_link;
+        }
         self.signing = key.map(|k| Signing::new(k, timestamp));
-        self.unsigned_link = unsigned_link;
+    }
+
+    /// The key alone (from the key store at boot), the policy unchanged.
+    pub fn set_signing_key(&mut self, key: Option<SecretKey>, timestamp: u64) {
+        self.signing = key.map(|k| Signing::new(k, timestamp));
+    }
+
+    /// Where signing is required. A vehicle with `MAV_SIGN_CFG` overrides it at the next frame.
+    pub fn set_signing_policy(&mut self, policy: SignPolicy) {
+        self.policy = policy;
+    }
+
+    /// The policy in force.
+    pub fn signing_policy(&self) -> SignPolicy {
+        self.policy
+    }
+
+    /// The board's trusted link (PX4: USB): unsigned frames pass there under
+    /// [`SignPolicy::ExceptTrusted`]. `None`: no such link (the policy then requires signing
+    /// everywhere).
+    pub fn set_trusted_link(&mut self, link: Option<Link>) {
+        self.trusted_link = link;
+    }
+
+    /// Signing is required on `link` now.
+    pub fn signing_required(&self, link: Link) -> bool {
+        match self.policy {
+            SignPolicy::Off => false,
+            SignPolicy::Always => true,
+            SignPolicy::ExceptTrusted => self.trusted_link != Some(link),
+        }
+    }
+
+    /// What a key store should hold now: the key and the newest signing time.
+    pub fn key_record(&self) -> Option<KeyRecord> {
+        self.signing.as_ref().map(|s| KeyRecord { key: s.key().0, timestamp: s.timestamp() })
+    }
+
+    /// The key changed since the last [`take_key_dirty`](Self::take_key_dirty): store it now.
+    pub fn take_key_dirty(&mut self) -> bool {
+        core::mem::take(&mut self.key_dirty)
     }
 
     /// The board's real-time clock (or GPS time) says `timestamp` \[10 µs since 2015\]: signing
@@ -453,17 +525,40 @@ impl Endpoint {
         }
     }
 
-    /// Frames refused by signing so far (all links).
+    /// Frames refused by signing so far (all links, every reason).
     pub fn signing_refused(&self) -> u32 {
-        self.sig_refused
+        self.sig_refused.iter().fold(0u32, |a, b| a.saturating_add(*b))
+    }
+
+    /// Frames refused by signing so far for `reason` (all links).
+    pub fn signing_refused_for(&self, reason: Refusal) -> u32 {
+        self.sig_refused.get(reason as usize).copied().unwrap_or(0)
+    }
+
+    /// The policy from the vehicle's `MAV_SIGN_CFG`, if it has one (the one parameter table
+    /// is the authority: a PARAM_SET takes effect at the next frame, no restart).
+    fn sync_policy(&mut self, vehicle: &impl Vehicle) {
+        let index = *self.sign_cfg_index.get_or_insert_with(|| vehicle.param_index(SIGN_CFG_NAME));
+        if let Some(p) = index.and_then(|i| vehicle.param(i)) {
+            self.policy = SignPolicy::from_param(p.value);
+        }
     }
 
     /// Signing is required on `link`, and the frame passes: a correct signature, newer than its
     /// stream. Refusals are counted; allowlisted unsigned messages are let through unrefused but
-    /// still false (they change nothing).
+    /// still false (they change nothing). Required without a key: nothing but the allowlist
+    /// passes (fails closed, unlike PX4 #26813).
     fn authenticated(&mut self, link: Link, frame: &Frame) -> bool {
-        let Some(sig) = self.signing.as_mut() else { return true };
-        if self.unsigned_link == Some(link) {
+        self.frame_authenticated = false;
+        if !self.signing_required(link) {
+            // Taken either way; a signed frame that verifies is authenticated (it may change
+            // the signing policy or key), anything else is not.
+            if let Some(sig) = self.signing.as_mut().filter(|_| self.policy != SignPolicy::Off)
+                && frame.signed
+            {
+                let (header, payload, crc, trailer) = frame.signed_parts();
+                self.frame_authenticated = sig.verify(header, payload, crc, trailer) == Verdict::Ok;
+            }
             return true;
         }
         let verdict = if frame.version == MavlinkVersion::V1 {
@@ -471,26 +566,53 @@ impl Endpoint {
             Verdict::Unsigned
         } else {
             let (header, payload, crc, trailer) = frame.signed_parts();
-            sig.verify(header, payload, crc, trailer)
+            match self.signing.as_mut() {
+                Some(sig) => sig.verify(header, payload, crc, trailer),
+                None if trailer.is_none() => Verdict::Unsigned,
+                None => Verdict::BadSignature,
+            }
         };
         let stats = &mut self.link_mut(link).stats;
-        match verdict {
-            Verdict::Ok => return true,
+        let reason = match verdict {
+            Verdict::Ok => {
+                self.frame_authenticated = true;
+                return true;
+            }
             Verdict::Unsigned if UNSIGNED_ALLOWED.contains(&frame.msg_id) => return false,
-            Verdict::Unsigned => bump(&mut stats.rx_unsigned),
-            Verdict::BadSignature => bump(&mut stats.rx_bad_signature),
-            Verdict::Replay | Verdict::Stale | Verdict::TableFull => bump(&mut stats.rx_replay),
+            Verdict::Unsigned => {
+                bump(&mut stats.rx_unsigned);
+                Refusal::Unsigned
+            }
+            Verdict::BadSignature => {
+                bump(&mut stats.rx_bad_signature);
+                Refusal::BadSignature
+            }
+            Verdict::Replay | Verdict::Stale | Verdict::TableFull => {
+                bump(&mut stats.rx_replay);
+                Refusal::Replay
+            }
+        };
+        if let Some(c) = self.sig_refused.get_mut(reason as usize) {
+            bump(c);
         }
-        bump(&mut self.sig_refused);
+        self.sig_last = reason;
         false
     }
 
+    /// A change of `MAV_SIGN_CFG` by PARAM_SET: any time signing is off, else only from the
+    /// frame being handled if it was authenticated (correctly signed with the key, on any
+    /// link), never an unsigned one over the trusted link.
+    pub(crate) fn may_change_signing(&self) -> bool {
+        self.policy == SignPolicy::Off || self.frame_authenticated
+    }
+
     /// SETUP_SIGNING (256): initial_timestamp (0..8), target sys/comp (8, 9), secret_key
-    /// (10..42). Taken only while disarmed (PX4) and when signing is off or the frame came
-    /// signed over a link where signing is required (so it was authenticated): never over the
-    /// unsigned trusted link while a key is set. A zero key and timestamp turns signing off. No
-    /// ACK exists for it; a STATUSTEXT says what happened (the key is never echoed).
-    fn on_setup_signing(&mut self, link: Link, frame: &Frame, armed: bool) {
+    /// (10..42). Taken only while disarmed (PX4) and when signing is off, or there is no key
+    /// yet (provisioning over the trusted link), or the frame was correctly signed with the
+    /// current key (on any link): never unsigned over the trusted link while a key is set. A zero key and timestamp removes the key and sets `MAV_SIGN_CFG` 0; a key
+    /// while signing is off sets it 2 (required everywhere; 1 stays 1). No ACK exists for it; a
+    /// STATUSTEXT says what happened (the key is never echoed). The key store gets the change.
+    fn on_setup_signing(&mut self, link: Link, frame: &Frame, vehicle: &mut impl Vehicle) {
         let p: [u8; 42] = frame.payload_padded();
         let (Some(&ts), Some(&target_system), Some(&target_component), Some(key)) =
             (p.first_chunk::<8>(), p.get(8), p.get(9), p.get(10..42))
@@ -501,8 +623,9 @@ impl Endpoint {
             // Addressed only: never a broadcast.
             return self.count_ignored(link);
         }
-        let authenticated = self.signing.is_none() || (frame.signed && self.unsigned_link != Some(link));
-        let text = if armed {
+        let authenticated =
+            self.policy == SignPolicy::Off || self.signing.is_none() || self.frame_authenticated;
+        let text = if vehicle.status().armed {
             "Signing: not changed while armed"
         } else if !authenticated {
             "Signing: change the key over a signed link"
@@ -510,31 +633,64 @@ impl Endpoint {
             let ts = u64::from_le_bytes(ts);
             let mut k = [0u8; 32];
             k.copy_from_slice(key);
-            if ts == 0 && k == [0; 32] {
+            let (policy, text) = if ts == 0 && k == [0; 32] {
                 self.signing = None;
-                "Signing: off"
+                (SignPolicy::Off, "Signing: off")
             } else {
-                let now = self.signing.as_ref().map_or(0, Signing::local_time);
+                let now = self.signing.as_ref().map_or(0, Signing::timestamp);
                 self.signing = Some(Signing::new(SecretKey(k), ts.max(now)));
-                "Signing: key set"
+                let policy = if self.policy == SignPolicy::Off { SignPolicy::Always } else { self.policy };
+                (policy, "Signing: key set")
+            };
+            self.key_dirty = true;
+            self.policy = policy;
+            if let Some(i) = vehicle.param_index(SIGN_CFG_NAME) {
+                // Disarmed (checked above), in range: the table takes it.
+                let _ = vehicle.param_set(i, policy.param_value());
             }
+            text
         };
         self.queue_text_all(&StatusText::new(crate::vehicle::Severity::Notice, text));
     }
 
-    /// At most once a second, a STATUSTEXT with the count of frames signing refused.
+    /// At most once a second, a STATUSTEXT with the count of frames signing refused and the
+    /// newest refusal's reason; and, once a second while signing is on or anything was
+    /// refused, the counters per reason as NAMED_VALUE_INTs ([`REFUSAL_NAMES`]).
     fn report_signing(&mut self, now: Instant) {
+        let total = self.signing_refused();
         let (reported, at) = self.sig_reported;
-        if self.sig_refused == reported || at.is_some_and(|t| now.micros_since(t) < 1_000_000) {
-            return;
+        if total != reported && at.is_none_or(|t| now.micros_since(t) >= 1_000_000) {
+            self.sig_reported = (total, Some(now));
+            let last = self.sig_last;
+            let mut text = heapless::String::<50>::new();
+            let _ = core::fmt::Write::write_fmt(
+                &mut text,
+                format_args!(
+                    "Signing: {} refused, {} {}",
+                    total,
+                    last.text(),
+                    self.signing_refused_for(last)
+                ),
+            );
+            self.queue_text_all(&StatusText::new(crate::vehicle::Severity::Warning, &text));
         }
-        self.sig_reported = (self.sig_refused, Some(now));
-        let mut text = heapless::String::<50>::new();
-        let _ = core::fmt::Write::write_fmt(
-            &mut text,
-            format_args!("Signing: {} frames refused", self.sig_refused),
-        );
-        self.queue_text_all(&StatusText::new(crate::vehicle::Severity::Warning, &text));
+        let due = self.sig_counters_sent.is_none_or(|t| now.micros_since(t) >= 1_000_000);
+        if due && (self.policy != SignPolicy::Off || total > 0) {
+            self.sig_counters_sent = Some(now);
+            let time_boot_ms = (now.as_micros() / 1000) as u32;
+            for (reason, name) in Refusal::ALL.into_iter().zip(REFUSAL_NAMES) {
+                let mut n = [0u8; 10];
+                for (o, c) in n.iter_mut().zip(name.bytes()) {
+                    *o = c;
+                }
+                let msg = MavMessage::NAMED_VALUE_INT(mav::NAMED_VALUE_INT_DATA {
+                    time_boot_ms,
+                    value: i32::try_from(self.signing_refused_for(reason)).unwrap_or(i32::MAX),
+                    name: n.into(),
+                });
+                self.queue_all(&msg);
+            }
+        }
     }
 
     /// The configuration.
@@ -603,6 +759,7 @@ impl Endpoint {
     /// Returns true if the bytes held at least one complete, CRC-valid frame from another
     /// system: only then may a datagram link make the sender its reply address.
     pub fn handle(&mut self, link: Link, bytes: &[u8], now: Instant, vehicle: &mut impl Vehicle) -> bool {
+        self.sync_policy(vehicle);
         let mut input = bytes;
         let mut accepted = false;
         while let Some(frame) = self.link_mut(link).reader.next_frame(&mut input) {
@@ -611,6 +768,8 @@ impl Endpoint {
             }
             accepted |= frame.system_id() != self.cfg.system_id;
             self.on_frame(link, &frame, now, vehicle);
+            // A PARAM_SET of MAV_SIGN_CFG applies from the next frame on.
+            self.sync_policy(vehicle);
             self.link_mut(link).reply_src = None;
             // A command may have changed mode or arm state: heartbeat right after its ACK.
             self.check_status(now, vehicle.status(), false);
@@ -626,6 +785,7 @@ impl Endpoint {
     /// MISSION_CURRENT, mission re-requests, paced parameter lists and the streams. Each frame
     /// is passed to `sink` with its link.
     pub fn poll(&mut self, now: Instant, vehicle: &mut impl Vehicle, sink: &mut impl FnMut(Link, &[u8])) {
+        self.sync_policy(vehicle);
         self.report_signing(now);
         self.flush(sink);
         for _ in 0..EVENTS_PER_POLL {
@@ -667,9 +827,9 @@ impl Endpoint {
     }
 
     fn flush(&mut self, sink: &mut impl FnMut(Link, &[u8])) {
-        let unsigned_link = self.unsigned_link;
-        for (l, link) in self.links.iter_mut().zip(Link::ALL) {
-            let mut signing = self.signing.as_mut().filter(|_| unsigned_link != Some(link));
+        let required = Link::ALL.map(|l| self.signing_required(l));
+        for ((l, link), required) in self.links.iter_mut().zip(Link::ALL).zip(required) {
+            let mut signing = self.signing.as_mut().filter(|_| required);
             let mut signed = [0u8; MAX_RX_FRAME_LEN];
             // Replies first: a client waiting on an ACK gets it before the streams.
             for queue in [&l.replies[..], &l.outbox[..]] {
@@ -779,7 +939,7 @@ impl Endpoint {
         }
         self.link_mut(link).reply_src = Some(src);
         match frame.msg_id {
-            SETUP_SIGNING_ID => self.on_setup_signing(link, frame, vehicle.status().armed),
+            SETUP_SIGNING_ID => self.on_setup_signing(link, frame, vehicle),
             wire::PARAM_SET_ID => {
                 // Raw: the dialect refuses an unknown param_type, which must still get an answer.
                 let m = wire::param_set(frame);

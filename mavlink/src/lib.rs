@@ -51,8 +51,10 @@
 //!
 //! FTP (every request gets a NAK at once), PARAM_EXT and SET_ATTITUDE_TARGET are not served;
 //! one mission, fence or rally upload at a time ([`fence`]: mission types 1 and 2); STATUSTEXT is cut at 50 bytes (not
-//! chunked). Signing ([`signing`], [`Endpoint::set_signing`]) keeps its key and time in RAM
-//! only: no key store behind the hal's storage yet, so the time is not persisted across a reboot.
+//! chunked). Signing ([`signing`], policy `MAV_SIGN_CFG`) persists its key and time through the
+//! hal's [`plumb_hal::KeyStore`] when the board calls [`Autopilot::load_signing_key`] at boot
+//! and [`Autopilot::sync_key_store`] each tick; the stream table itself is not persisted (after
+//! a reboot, the spec's 60 s window against the stored time is what refuses old frames).
 #![no_std]
 // Nothing on the loop path may panic: no unwrap/expect/panic!, no unchecked indexing (tests may).
 #![cfg_attr(

@@ -189,12 +189,23 @@ impl Endpoint {
         m: &RawParamSet,
         vehicle: &mut impl Vehicle,
     ) {
-        let found = m.param_id.to_str().ok().and_then(|n| vehicle.param_index(n));
+        let name = m.param_id.to_str().ok();
+        let found = name.and_then(|n| vehicle.param_index(n));
         let Some((index, kind)) = found.and_then(|i| vehicle.param(i).map(|p| (i, p.kind))) else {
             self.queue(link, &error_msg(src, m.param_id, -1, ParamSetError::DoesNotExist));
             return;
         };
-        let result = decode_set(kind, m.param_type, m.param_value).and_then(|v| vehicle.param_set(index, v));
+        // The signing policy itself changes only from an authenticated sender while it is on.
+        let guard = if name == Some(crate::signing::SIGN_CFG_NAME) && !self.may_change_signing() {
+            let text = "Signing: MAV_SIGN_CFG changes only over a signed link";
+            self.queue_text_all(&crate::vehicle::StatusText::new(crate::vehicle::Severity::Warning, text));
+            Err(ParamSetError::PermissionDenied)
+        } else {
+            Ok(())
+        };
+        let result = guard
+            .and_then(|()| decode_set(kind, m.param_type, m.param_value))
+            .and_then(|v| vehicle.param_set(index, v));
         let echo = value_msg(vehicle, index);
         match (result, echo) {
             (Ok(()), Some(echo)) => self.queue_all(&echo),

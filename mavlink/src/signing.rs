@@ -40,6 +40,73 @@ pub const TIMESTAMP_MAX: u64 = (1 << 48) - 1;
 /// an unauthenticated sender is not taken as the ground station's.
 pub const UNSIGNED_ALLOWED: [u32; 2] = [0, 109];
 
+/// The signing policy parameter (PX4 1.15-1.17's `MAV_SIGN_CFG`, its values; PX4 1.18 replaced
+/// it by "signing on while a key is stored").
+pub const SIGN_CFG_NAME: &str = "MAV_SIGN_CFG";
+
+/// Where signing is required: `MAV_SIGN_CFG` 0, 1, 2.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SignPolicy {
+    /// 0: not required; nothing is signed or checked.
+    Off,
+    /// 1: required on every link but the board's trusted link (PX4: "except USB").
+    ExceptTrusted,
+    /// 2: required on every link.
+    Always,
+}
+
+impl SignPolicy {
+    /// From the parameter's value (the table keeps it in 0..=2; anything else is the strictest).
+    pub fn from_param(v: f32) -> Self {
+        if v == 0.0 {
+            Self::Off
+        } else if v == 1.0 {
+            Self::ExceptTrusted
+        } else {
+            Self::Always
+        }
+    }
+
+    /// The parameter's value.
+    pub const fn param_value(self) -> f32 {
+        match self {
+            Self::Off => 0.0,
+            Self::ExceptTrusted => 1.0,
+            Self::Always => 2.0,
+        }
+    }
+}
+
+/// Why a frame was refused while signing is required (the counters' index).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Refusal {
+    /// Unsigned (or MAVLink 1) and not in [`UNSIGNED_ALLOWED`].
+    Unsigned = 0,
+    /// A signature that does not match (wrong key, altered bytes), or a key is missing.
+    BadSignature = 1,
+    /// Correctly signed but not newer than its stream (a replay), a new stream more than 60 s
+    /// behind local time (stale), or a new stream with the stream table full.
+    Replay = 2,
+}
+
+impl Refusal {
+    /// Every reason, in counter order.
+    pub const ALL: [Refusal; 3] = [Refusal::Unsigned, Refusal::BadSignature, Refusal::Replay];
+
+    /// The reason in a STATUSTEXT.
+    pub const fn text(self) -> &'static str {
+        match self {
+            Refusal::Unsigned => "unsigned",
+            Refusal::BadSignature => "bad signature",
+            Refusal::Replay => "replay/stale",
+        }
+    }
+}
+
+/// NAMED_VALUE_INT names of the refusal counters, in [`Refusal::ALL`] order (10 characters at
+/// most): unsigned, bad signature, replay or stale timestamp.
+pub const REFUSAL_NAMES: [&str; 3] = ["SIGN_REJ_U", "SIGN_REJ_S", "SIGN_REJ_R"];
+
 /// A 32-byte signing key (never sent, logged or exposed as a parameter).
 #[derive(Clone, PartialEq, Eq)]
 pub struct SecretKey(pub [u8; 32]);
@@ -122,6 +189,18 @@ impl Signing {
     /// below a timestamp this key already used).
     pub const fn new(key: SecretKey, timestamp: u64) -> Self {
         Self { key, local: timestamp, sent: timestamp, streams: [None; STREAMS] }
+    }
+
+    /// The key.
+    pub fn key(&self) -> &SecretKey {
+        &self.key
+    }
+
+    /// The newest signing time, sent or received \[10 µs since 2015\]: what a key store keeps,
+    /// so that after a reboot local time starts no lower (and a new stream more than 60 s older
+    /// is refused as stale, even without a clock).
+    pub fn timestamp(&self) -> u64 {
+        self.local.max(self.sent)
     }
 
     /// Local time now \[10 µs since 2015\].

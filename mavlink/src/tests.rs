@@ -1797,10 +1797,20 @@ fn with_signing_only_correctly_signed_new_frames_run_and_replies_are_signed() {
     assert!(rig.bytes(Link::Gcs, &out[..n]).acks(Link::Gcs).is_empty());
     assert_eq!(rig.ep.stats(Link::Gcs).rx_bad_signature, 1);
     assert_eq!(rig.ep.signing_refused(), 3);
-    // The refusals are reported (at most once a second).
+    // The refusals are reported (at most once a second), naming the newest one's reason, and
+    // counted per reason in telemetry at 1 Hz.
     let out = rig.run_for(1_100_000);
     let texts = received!(out, Link::Gcs, STATUSTEXT);
     assert_eq!(texts.len(), 1);
+    assert_eq!(texts[0].text.to_str().unwrap(), "Signing: 3 refused, bad signature 1");
+    let counters = received!(out, Link::Gcs, NAMED_VALUE_INT);
+    let value = |name: &str| {
+        let v: Vec<i32> =
+            counters.iter().filter(|c| c.name.to_str().unwrap() == name).map(|c| c.value).collect();
+        assert!(v.len() == 1 || v.len() == 2, "{name} at 1 Hz over 1.1 s: {v:?}");
+        *v.last().unwrap()
+    };
+    assert_eq!((value("SIGN_REJ_U"), value("SIGN_REJ_S"), value("SIGN_REJ_R")), (1, 1, 1));
     // A trusted link takes unsigned frames.
     rig.ep.set_signing(Some(key), t0, Some(Link::Api));
     assert_eq!(rig.bytes(Link::Api, &cmd).acks(Link::Api).len(), 1);
