@@ -5,6 +5,7 @@ pub mod battery;
 pub mod board;
 pub mod flightlog;
 pub mod ground;
+pub mod keystore;
 pub mod log;
 pub mod metrics;
 pub mod mission_file;

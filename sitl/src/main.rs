@@ -126,14 +126,19 @@ struct ServeArgs {
     /// Print the loop timing (lateness against the deadlines) as JSON when stopping
     #[arg(long)]
     stats: bool,
-    /// MAVLink 2 signing: FILE holds the 32-byte key as 64 hex digits; frames must then be
-    /// signed on every link (except --signing-trusted-link), and the vehicle signs its own
+    /// MAVLink 2 signing: FILE holds the 32-byte key as 64 hex digits. It replaces the stored
+    /// key and sets MAV_SIGN_CFG=2 at start (frames must be signed on every link, and the
+    /// vehicle signs its own); MAV_SIGN_CFG and SETUP_SIGNING change it afterwards
     #[arg(long, value_name = "FILE")]
     signing_key: Option<PathBuf>,
-    /// With --signing-key: the link that also takes unsigned frames (e.g. `api` for MAVSDK,
-    /// which has no signing)
-    #[arg(long, value_enum, requires = "signing_key")]
+    /// The trusted link (PX4: USB) that takes unsigned frames under MAV_SIGN_CFG=1 (default
+    /// `api`, for MAVSDK, which has no signing); given with a key, the start policy is 1
+    #[arg(long, value_enum)]
     signing_trusted_link: Option<TrustedLink>,
+    /// The key store: the signing key and its last timestamp, kept across restarts (default
+    /// plumb-sitl-<i>.signing in the working directory; written only once a key is set)
+    #[arg(long, value_name = "FILE")]
+    signing_store: Option<PathBuf>,
     /// Flight battery capacity [mAh] (a 12S LiPo; 22000 by default)
     #[arg(long, default_value_t = plumb_sitl::battery::DEFAULT_CAPACITY_MAH)]
     battery_mah: f64,
@@ -713,6 +718,10 @@ fn serve_mode(a: &ServeArgs) -> Result<(), String> {
             TrustedLink::Gcs => plumb_mavlink::Link::Gcs,
             TrustedLink::Api => plumb_mavlink::Link::Api,
         }),
+        signing_store: a
+            .signing_store
+            .clone()
+            .unwrap_or_else(|| plumb_sitl::keystore::default_path(a.instance)),
         battery_mah: a.battery_mah,
         battery_start_pct: a.battery_start,
         mission: a.mission.as_deref().map(read_mission).transpose()?,

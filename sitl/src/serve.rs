@@ -21,7 +21,8 @@ use plumb_firmware::params::ParamId;
 use plumb_firmware::tick::BoardLoop;
 use plumb_firmware::timing::PERIOD_US;
 use plumb_firmware::{Controller, Params};
-use plumb_hal::{ByteLink, Clock, ErrorKind, Instant};
+use plumb_hal::{ByteLink, Clock, ErrorKind, Instant, KeyStore as _};
+use plumb_mavlink::signing::SignPolicy;
 use plumb_mavlink::{Autopilot, Framing, Home, Link};
 
 use crate::battery::{Battery, BatteryParams, CAPACITY_RANGE_MAH};
@@ -31,6 +32,7 @@ use crate::flightlog::{
     utc_from_unix,
 };
 use crate::ground::Ground;
+use crate::keystore::FileKeyStore;
 use crate::log::{Row, csv_header, csv_metadata};
 use crate::mission_file::{MissionFile, load_into};
 use crate::pacer::{HostClock, LatenessStats, Pacer};
@@ -87,11 +89,15 @@ pub struct ServeConfig {
     pub duration_s: Option<f64>,
     /// Print the live status line.
     pub status_line: bool,
-    /// MAVLink 2 signing key (`--signing-key`): signing required on every link but
-    /// `signing_trusted_link`.
+    /// MAVLink 2 signing key (`--signing-key`): replaces the stored one at start and sets
+    /// `MAV_SIGN_CFG` 2 (1 with `signing_trusted_link`).
     pub signing_key: Option<[u8; 32]>,
-    /// The link that also takes unsigned frames while signing is on.
+    /// The board's trusted link (PX4: USB), unsigned under `MAV_SIGN_CFG` 1 (default: the API
+    /// link); given, it also makes the start policy 1.
     pub signing_trusted_link: Option<Link>,
+    /// The key store file (`--signing-store`; default `plumb-sitl-<i>.signing` in the working
+    /// directory, see [`crate::keystore`]).
+    pub signing_store: PathBuf,
     /// The flight battery's capacity \[mAh\] (`--battery-mah`).
     pub battery_mah: f64,
     /// Its charge at boot, percent (`--battery-start`).
@@ -323,12 +329,22 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     for link in Link::ALL {
         ap.set_framing(link, Framing::Datagram);
     }
+    // Signing: the stored key (with its time), then the command line, which wins at start;
+    // after that MAV_SIGN_CFG and SETUP_SIGNING decide (README "Message signing").
+    let mut key_store = FileKeyStore::new(&cfg.signing_store);
+    ap.set_trusted_link(Some(cfg.signing_trusted_link.unwrap_or(Link::Api)));
+    let stored = ap
+        .load_signing_key(&mut key_store, signing_time())
+        .map_err(|e| format!("--signing-store {}: unreadable ({e:?})", cfg.signing_store.display()))?;
+    let start_policy =
+        if cfg.signing_trusted_link.is_some() { SignPolicy::ExceptTrusted } else { SignPolicy::Always };
     if let Some(key) = cfg.signing_key {
-        ap.set_signing(
-            Some(plumb_mavlink::signing::SecretKey(key)),
-            signing_time(),
-            cfg.signing_trusted_link,
-        );
+        let ts = ap.endpoint().key_record().map_or(0, |r| r.timestamp).max(signing_time());
+        ap.set_signing(Some(plumb_mavlink::signing::SecretKey(key)), ts, cfg.signing_trusted_link);
+        ap.set_signing_policy(start_policy);
+    } else if stored {
+        // A stored key turns signing on, as a key on PX4 1.18's SD card does.
+        ap.set_signing_policy(start_policy);
     }
 
     // On the ground at home, motors stopped.
@@ -352,10 +368,10 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     while !stop.load(Ordering::Relaxed) && max_ticks.is_none_or(|m| k < m) {
         let now = Instant::from_micros(k * PERIOD_US);
         board.set_time(now);
-        if cfg.signing_key.is_some() {
-            ap.signing_clock(signing_time());
-        }
+        ap.signing_clock(signing_time());
         let out = board_loop.tick(&mut board, &mut links, &mut *ap, now);
+        // A failed write is counted by the store and retried at the next period.
+        let _ = ap.sync_key_store(&mut key_store, now);
         let t_us = now.as_micros();
         let mut texts = Vec::new();
         for (li, link) in links.iter_mut().enumerate() {
@@ -416,6 +432,10 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
         }
         k += 1;
         pacer.wait();
+    }
+    // The newest signing time, at shutdown (as PX4 does).
+    if let Some(r) = ap.endpoint().key_record() {
+        let _ = key_store.store(Some(&r));
     }
     if let Some(mut w) = log {
         w.flush().map_err(|e| format!("cannot flush the log: {e}"))?;
