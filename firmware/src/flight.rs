@@ -449,8 +449,13 @@ impl<const N: usize> FlightCore<N> {
         if g.swing.estimate_cable && airborne {
             self.cable_est.step(&swing.q_meas, &a0.xy(), effective_gravity(a0.z), swing.gate, DT_S);
         }
-        let swing_acc = damping(&swing, &g.swing);
-        let offset = reference_offset(&swing, &g.swing);
+        // The damper acts on the swing of now, not of the sample's time of validity.
+        let age_s = now.micros_since(nav.t_valid) as f32 * 1e-6;
+        // The acceleration terms also look ahead by their own actuation lag; the reference
+        // offset acts through the position loop, whose lag it is designed around.
+        let w_sw = g.swing.omega0();
+        let swing_acc = damping(&swing.ahead(age_s + g.swing.lead_s, w_sw), &g.swing);
+        let offset = reference_offset(&swing.ahead(age_s, w_sw), &g.swing);
         r.pos_ned_m.x += offset.x;
         r.pos_ned_m.y += offset.y;
         let features = gp_features(&est, &r, &eta, r_e3.z, &f_d_prev);

@@ -139,6 +139,8 @@ pub struct SwingGains {
     pub ref_acc_max_m_s2: f32,
     /// How far the shaped position and velocity run behind its acceleration \[s\].
     pub ref_lag_s: f32,
+    /// How far ahead of the sample's age the damper looks \[s\] (its actuation lag).
+    pub lead_s: f32,
 }
 
 impl SwingGains {
@@ -188,6 +190,23 @@ impl SwingEstimate {
     /// and from the steady angles (`q − q_ref − dev_slow`, `q̇ − q̇_ref`) \[-, 1/s\].
     pub fn deviation(&self) -> (Vector2<f32>, Vector2<f32>) {
         (self.q - self.q_ref - self.dev_slow, self.q_dot - self.q_dot_ref)
+    }
+
+    /// The estimate with its deviation carried `ahead_s` forward along the free pendulum at
+    /// `w` \[rad/s\]: a rotation by `w·ahead_s` in the phase plane. The observer sees the swing
+    /// through the sample's age (sensor delay); the damper must push on the swing of *now*, or
+    /// at short cables its rate term arrives late enough to pump (0.3 m, 15 kg, 30 ms of delay
+    /// sustained 17° of swing before this). Ages are at most three periods (stale samples
+    /// are refused), so the rotation stays small (≤ 0.3 rad at 0.3 m).
+    pub fn ahead(&self, ahead_s: f32, w: f32) -> SwingEstimate {
+        if !(ahead_s > 0.0) || !(w > 0.0) {
+            return *self;
+        }
+        let (dq, dq_dot) = self.deviation();
+        let (sn, cs) = crate::math::sin_cos(w * ahead_s);
+        let dq_new = dq * cs + dq_dot * (sn / w);
+        let dq_dot_new = dq_dot * cs - dq * (w * sn);
+        SwingEstimate { q: self.q_ref + self.dev_slow + dq_new, q_dot: self.q_dot_ref + dq_dot_new, ..*self }
     }
 }
 
@@ -576,6 +595,7 @@ mod tests {
             ref_vel_max_m_s: 3.0,
             ref_acc_max_m_s2: 4.0,
             ref_lag_s: 0.0,
+            lead_s: 0.0,
             k_offset: 0.3,
         }
     }
@@ -761,6 +781,48 @@ mod tests {
         assert!((ShaperKind::Zvd.residual_vibration(0.8 * 4.43, 4.43) - 0.0955).abs() < 2e-3);
         assert!((ShaperKind::Ei.residual_vibration(4.43, 4.43) - 0.05).abs() < 2e-3);
         assert!((ShaperKind::Off.residual_vibration(3.0, 4.43) - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn ahead_carries_the_swing_along_the_free_pendulum() {
+        // The deviation carried 60 ms ahead at ω equals the free pendulum integrated over those
+        // 60 ms (RK4 here), and keeps its energy; the reference and steady parts stay put.
+        let w = 5.7f32;
+        let est = SwingEstimate {
+            q: Vector2::new(0.12, -0.05),
+            q_dot: Vector2::new(-0.3, 0.4),
+            q_ref: Vector2::new(0.02, 0.0),
+            q_dot_ref: Vector2::new(0.05, 0.0),
+            dev_slow: Vector2::new(0.01, 0.01),
+            gate: 1.0,
+            pull_m_s2: 5.0,
+            ..Default::default()
+        };
+        let (dq, dqd) = est.deviation();
+        let ahead = est.ahead(0.06, w);
+        let (aq, aqd) = ahead.deviation();
+        for axis in 0..2 {
+            let (mut x, mut v) = (f64::from(dq[axis]), f64::from(dqd[axis]));
+            let (wf, h) = (f64::from(w), 0.0006f64);
+            for _ in 0..100 {
+                let f = |x: f64, v: f64| (v, -wf * wf * x);
+                let (k1x, k1v) = f(x, v);
+                let (k2x, k2v) = f(x + 0.5 * h * k1x, v + 0.5 * h * k1v);
+                let (k3x, k3v) = f(x + 0.5 * h * k2x, v + 0.5 * h * k2v);
+                let (k4x, k4v) = f(x + h * k3x, v + h * k3v);
+                x += h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
+                v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+            }
+            assert!((f64::from(aq[axis]) - x).abs() < 1e-5, "axis {axis}: {} vs {x}", aq[axis]);
+            assert!((f64::from(aqd[axis]) - v).abs() < 1e-4, "axis {axis}: {} vs {v}", aqd[axis]);
+            let e0 = dqd[axis].powi(2) + (w * dq[axis]).powi(2);
+            let e1 = aqd[axis].powi(2) + (w * aq[axis]).powi(2);
+            assert!((e1 - e0).abs() < 1e-5 * e0.max(1e-6), "energy {e0} -> {e1}");
+        }
+        assert_eq!((ahead.q_ref, ahead.q_dot_ref, ahead.dev_slow), (est.q_ref, est.q_dot_ref, est.dev_slow));
+        // Nothing to carry: no time, or no frequency.
+        assert_eq!(est.ahead(0.0, w), est);
+        assert_eq!(est.ahead(0.05, 0.0), est);
     }
 
     #[test]
