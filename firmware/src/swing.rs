@@ -199,7 +199,7 @@ impl SwingEstimate {
     /// sustained 17° of swing before this). Ages are at most three periods (stale samples
     /// are refused), so the rotation stays small (≤ 0.3 rad at 0.3 m).
     pub fn ahead(&self, ahead_s: f32, w: f32) -> SwingEstimate {
-        if !(ahead_s > 0.0) || !(w > 0.0) {
+        if !ahead_s.is_finite() || !w.is_finite() || ahead_s <= 0.0 || w <= 0.0 {
             return *self;
         }
         let (dq, dq_dot) = self.deviation();
