@@ -29,6 +29,9 @@ pub trait Stack {
     fn receive(&mut self, _link: usize, _bytes: &[u8]) -> bool {
         false
     }
+    /// The replies to the bytes just received on link `link`, to `sink` (sent to their sender
+    /// at once, before the next read: replies never wait behind other senders').
+    fn reply(&mut self, _link: usize, _sink: &mut dyn FnMut(&[u8])) {}
     /// One control period with what the board read.
     fn step(&mut self, readings: &Readings) -> Outputs;
     /// What is due on the links now, to `sink(link, bytes)`.
@@ -94,6 +97,13 @@ impl<const RX: usize> BoardLoop<RX> {
                         if stack.receive(i, self.rx.get(..n).unwrap_or(&[])) {
                             link.accept_sender();
                         }
+                        let mut errors = 0;
+                        stack.reply(i, &mut |bytes| {
+                            if link.reply(bytes).is_err() {
+                                errors += 1;
+                            }
+                        });
+                        self.stats.link_errors += errors;
                     }
                     Err(_) => {
                         self.stats.link_errors += 1;

@@ -304,6 +304,13 @@ pub trait ByteLink {
     /// with several possible senders (UDP) may now reply to its sender. A point-to-point link
     /// (a UART) has nothing to do. Called by the tick, never for noise.
     fn accept_sender(&mut self) {}
+    /// Queue `bytes` answering the last read: a link with several possible senders (UDP) sends
+    /// them to that read's sender once [`accept_sender`](Self::accept_sender) vouched for it,
+    /// not to whoever holds the link (a flood of other senders' replies must not bury the
+    /// ground station's). A point-to-point link writes them as any other bytes.
+    fn reply(&mut self, bytes: &[u8]) -> Result<usize, Self::Error> {
+        self.write(bytes)
+    }
 }
 
 /// Persistent parameter storage, addressed by the parameter's index in the core's table.

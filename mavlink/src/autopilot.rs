@@ -880,6 +880,12 @@ impl<const N: usize> Stack for Autopilot<N> {
         o
     }
 
+    fn reply(&mut self, link: usize, sink: &mut dyn FnMut(&[u8])) {
+        if let Some(&l) = Link::ALL.get(link) {
+            self.endpoint.flush_replies(l, &mut |bytes| sink(bytes));
+        }
+    }
+
     fn transmit(&mut self, sink: &mut dyn FnMut(usize, &[u8])) {
         self.endpoint.poll(self.vehicle.now, &mut self.vehicle, &mut |l, bytes| sink(l.index(), bytes));
     }

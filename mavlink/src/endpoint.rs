@@ -386,6 +386,28 @@ impl LinkState {
     }
 }
 
+/// Pass each frame of `queue` to `sink`, signed for `link` if `signing` is given.
+fn send_frames(queue: &[u8], link: Link, mut signing: Option<&mut Signing>, sink: &mut impl FnMut(&[u8])) {
+    let mut signed = [0u8; MAX_RX_FRAME_LEN];
+    let mut rest = queue;
+    while let Some(n) = v2_frame_len(rest)
+        && let Some((frame, tail)) = rest.split_at_checked(n)
+    {
+        match signing.as_deref_mut() {
+            // One link id per link (the spec: it stops cross-link replay).
+            Some(sig) => {
+                if let Some(m) = sign_frame(frame, sig, link.index() as u8, &mut signed)
+                    && let Some(f) = signed.get(..m)
+                {
+                    sink(f);
+                }
+            }
+            None => sink(frame),
+        }
+        rest = tail;
+    }
+}
+
 /// SETUP_SIGNING message id.
 const SETUP_SIGNING_ID: u32 = mav::SETUP_SIGNING_DATA::ID;
 
@@ -830,31 +852,30 @@ impl Endpoint {
         let required = Link::ALL.map(|l| self.signing_required(l));
         for ((l, link), required) in self.links.iter_mut().zip(Link::ALL).zip(required) {
             let mut signing = self.signing.as_mut().filter(|_| required);
-            let mut signed = [0u8; MAX_RX_FRAME_LEN];
             // Replies first: a client waiting on an ACK gets it before the streams.
             for queue in [&l.replies[..], &l.outbox[..]] {
-                let mut rest = queue;
-                while let Some(n) = v2_frame_len(rest)
-                    && let Some((frame, tail)) = rest.split_at_checked(n)
-                {
-                    match signing.as_deref_mut() {
-                        // One link id per link (the spec: it stops cross-link replay).
-                        Some(sig) => {
-                            if let Some(m) = sign_frame(frame, sig, link.index() as u8, &mut signed)
-                                && let Some(f) = signed.get(..m)
-                            {
-                                sink(link, f);
-                            }
-                        }
-                        None => sink(link, frame),
-                    }
-                    rest = tail;
-                }
+                send_frames(queue, link, signing.as_deref_mut(), &mut |f| sink(link, f));
             }
             l.replies.clear();
             l.outbox.clear();
             l.reply_use = [(None, 0); REPLY_PEERS];
         }
+    }
+
+    /// Send the replies [`handle`](Self::handle) queued on `link` now, to `sink`: a datagram
+    /// link sends them to the sender of the datagram just handled (issue 11: the replies to 20
+    /// other senders went to the ground station's address, whose socket overflowed and lost its
+    /// COMMAND_ACK). The per-sender shares still run to the next [`poll`](Self::poll).
+    pub fn flush_replies(&mut self, link: Link, sink: &mut impl FnMut(&[u8])) {
+        let required = self.signing_required(link);
+        let signing = self.signing.as_mut().filter(|_| required);
+        let [gcs, api] = &mut self.links;
+        let l = match link {
+            Link::Gcs => gcs,
+            Link::Api => api,
+        };
+        send_frames(&l.replies, link, signing, sink);
+        l.replies.clear();
     }
 
     pub(crate) fn snapshot(&self, now: Instant, vehicle: &impl Vehicle) -> Snapshot {

@@ -525,4 +525,15 @@ impl ByteLink for Tapped {
         }
         self.link.write(bytes)
     }
+
+    fn accept_sender(&mut self) {
+        self.link.accept_sender();
+    }
+
+    fn reply(&mut self, bytes: &[u8]) -> Result<usize, ErrorKind> {
+        if self.tap {
+            self.taken.push((true, bytes.to_vec()));
+        }
+        self.link.reply(bytes)
+    }
 }

@@ -29,6 +29,8 @@ pub struct UdpLink {
     peer: SocketAddr,
     /// Sender of the last datagram read.
     last_from: Option<SocketAddr>,
+    /// The last datagram held a valid frame: its replies go back to its sender.
+    last_valid: bool,
     /// When the peer last sent a valid frame (None: the default peer, never heard).
     peer_heard: Option<Instant>,
     /// How long a silent peer keeps the link.
@@ -59,6 +61,7 @@ impl UdpLink {
             socket,
             peer: default_peer,
             last_from: None,
+            last_valid: false,
             peer_heard: None,
             hold: DEFAULT_PEER_HOLD,
             rx_datagrams: 0,
@@ -92,6 +95,7 @@ impl ByteLink for UdpLink {
             Ok((n, from)) => {
                 // The replies move only in accept_sender, once the stack found a valid frame.
                 self.last_from = Some(from);
+                self.last_valid = false;
                 self.rx_datagrams += 1;
                 Ok(n)
             }
@@ -104,6 +108,7 @@ impl ByteLink for UdpLink {
 
     fn accept_sender(&mut self) {
         let Some(from) = self.last_from else { return };
+        self.last_valid = true;
         let now = Instant::now();
         let silent = self.peer_heard.is_none_or(|t| now.duration_since(t) >= self.hold);
         if from == self.peer || silent {
@@ -113,7 +118,20 @@ impl ByteLink for UdpLink {
     }
 
     fn write(&mut self, bytes: &[u8]) -> Result<usize, ErrorKind> {
-        match self.socket.send_to(bytes, self.peer) {
+        self.send_to(bytes, self.peer)
+    }
+
+    /// To the sender of the last datagram if it held a valid frame, else to the peer: another
+    /// sender's replies go to it, never to the ground station that holds the link (issue 11).
+    fn reply(&mut self, bytes: &[u8]) -> Result<usize, ErrorKind> {
+        let to = self.last_from.filter(|_| self.last_valid).unwrap_or(self.peer);
+        self.send_to(bytes, to)
+    }
+}
+
+impl UdpLink {
+    fn send_to(&mut self, bytes: &[u8], to: SocketAddr) -> Result<usize, ErrorKind> {
+        match self.socket.send_to(bytes, to) {
             Ok(n) => Ok(n),
             Err(_) => {
                 // Nobody listening yet: the frame is dropped, like a radio with no ground station.
