@@ -491,6 +491,25 @@ fn command_long_and_command_int_each_get_exactly_one_ack() {
 }
 
 #[test]
+fn replies_can_be_flushed_to_the_sender_before_the_poll_and_are_sent_once() {
+    // Issue 11: a datagram link sends a datagram's replies to its sender right after it is
+    // handled; the poll then has the streams and the rest, never the same ACK again.
+    let mut rig = Rig::new();
+    let cmd = command_long(&mut rig, CMD_NAV_LAND, NAN7);
+    let now = rig.now();
+    rig.ep.handle(Link::Api, &cmd, now, &mut rig.v);
+    let mut replies = Vec::new();
+    rig.ep.flush_replies(Link::Api, &mut |bytes| {
+        let mut input = bytes;
+        replies.push((Link::Api, FrameReader::new().next_frame(&mut input).expect("one frame")));
+        assert!(input.is_empty());
+    });
+    assert_eq!(Out(replies).acks(Link::Api), [(CMD_NAV_LAND, 0, 245, 190)]);
+    let out = rig.poll();
+    assert!(out.acks(Link::Api).is_empty(), "the ACK went out twice");
+}
+
+#[test]
 fn retransmitted_commands_are_acked_again() {
     let mut rig = Rig::new();
     let cmd = command_long(&mut rig, CMD_NAV_LAND, NAN7);

@@ -32,6 +32,21 @@ class Stranger:
     def send(self, data: bytes):
         self.sock.sendto(data, self.dest)
 
+    def recv(self, kind, timeout_s=5.0, cond=None):
+        """The first `kind` message from the vehicle on this stranger's own port (replies go to
+        whoever asked, not to the ground station holding the link)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            try:
+                data = self.sock.recv(4096)
+            except BlockingIOError:
+                time.sleep(0.01)
+                continue
+            for msg in self.mav.parse_buffer(data) or []:
+                if msg.get_type() == kind and (cond is None or cond(msg)):
+                    return msg
+        return None
+
     def received(self) -> int:
         n = 0
         while True:
@@ -161,14 +176,16 @@ def test_acks_and_reads_survive_a_read_burst_and_a_flood_from_other_ports(vehicl
     t = threading.Thread(target=flood, daemon=True)
     t.start()
     try:
-        time.sleep(0.5)
+        # A ground station keeps reading (sleeping would overflow its own socket with telemetry).
+        link.pump(0.5)
         acks = acks_first = reads = 0
         rounds = 50
         for i in range(rounds):
             heartbeat_1hz()
             # As MAVSDK and QGC do, the ground station retransmits an unacknowledged command
-            # (confirmation + 1). Known: the first command after 20 new senders appear loses its
-            # ACK on its first try (round 0, reproducible); the retry is always answered.
+            # (confirmation + 1); none may need it. Until the replies went to whoever asked, the
+            # 20 senders' MISSION_COUNTs came here, filled this socket and cost round 0 its ACK
+            # (reproduced in process: sitl/tests/udp_replies.rs).
             for confirmation in range(2):
                 m.mav.command_long_send(link.v.sysid, 1, M.MAV_CMD_REQUEST_MESSAGE, confirmation, 148, 0, 0, 0, 0, 0, 0)
                 if link.recv("COMMAND_ACK", 1.5, cond=lambda a: a.command == M.MAV_CMD_REQUEST_MESSAGE):
@@ -186,7 +203,7 @@ def test_acks_and_reads_survive_a_read_burst_and_a_flood_from_other_ports(vehicl
           f"{acks_first} on the first try), reads {reads}/{rounds} ({100 * reads / rounds:.0f} %)")
     assert burst_acks == 20
     assert acks == rounds
-    assert acks_first >= rounds - 1
+    assert acks_first == rounds
     assert reads >= 0.9 * rounds
 
 
@@ -211,7 +228,7 @@ def test_mission_clear_all_from_another_system_is_denied(vehicle_factory):
     assert upload_mission(link, [item])[0] == M.MAV_MISSION_ACCEPTED
     s = Stranger(link)
     s.send(s.pack(M.MAVLink_mission_clear_all_message(link.v.sysid, 1, 0)))
-    ack = link.recv("MISSION_ACK", 5, cond=lambda a: a.target_system == STRANGER_SYSID)
+    ack = s.recv("MISSION_ACK", 5, cond=lambda a: a.target_system == STRANGER_SYSID)
     assert ack is not None and ack.type == M.MAV_MISSION_DENIED
     link.m.mav.mission_request_list_send(link.v.sysid, 1, 0)
     assert link.recv("MISSION_COUNT", 5).count == 1
