@@ -19,7 +19,7 @@
 //! bit-identical outputs. Bad input never panics: a non-finite or stale sample is refused and
 //! counted, and the previous motor commands are held for that step.
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3};
 use plumb_hal::{Instant, MotorCommands, NavSample};
 
 use crate::actuator::MotorModel;
@@ -52,8 +52,10 @@ const MAX_GAP_US: u64 = 5 * PERIOD_US;
 pub const NAV_TIMEOUT_US: u64 = 3 * PERIOD_US;
 
 /// Achieved wrenches kept for synchronising with a delayed sample: every age a fresh sample
-/// can have (0 to `NAV_TIMEOUT_US`, in periods).
-const WRENCH_HISTORY: usize = (NAV_TIMEOUT_US / PERIOD_US) as usize + 1;
+/// can have (0 to `NAV_TIMEOUT_US`, in periods), and one older, the time of validity of the
+/// sample a lost one's prediction starts from (a clamped age there gave the prediction the
+/// wrench of one period later: a made-up residual that set light payloads swinging).
+const WRENCH_HISTORY: usize = (NAV_TIMEOUT_US / PERIOD_US) as usize + 2;
 
 /// Train the GP only with at least this fraction of hover thrust (airborne, not idling on the ground).
 const GP_TRAIN_MIN_THRUST_FRACTION: f32 = 0.5;
@@ -140,8 +142,11 @@ pub struct CoreStats {
     pub nav_non_finite: u32,
     /// Navigation samples refused because they were stale or from the future.
     pub nav_stale: u32,
-    /// Navigation samples refused because they repeated the previous one (same time of validity).
+    /// Navigation samples that repeated the previous one (same time of validity, a sensor
+    /// dropout); each was replaced by a prediction (see [`MAX_PREDICTED`]) or, past that, refused.
     pub nav_repeated: u32,
+    /// Periods flown on a predicted sample (a repeated one carried forward by the model).
+    pub nav_predicted: u32,
     /// Setpoints refused.
     pub setpoint_refused: u32,
 }
@@ -153,7 +158,16 @@ struct Previous {
     omega_frd_rad_s: Vector3<f32>,
     torque_0_frd_nm: Vector3<f32>,
     spec_thrust_cmd_ned_m_s2: Vector3<f32>,
+    /// The sample the step flew on (received or predicted).
+    nav: NavSample,
+    /// The increment pair of that step: ω̇₀ and the torque it was measured with.
+    omega_dot_frd_rad_s2: Vector3<f32>,
+    torque_mid_frd_nm: Vector3<f32>,
 }
+
+/// Consecutive periods a repeated sample may be replaced by a prediction \[periods\]: as long
+/// as a stale sample is tolerated ([`NAV_TIMEOUT_US`]); past that the commands are held.
+pub const MAX_PREDICTED: u8 = (NAV_TIMEOUT_US / PERIOD_US) as u8;
 
 /// The flight core, with SOGP budget `N` per axis.
 #[derive(Debug, Clone)]
@@ -176,6 +190,8 @@ pub struct FlightCore<const N: usize = DEFAULT_GP_BUDGET> {
     motors: MotorModel,
     prev: Option<Previous>,
     last_t_valid: Option<Instant>,
+    /// Predicted periods in a row (reset by a received sample).
+    predicted_run: u8,
     limited: bool,
     on_ground: bool,
     last: Outputs,
@@ -240,6 +256,7 @@ impl<const N: usize> FlightCore<N> {
             motors: MotorModel::new(),
             prev: None,
             last_t_valid: None,
+            predicted_run: 0,
             limited: false,
             on_ground: false,
             last: Outputs { motors: MotorCommands::OFF, telemetry: idle_telemetry(gains.controller) },
@@ -359,7 +376,6 @@ impl<const N: usize> FlightCore<N> {
     pub fn step(&mut self, inputs: &Inputs, now: Instant) -> Outputs {
         self.stats.steps = self.stats.steps.wrapping_add(1);
         self.refresh_gains();
-        let nav = &inputs.nav;
         let g = self.gains;
 
         // 2. achieved actuator state: the rotors turn whatever the sensors say.
@@ -370,21 +386,36 @@ impl<const N: usize> FlightCore<N> {
             *slot = w_now;
         }
 
-        if !nav.is_finite() {
+        if !inputs.nav.is_finite() {
             self.stats.nav_non_finite = self.stats.nav_non_finite.wrapping_add(1);
             return self.hold();
         }
-        if !nav_is_fresh(nav, now) {
-            self.stats.nav_stale = self.stats.nav_stale.wrapping_add(1);
-            return self.hold();
-        }
         // A sample seen before (a sensor dropout repeats the last one) is no new information:
-        // differencing it would give ω̇₀ = 0 now and twice the truth next period.
-        if self.last_t_valid == Some(nav.t_valid) {
+        // differencing it would give ω̇₀ = 0 now and twice the truth next period, and skipping
+        // the period would stop every filter's clock (the shaped reference, the swing
+        // observer, the command filters) for it. The model carries the last sample forward
+        // one period instead, and the step flies on that.
+        let predicted = self.last_t_valid == Some(inputs.nav.t_valid);
+        let nav = if predicted {
             self.stats.nav_repeated = self.stats.nav_repeated.wrapping_add(1);
-            return self.hold();
-        }
-        self.last_t_valid = Some(nav.t_valid);
+            match self.predicted_sample(&g, now) {
+                Some(p) => {
+                    self.predicted_run = self.predicted_run.saturating_add(1);
+                    self.stats.nav_predicted = self.stats.nav_predicted.wrapping_add(1);
+                    p
+                }
+                None => return self.hold(),
+            }
+        } else {
+            if !nav_is_fresh(&inputs.nav, now) {
+                self.stats.nav_stale = self.stats.nav_stale.wrapping_add(1);
+                return self.hold();
+            }
+            self.last_t_valid = Some(inputs.nav.t_valid);
+            self.predicted_run = 0;
+            inputs.nav
+        };
+        let nav = &nav;
         // The achieved wrench at the sample's time of validity: a delayed sample's acceleration
         // was made by the thrust of then, not of now (the increments difference the two).
         if !self.engaged {
@@ -425,7 +456,26 @@ impl<const N: usize> FlightCore<N> {
             None => (Vector3::zeros(), w0.torque_frd_nm, omega, at0),
         };
 
+        // The feedback acts on the state of now: a delayed sample is carried forward by its
+        // age (whole periods, within the wrench history) with the same model; the increments
+        // and the GP keep the sample's own time, at which their pairs were measured.
+        let age_periods =
+            ((now.micros_since(nav.t_valid) + PERIOD_US / 2) / PERIOD_US).min(NAV_TIMEOUT_US / PERIOD_US);
+        let fb = if g.nav_pred >= 2 && age_periods > 0 {
+            self.carried(nav, &omega_dot, &torque_0, age_periods, &g, now).unwrap_or(*nav)
+        } else {
+            *nav
+        };
+        let eta_fb = if age_periods > 0 { euler_zyx(&fb.q_frd_to_ned) } else { eta };
+        let r_e3_fb = fb.q_frd_to_ned.to_rotation_matrix() * e3();
+
         // 3. position law and GP.
+        let est_fb = PosEstimate {
+            pos_ned_m: fb.pos_ned_m,
+            vel_ned_m_s: fb.vel_ned_m_s,
+            acc_ned_m_s2: a0,
+            spec_thrust_0_ned_m_s2: at0,
+        };
         let est = PosEstimate {
             pos_ned_m: nav.pos_ned_m,
             vel_ned_m_s: nav.vel_ned_m_s,
@@ -444,7 +494,10 @@ impl<const N: usize> FlightCore<N> {
         let mut g = g;
         g.swing = sw;
         let mut r = self.shaped_reference(&g);
-        self.swing_obs.step(&residual, &a0, &r.acc_ned_m_s2.xy(), &sw, airborne, DT_S);
+        // A predicted sample carries no new measurement: the observer only propagates. The
+        // cable estimator runs on it as on a held measurement: its filters must see the period
+        // pass (skipping a fifth of the periods biased its length and detuned the shaper).
+        self.swing_obs.step(&residual, &a0, &r.acc_ned_m_s2.xy(), &sw, airborne, !predicted, DT_S);
         let swing = *self.swing_obs.estimate();
         if g.swing.estimate_cable && airborne {
             self.cable_est.step(&swing.q_meas, &a0.xy(), effective_gravity(a0.z), swing.gate, DT_S);
@@ -460,7 +513,10 @@ impl<const N: usize> FlightCore<N> {
         r.pos_ned_m.y += offset.y;
         let features = gp_features(&est, &r, &eta, r_e3.z, &f_d_prev);
         let hover_n = g.mass_kg * GRAVITY_M_S2;
-        let train = w0.thrust_n >= GP_TRAIN_MIN_THRUST_FRACTION * hover_n && !self.limited && !self.on_ground;
+        let train = w0.thrust_n >= GP_TRAIN_MIN_THRUST_FRACTION * hover_n
+            && !self.limited
+            && !self.on_ground
+            && !predicted;
         let mut gp_corr = Vector3::zeros();
         let mut gp_eff = Vector3::repeat(1.0);
         let gp_target = self.gp_config().map(|c| c.target);
@@ -489,7 +545,7 @@ impl<const N: usize> FlightCore<N> {
             PositionLaw::Ibks => {
                 // The increment must not cancel the swinging part of the cable's pull (see
                 // `swing`): that cancellation is what leaves IBKS's payload swinging.
-                let mut est_i = est;
+                let mut est_i = est_fb;
                 if g.swing.damping {
                     let p = swing.cable_pull();
                     est_i.acc_ned_m_s2 -= Vector3::new(p.x, p.y, 0.0);
@@ -506,20 +562,22 @@ impl<const N: usize> FlightCore<N> {
                 self.ibks.step(&est_i, &r_i, &g.ibks, &eff_inv, DT_S).spec_thrust_cmd_ned_m_s2
             }
             PositionLaw::Pid => {
-                let a_d = self.pid.step(&est, &r, &g.pid, self.limited || self.on_ground, DT_S);
+                let a_d = self.pid.step(&est_fb, &r, &g.pid, self.limited || self.on_ground, DT_S);
                 (a_d - GRAVITY_M_S2 * e3()).component_mul(&eff_inv)
             }
-            PositionLaw::Ibs => (ibs_accel(&est, &r, &g.ibs) - GRAVITY_M_S2 * e3()).component_mul(&eff_inv),
+            PositionLaw::Ibs => {
+                (ibs_accel(&est_fb, &r, &g.ibs) - GRAVITY_M_S2 * e3()).component_mul(&eff_inv)
+            }
         } - gp_corr
             + Vector3::new(swing_acc.x, swing_acc.y, 0.0);
 
         // 4. thrust and attitude command.
-        let cmd = thrust_attitude(&f_d, self.setpoint.yaw_rad, r_e3.z, &g.thrust);
+        let cmd = thrust_attitude(&f_d, self.setpoint.yaw_rad, r_e3_fb.z, &g.thrust);
 
         // 5. attitude loop and mixer.
         let att_est = AttEstimate {
-            euler_rad: eta,
-            omega_frd_rad_s: omega,
+            euler_rad: eta_fb,
+            omega_frd_rad_s: fb.gyro_frd_rad_s,
             omega_dot_frd_rad_s2: omega_dot,
             torque_0_frd_nm: torque_0,
             omega_0_frd_rad_s: omega_0,
@@ -536,6 +594,9 @@ impl<const N: usize> FlightCore<N> {
             omega_frd_rad_s: omega,
             torque_0_frd_nm: w0.torque_frd_nm,
             spec_thrust_cmd_ned_m_s2: f_d,
+            nav: *nav,
+            omega_dot_frd_rad_s2: omega_dot,
+            torque_mid_frd_nm: torque_0,
         });
         self.last = Outputs {
             motors: MotorCommands { speed: mixed.speed_cmd },
@@ -604,6 +665,66 @@ impl<const N: usize> FlightCore<N> {
         self.prev = None;
         self.limited = false;
         self.engaged = true;
+    }
+
+    /// The last sample carried forward one period by [`Self::carried`] (a repeated sample,
+    /// `predicted_run` below [`MAX_PREDICTED`], armed and engaged; else `None`).
+    fn predicted_sample(&self, g: &Gains, now: Instant) -> Option<NavSample> {
+        if g.nav_pred == 0 || !self.armed || !self.engaged || self.predicted_run >= MAX_PREDICTED {
+            return None;
+        }
+        let p = self.prev?;
+        if !valid_at(p.t_valid.add_micros(PERIOD_US), now) {
+            return None;
+        }
+        self.carried(&p.nav, &p.omega_dot_frd_rad_s2, &p.torque_mid_frd_nm, 1, g, now)
+    }
+
+    /// `sample` carried forward `periods` periods by the incremental model, the one the laws
+    /// close on: the angular acceleration is the measured ω̇₀ (with the torque `torque_mid`
+    /// it was measured with) plus `J⁻¹` times the change of the achieved torque since (from
+    /// the history, so only within it), the linear acceleration the sample's `a₀` plus the
+    /// change of the achieved specific thrust; integrated period by period (trapezoidal,
+    /// first order in the rotation: ≤ 0.05 rad per period at 5 rad/s, no trigonometry). The
+    /// accelerometer of the result reads the same residual `a₀ − g e3 − a_T` as the sample's,
+    /// so nothing downstream sees a disturbance the model made up. `None` if not finite.
+    fn carried(
+        &self,
+        sample: &NavSample,
+        omega_dot_0: &Vector3<f32>,
+        torque_mid_0: &Vector3<f32>,
+        periods: u64,
+        g: &Gains,
+        now: Instant,
+    ) -> Option<NavSample> {
+        let mut s = *sample;
+        for _ in 0..periods {
+            let t_to = s.t_valid.add_micros(PERIOD_US);
+            let w_from = self.wrench_at(s.t_valid, now)?;
+            let w_to = self.wrench_at(t_to, now)?;
+            let torque_mid = 0.5 * (w_from.torque_frd_nm + w_to.torque_frd_nm);
+            let omega_dot = omega_dot_0 + (torque_mid - torque_mid_0).component_div(&g.att.inertia_kg_m2);
+            let omega = s.gyro_frd_rad_s + DT_S * omega_dot;
+            let h = (0.25 * DT_S) * (s.gyro_frd_rad_s + omega);
+            let q = UnitQuaternion::new_normalize(
+                s.q_frd_to_ned.into_inner() * Quaternion::new(1.0, h.x, h.y, h.z),
+            );
+            let rot_from = s.q_frd_to_ned.to_rotation_matrix();
+            let a0_from = rot_from * s.accel_frd_m_s2 + GRAVITY_M_S2 * e3();
+            let at0_from = -(w_from.thrust_n / g.mass_kg) * (rot_from * e3());
+            let rot = q.to_rotation_matrix();
+            let at0 = -(w_to.thrust_n / g.mass_kg) * (rot * e3());
+            let a0 = a0_from + (at0 - at0_from);
+            s = NavSample {
+                t_valid: t_to,
+                pos_ned_m: s.pos_ned_m + DT_S * s.vel_ned_m_s + (0.5 * DT_S * DT_S) * a0_from,
+                vel_ned_m_s: s.vel_ned_m_s + (0.5 * DT_S) * (a0_from + a0),
+                q_frd_to_ned: q,
+                gyro_frd_rad_s: omega,
+                accel_frd_m_s2: rot.transpose() * (a0 - GRAVITY_M_S2 * e3()),
+            };
+        }
+        s.is_finite().then_some(s)
     }
 
     /// Refuse this step's input: hold the previous commands, flag it. The next accepted sample

@@ -6,7 +6,7 @@
 use nalgebra::{UnitQuaternion, Vector3};
 use plumb_hal::{Instant, MotorCommands, NavSample};
 
-use crate::flight::{FlightCore, Inputs, Setpoint};
+use crate::flight::{FlightCore, Inputs, MAX_PREDICTED, Setpoint};
 use crate::gains::Controller;
 use crate::math::{GRAVITY_M_S2, e3};
 use crate::params::{ParamId, Params};
@@ -183,9 +183,11 @@ fn refused_samples_hold_the_previous_commands_and_are_counted() {
     let held = core.step(&Inputs { nav: bad }, now.add_micros(PERIOD_US));
     assert_eq!(held.motors, good.motors);
     assert!(held.telemetry.nav_refused);
-    // A sample older than the timeout is stale.
+    // A sample older than the timeout is stale (an earlier one than the last: a repeat of
+    // the last would be flown on a prediction while that is young enough).
     let late = now.add_micros(10 * PERIOD_US);
-    let stale = core.step(&Inputs { nav: NavSample::at_rest(now, GRAVITY_M_S2) }, late);
+    let old = NavSample::at_rest(Instant::from_micros(0), GRAVITY_M_S2);
+    let stale = core.step(&Inputs { nav: old }, late);
     assert!(stale.telemetry.nav_refused);
     assert_eq!((core.stats().nav_non_finite, core.stats().nav_stale), (1, 1));
 }
@@ -219,9 +221,10 @@ fn switching_configuration_by_parameter_takes_effect_at_the_next_step() {
 }
 
 #[test]
-fn a_repeated_sample_is_skipped_and_the_next_difference_spans_the_real_interval() {
-    // Constant roll acceleration of 1 rad/s²: after a repeated sample the torque command must
-    // not jump (the gyro difference over two periods divided by one would double ω̇₀).
+fn a_repeated_sample_is_flown_on_a_prediction_and_the_next_difference_spans_one_period() {
+    // Constant roll acceleration of 1 rad/s² in the samples: the repeated sample is replaced
+    // by the model's prediction, so the step after it differences one period, not two (two
+    // periods divided by one would double ω̇₀: 1.47 N m of torque jump here).
     let run = |gap: bool| {
         let mut core: FlightCore<16> = core_for(Controller::Ibks);
         core.arm_in_hover();
@@ -232,18 +235,38 @@ fn a_repeated_sample_is_skipped_and_the_next_difference_spans_the_real_interval(
             let mut nav = NavSample::at_rest(Instant::from_micros(t * PERIOD_US), GRAVITY_M_S2);
             nav.gyro_frd_rad_s.x = t as f32 * DT_S;
             let out = core.step(&Inputs { nav }, now);
+            assert!(!out.telemetry.nav_refused, "step {k} refused");
             torques.push(out.telemetry.att.torque_frd_nm.x);
         }
         (torques, core.stats())
     };
     let (smooth, _) = run(false);
     let (gapped, stats) = run(true);
-    assert_eq!(stats.nav_repeated, 1);
-    // The step after the gap stays within 5 % of the unbroken run's torque scale.
+    assert_eq!((stats.nav_repeated, stats.nav_predicted), (1, 1));
     let scale = smooth.iter().fold(0.0_f32, |m, v| m.max(v.abs())).max(1.0);
-    let worst = (21..40).map(|k| (gapped[k] - smooth[k]).abs()).fold(0.0_f32, f32::max);
-    std::println!("torque scale {scale:.2} N m, worst deviation after the gap {worst:.3} N m");
-    // Holding the motors one period moves the torques a little (0.73 N m here); differencing
-    // across the gap as if it were one period doubles ω̇₀ for a step (1.47 N m here).
-    assert!(worst < 1.1, "worst deviation {worst} N m");
+    let worst = (22..40).map(|k| (gapped[k] - smooth[k]).abs()).fold(0.0_f32, f32::max);
+    std::println!(
+        "torque scale {scale:.2} N m, worst deviation from two periods after the gap {worst:.3} N m"
+    );
+    // These samples ignore the torque (no plant behind them), so the prediction, which adds
+    // the torque's change to ω̇₀, is off by J⁻¹ Δτ for the one period and the loop settles back;
+    // a doubled ω̇₀ would leave the 1.47 N m jump.
+    assert!(worst < 1.0, "worst deviation {worst} N m");
+}
+
+#[test]
+fn a_run_of_repeated_samples_is_predicted_as_long_as_a_sample_may_be_old_then_held() {
+    let mut core: FlightCore<16> = core_for(Controller::Ibks);
+    core.arm_in_hover();
+    let nav = NavSample::at_rest(Instant::from_micros(0), GRAVITY_M_S2);
+    let mut refused = std::vec::Vec::new();
+    for k in 0..6u64 {
+        let out = core.step(&Inputs { nav }, Instant::from_micros(k * PERIOD_US));
+        refused.push(out.telemetry.nav_refused);
+    }
+    let n = MAX_PREDICTED as usize;
+    assert!(refused[..=n].iter().all(|r| !r), "{refused:?}");
+    assert!(refused[n + 1..].iter().all(|r| *r), "{refused:?}");
+    let st = core.stats();
+    assert_eq!((st.nav_repeated, st.nav_predicted), (5, MAX_PREDICTED as u32));
 }

@@ -126,6 +126,9 @@ pub struct Gains {
     pub motor_tau_s: f32,
     /// Motor command delay for the u0 estimate \[periods\].
     pub motor_delay: usize,
+    /// What the core does with lost and delayed samples (`PLB_NAV_PRED`): 0 nothing, 1 fly a
+    /// lost one on a prediction, 2 also carry a delayed one forward to now for the feedback.
+    pub nav_pred: u8,
     /// Attitude loop.
     pub att: AttGains,
     /// Position IBKS.
@@ -257,6 +260,7 @@ impl Gains {
             mass_kg,
             motor_tau_s: v(P::PLB_MOT_TAU),
             motor_delay: v(P::PLB_MOT_DELAY) as usize,
+            nav_pred: v(P::PLB_NAV_PRED) as u8,
             att,
             ibks,
             ibs,

@@ -146,6 +146,10 @@ params! {
     PLB_MOT_TAU: Float = 0.05, unit "s", min 0.0, max 1.0, disarmed;
     /// Delay between a motor command and its effect, in control periods, for the u0 estimate.
     PLB_MOT_DELAY: Int = 0.0, unit "periods", min 0.0, max 4.0, disarmed;
+    /// Navigation samples: 0 as received (a repeated one holds the commands for its period);
+    /// 1 a repeated (lost) one is flown on the model's one-period prediction; 2 also carry every
+    /// delayed sample forward to now by its age for the feedback (the increments keep its time).
+    PLB_NAV_PRED: Int = 2.0, unit "", min 0.0, max 2.0, hover;
 
     /// Attitude error gain K_eta, roll and pitch.
     PLB_ATT_KE_RP: Float = 4.0, unit "1/s", min 0.1, max 50.0, hover;

@@ -234,7 +234,9 @@ impl SwingObserver {
 
     /// One period: `residual` is `y = a₀ − (g e3 + a_T,0)`, `acc` the measured `a₀` \[m/s²,
     /// NED\], `acc_ref` the horizontal acceleration of the reference the laws track.
-    /// `airborne` false (on the ground, idling) holds the estimate at zero.
+    /// `airborne` false (on the ground, idling) holds the estimate at zero. `correct` false
+    /// (a predicted sample, no new measurement) propagates the model without the correction.
+    #[allow(clippy::too_many_arguments)]
     pub fn step(
         &mut self,
         residual: &Vector3<f32>,
@@ -242,6 +244,7 @@ impl SwingObserver {
         acc_ref: &Vector2<f32>,
         g: &SwingGains,
         airborne: bool,
+        correct: bool,
         dt_s: f32,
     ) {
         let finite = residual.iter().chain(acc.iter()).chain(acc_ref.iter()).all(|x| x.is_finite());
@@ -266,7 +269,7 @@ impl SwingObserver {
         let l1 = 1.4 * wo;
         let l2 = wo * wo - w0_sq;
         let a_h = Vector2::new(acc.x, acc.y);
-        let e = q_meas - self.est.q;
+        let e = if correct { q_meas - self.est.q } else { Vector2::zeros() };
         // Semi-implicit Euler: rate first, then angle with the new rate (stable for ω dt < 2).
         let q_dot = self.est.q_dot + dt_s * (-w0_sq * self.est.q - a_h / l + l2 * e);
         let q = self.est.q + dt_s * (q_dot + l1 * e);
@@ -658,7 +661,7 @@ mod tests {
                 (tension * th.cos() / m_q) as f32 + noise * normal(),
             );
             let acc = Vector3::new(a as f32, 0.0, 0.0);
-            obs.step(&y, &acc, &Vector2::zeros(), &gains, true, DT);
+            obs.step(&y, &acc, &Vector2::zeros(), &gains, true, true, DT);
             if t > 3.0 {
                 let e = obs.estimate();
                 worst_q = worst_q.max((e.q.x - th.sin() as f32).abs());
@@ -712,10 +715,10 @@ mod tests {
         // A residual of noise only (0.1 m/s²): below the gate.
         for k in 0..100 {
             let s = if k % 2 == 0 { 0.1 } else { -0.1 };
-            obs.step(&Vector3::new(s, -s, 0.05), &Vector3::zeros(), &Vector2::zeros(), &g, true, DT);
+            obs.step(&Vector3::new(s, -s, 0.05), &Vector3::zeros(), &Vector2::zeros(), &g, true, true, DT);
             assert_eq!(damping(obs.estimate(), &g), Vector2::zeros());
         }
-        obs.step(&Vector3::new(f32::NAN, 0.0, 5.0), &Vector3::zeros(), &Vector2::zeros(), &g, true, DT);
+        obs.step(&Vector3::new(f32::NAN, 0.0, 5.0), &Vector3::zeros(), &Vector2::zeros(), &g, true, true, DT);
         assert_eq!(*obs.estimate(), SwingEstimate::default());
     }
 
@@ -872,7 +875,7 @@ mod tests {
         let mut tail = 0.0f32;
         for k in 0..800 {
             let r = s.step(&sp, &g, DT);
-            obs.step(&hanging, &Vector3::zeros(), &r.acc, &g, true, DT);
+            obs.step(&hanging, &Vector3::zeros(), &r.acc, &g, true, true, DT);
             let q = obs.estimate().q_ref.x;
             peak = peak.max(q.abs());
             if k >= 600 {
