@@ -165,6 +165,13 @@ struct Previous {
     torque_mid_frd_nm: Vector3<f32>,
 }
 
+/// How fast the shaper's reference lag moves toward the one for the payload gate \[s/s\]. The
+/// reference shifts by the speed times the lag's change: a payload picked up or dropped
+/// mid-move makes the reference at most 0.2 × 5 m/s = 1 m/s faster or slower than planned,
+/// for the 0.5 s the defaults' change of 0.1 s takes. From engage the lag starts at the bare
+/// vehicle's and reaches the payload's within 0.5 s.
+pub const REF_LAG_SLEW_S_PER_S: f32 = 0.2;
+
 /// Consecutive periods a repeated sample may be replaced by a prediction \[periods\]: as long
 /// as a stale sample is tolerated ([`NAV_TIMEOUT_US`]); past that the commands are held.
 pub const MAX_PREDICTED: u8 = (NAV_TIMEOUT_US / PERIOD_US) as u8;
@@ -192,6 +199,9 @@ pub struct FlightCore<const N: usize = DEFAULT_GP_BUDGET> {
     last_t_valid: Option<Instant>,
     /// Predicted periods in a row (reset by a received sample).
     predicted_run: u8,
+    /// The shaper's reference lag in force \[s\]: follows the payload gate (see
+    /// [`REF_LAG_SLEW_S_PER_S`]).
+    ref_lag_s: f32,
     limited: bool,
     on_ground: bool,
     last: Outputs,
@@ -257,6 +267,7 @@ impl<const N: usize> FlightCore<N> {
             prev: None,
             last_t_valid: None,
             predicted_run: 0,
+            ref_lag_s: 0.0,
             limited: false,
             on_ground: false,
             last: Outputs { motors: MotorCommands::OFF, telemetry: idle_telemetry(gains.controller) },
@@ -493,6 +504,17 @@ impl<const N: usize> FlightCore<N> {
         };
         let mut g = g;
         g.swing = sw;
+        // The reference lag follows the payload gate of the last estimate (rate-limited; it
+        // reaches its target exactly, so a steady gate gives the parameter's value).
+        let lag_target = g.swing.ref_lag_for_gate(self.swing_obs.estimate().gate);
+        let max_step = REF_LAG_SLEW_S_PER_S * DT_S;
+        let d_lag = lag_target - self.ref_lag_s;
+        self.ref_lag_s = if d_lag.abs() <= max_step {
+            lag_target
+        } else {
+            self.ref_lag_s + if d_lag > 0.0 { max_step } else { -max_step }
+        };
+        g.swing.ref_lag_s = self.ref_lag_s;
         let mut r = self.shaped_reference(&g);
         // A predicted sample carries no new measurement: the observer only propagates. The
         // cable estimator runs on it as on a held measurement: its filters must see the period
@@ -661,6 +683,7 @@ impl<const N: usize> FlightCore<N> {
         self.shaper.reset(&nav.pos_ned_m.xy(), &nav.vel_ned_m_s.xy());
         self.swing_obs.reset();
         self.cable_est.reset();
+        self.ref_lag_s = self.gains.swing.ref_lag_bare_s;
         self.pid.reset();
         self.prev = None;
         self.limited = false;

@@ -252,6 +252,7 @@ impl Gains {
             ref_vel_max_m_s: v(P::MPC_XY_VEL_MAX),
             ref_acc_max_m_s2: v(P::PLB_SW_REF_ACC),
             ref_lag_s: v(P::PLB_SW_REF_LAG),
+            ref_lag_bare_s: v(P::PLB_SW_REF_LAG0),
             lead_s: v(P::PLB_SW_LEAD),
         };
         Gains {

@@ -288,6 +288,9 @@ params! {
     /// vehicle's acceleration lag (tilt dynamics), so feedback does not fight the feed-forward.
     /// Default 0.25 s = 1/PLB_ATT_KE_RP, the attitude loop's time constant.
     PLB_SW_REF_LAG: Float = 0.25, unit "s", min 0.0, max 0.5, hover;
+    /// PLB_SW_REF_LAG with no payload seen: the bare vehicle's shorter acceleration lag. The lag
+    /// follows the swing observer's payload gate between the two at 0.2 s per second.
+    PLB_SW_REF_LAG0: Float = 0.15, unit "s", min 0.0, max 0.5, hover;
     /// The swing damper acts on the swing predicted this far ahead of the sample's age (which
     /// it always adds): the lag between its command and the force it gets. Default 0.05 s, the
     /// motors' lag PLB_MOT_TAU; 0.1 s over-corrects with 20 % dropout.

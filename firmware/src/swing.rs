@@ -137,13 +137,23 @@ pub struct SwingGains {
     pub ref_vel_max_m_s: f32,
     /// Generator horizontal acceleration limit \[m/s²\].
     pub ref_acc_max_m_s2: f32,
-    /// How far the shaped position and velocity run behind its acceleration \[s\].
+    /// How far the shaped position and velocity run behind its acceleration \[s\], with a
+    /// payload seen (gate 1).
     pub ref_lag_s: f32,
+    /// The same with no payload seen (gate 0): the bare vehicle's shorter acceleration lag.
+    pub ref_lag_bare_s: f32,
     /// How far ahead of the sample's age the damper looks \[s\] (its actuation lag).
     pub lead_s: f32,
 }
 
 impl SwingGains {
+    /// The reference lag for a payload gate `gate` (0..1): [`Self::ref_lag_bare_s`] at 0,
+    /// [`Self::ref_lag_s`] at 1 (exactly), linear between.
+    pub fn ref_lag_for_gate(&self, gate: f32) -> f32 {
+        let gate = clamp(gate, 0.0, 1.0);
+        self.ref_lag_s * gate + self.ref_lag_bare_s * (1.0 - gate)
+    }
+
     /// ω₀ = √(g/L) \[rad/s\].
     pub fn omega0(&self) -> f32 {
         crate::math::sqrt(GRAVITY_M_S2 / fmax(self.cable_m, 0.05))
@@ -581,6 +591,17 @@ mod tests {
 
     use super::*;
 
+    #[test]
+    fn the_reference_lag_is_the_payloads_at_full_gate_and_the_bare_vehicles_at_none() {
+        let g = SwingGains { ref_lag_s: 0.25, ref_lag_bare_s: 0.15, ..gains(0.5) };
+        // Exactly the parameter at either end (a steady gate must fly the tuned value).
+        assert_eq!(g.ref_lag_for_gate(1.0), 0.25);
+        assert_eq!(g.ref_lag_for_gate(0.0), 0.15);
+        assert!((g.ref_lag_for_gate(0.5) - 0.2).abs() < 1e-6);
+        assert_eq!(g.ref_lag_for_gate(7.0), 0.25);
+        assert_eq!(g.ref_lag_for_gate(-1.0), 0.15);
+    }
+
     const DT: f32 = 0.01;
 
     fn gains(l: f32) -> SwingGains {
@@ -598,6 +619,7 @@ mod tests {
             ref_vel_max_m_s: 3.0,
             ref_acc_max_m_s2: 4.0,
             ref_lag_s: 0.0,
+            ref_lag_bare_s: 0.0,
             lead_s: 0.0,
             k_offset: 0.3,
         }
