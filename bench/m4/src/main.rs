@@ -30,7 +30,7 @@ use core::ptr::{addr_of, addr_of_mut, read_volatile, write_volatile};
 use core::sync::atomic::{Ordering, compiler_fence};
 
 use cortex_m_rt::{ExceptionFrame, entry, exception};
-use cortex_m_semihosting::{debug, hprintln};
+use cortex_m_semihosting::debug;
 use plumb_firmware::gp_obs::GP_INPUTS;
 use plumb_firmware::sogp::{Sogp, Update};
 use plumb_firmware::{Controller, FlightCore};
@@ -38,9 +38,12 @@ use plumb_firmware::{Controller, FlightCore};
 #[path = "../../canned.rs"]
 mod canned;
 
+mod out;
 #[cfg(feature = "profile")]
 mod profile;
 mod tick;
+
+use out::Line;
 
 #[cfg(any(
     all(feature = "budget-16", feature = "budget-32"),
@@ -147,6 +150,8 @@ impl Meter {
         t0.wrapping_sub(t1)
     }
 
+    // Not inlined: it runs after the second timer read, and one copy is enough.
+    #[inline(never)]
     fn insns_of_ticks(&self, t: u32) -> u64 {
         (u64::from(t) * CAL_INSNS + self.cal_ticks / 2) / self.cal_ticks
     }
@@ -248,21 +253,20 @@ fn fly(meter: &Meter, c: Controller) {
     let hover: u64 = counts[..canned::FIRST_STEP_AT].iter().map(|&n| u64::from(n)).sum();
     sort_counts(counts);
     let pct = |p: usize| counts[(canned::STEPS - 1) * p / 100];
-    hprintln!(
-        "{{\"kind\":\"step\",\"controller\":\"{}\",\"steps\":{},\"mean\":{},\"hover_mean\":{},\"p50\":{},\"p99\":{},\"worst\":{},\"worst_k\":{},\"best\":{},\"stack_bytes\":{},\"basis\":{:?},\"updates\":{}}}",
-        c.name(),
-        canned::STEPS,
-        sum / canned::STEPS as u64,
-        hover / canned::FIRST_STEP_AT as u64,
-        pct(50),
-        pct(99),
-        worst,
-        worst_k,
-        counts[0],
-        stack,
-        gp.basis,
-        gp.updates
-    );
+    Line::new("step")
+        .s("controller", c.name())
+        .u("steps", canned::STEPS as u64)
+        .u("mean", sum / canned::STEPS as u64)
+        .u("hover_mean", hover / canned::FIRST_STEP_AT as u64)
+        .u("p50", pct(50))
+        .u("p99", pct(99))
+        .u("worst", worst)
+        .u("worst_k", worst_k as u64)
+        .u("best", counts[0])
+        .u("stack_bytes", stack as u64)
+        .list("basis", &gp.basis)
+        .u("updates", gp.updates)
+        .end();
 }
 
 fn sogp(meter: &Meter) {
@@ -294,20 +298,19 @@ fn sogp(meter: &Meter) {
     let split_ok = r1 == Ok(Update::DeletionPending) && r2 == Some(r);
     let (_, predict_mean) = meter.count(|| black_box(full.gp.predict_mean(black_box(&full.x))));
     let (_, maintain) = meter.count(|| black_box(scratch.refresh_qdiag(MAINTENANCE_ROWS)));
-    hprintln!(
-        "{{\"kind\":\"sogp\",\"n\":{},\"predict\":{},\"predict_mean\":{},\"update_worst\":{},\"is_add_delete\":{},\"update_stack_bytes\":{},\"quantum_update\":{},\"quantum_delete\":{},\"quantum_maintain\":{},\"split_same\":{},\"deleted_slot\":{}}}",
-        N,
-        predict,
-        predict_mean,
-        update,
-        worst,
-        stack,
-        begin,
-        complete,
-        maintain,
-        split_ok,
-        slot
-    );
+    Line::new("sogp")
+        .u("n", N as u64)
+        .u("predict", predict)
+        .u("predict_mean", predict_mean)
+        .u("update_worst", update)
+        .b("is_add_delete", worst)
+        .u("update_stack_bytes", stack as u64)
+        .u("quantum_update", begin)
+        .u("quantum_delete", complete)
+        .u("quantum_maintain", maintain)
+        .b("split_same", split_ok)
+        .u("deleted_slot", slot as u64)
+        .end();
 }
 
 /// Instructions per operation of a chain of 64 dependent operations (loop included).
@@ -318,7 +321,7 @@ fn flops(meter: &Meter) {
     let af = black_box(1.000_1f32);
     let bf = black_box(0.25f32);
     let report = |op: &str, n: u64| {
-        hprintln!("{{\"kind\":\"flop\",\"op\":\"{}\",\"insns_x10\":{}}}", op, n * 10 / K);
+        Line::new("flop").s("op", op).u("insns_x10", n * 10 / K).end();
     };
     macro_rules! chain {
         ($name:expr, $x0:expr, |$x:ident| $e:expr) => {{
@@ -374,14 +377,13 @@ fn fence(meter: &Meter) {
     let home = Vector3::zeros();
     let p = black_box(Vector3::new(30.0, 40.0, -10.0));
     let (r, check) = meter.count(|| black_box(f.check(&cfg, black_box(&home), &p)));
-    hprintln!(
-        "{{\"kind\":\"fence\",\"shapes\":{},\"check\":{},\"inside\":{},\"built\":{},\"fence_bytes\":{}}}",
-        f.shapes().len(),
-        check,
-        r.is_ok(),
-        ok,
-        size_of::<Fence>()
-    );
+    Line::new("fence")
+        .u("shapes", f.shapes().len() as u64)
+        .u("check", check)
+        .b("inside", r.is_ok())
+        .b("built", ok)
+        .u("fence_bytes", size_of::<Fence>() as u64)
+        .end();
 }
 
 /// `plumb_firmware::math::sqrt` (the FPU's `vsqrt.f32`) against libm's software `sqrtf`, bit for
@@ -398,7 +400,7 @@ fn sqrt_check() {
         }
         bits += STEP;
     }
-    hprintln!("{{\"kind\":\"sqrt_check\",\"checked\":{},\"mismatches\":{}}}", checked, mismatches);
+    Line::new("sqrt_check").u("checked", checked).u("mismatches", mismatches).end();
 }
 
 /// The cost of MAVLink 2 signing (`plumb_mavlink::signing`, SHA-256 of `sha2` without default
@@ -434,15 +436,15 @@ fn signing(meter: &Meter) {
     // The same frame again: a replay, refused after the same hash.
     let (replay, verify_replay) =
         meter.count(|| black_box(verifier.verify(black_box(header), payload, crc, Some(&trailer))));
-    hprintln!(
-        "{{\"kind\":\"signing\",\"message\":\"COMMAND_LONG\",\"payload_bytes\":{},\"sign\":{},\"verify\":{},\"verify_ok\":{},\"verify_replay\":{},\"replay_refused\":{}}}",
-        payload.len(),
-        sign,
-        verify,
-        verdict == Verdict::Ok,
-        verify_replay,
-        replay == Verdict::Replay
-    );
+    Line::new("signing")
+        .s("message", "COMMAND_LONG")
+        .u("payload_bytes", payload.len() as u64)
+        .u("sign", sign)
+        .u("verify", verify)
+        .b("verify_ok", verdict == Verdict::Ok)
+        .u("verify_replay", verify_replay)
+        .b("replay_refused", replay == Verdict::Replay)
+        .end();
 }
 
 fn sizes() {
@@ -453,24 +455,26 @@ fn sizes() {
     let bss = span(addr_of!(__sbss), addr_of!(__ebss));
     let uninit = span(addr_of!(__suninit), addr_of!(__euninit));
     let ram = span(addr_of!(__sdata), addr_of!(_stack_start));
-    hprintln!(
-        "{{\"kind\":\"size\",\"n\":{},\"vector_table\":{},\"text\":{},\"rodata\":{},\"data\":{},\"bss\":{},\"uninit\":{},\"ram_total\":{},\"core_bytes\":{},\"sogp_bytes\":{},\"autopilot_bytes\":{},\"bench_statics_bytes\":{}}}",
-        N,
-        addr(addr_of!(__stext)),
-        text,
-        rodata,
-        data,
-        bss,
-        uninit,
-        ram,
-        size_of::<FlightCore<N>>(),
-        size_of::<Sogp<N, GP_INPUTS>>(),
-        tick::autopilot_bytes(),
-        size_of::<canned::FullSogp<N>>()
-            + size_of::<Sogp<N, GP_INPUTS>>()
-            + size_of::<[u32; canned::STEPS]>()
-            + tick::harness_bytes()
-    );
+    Line::new("size")
+        .u("n", N as u64)
+        .u("vector_table", addr(addr_of!(__stext)) as u64)
+        .u("text", text as u64)
+        .u("rodata", rodata as u64)
+        .u("data", data as u64)
+        .u("bss", bss as u64)
+        .u("uninit", uninit as u64)
+        .u("ram_total", ram as u64)
+        .u("core_bytes", size_of::<FlightCore<N>>() as u64)
+        .u("sogp_bytes", size_of::<Sogp<N, GP_INPUTS>>() as u64)
+        .u("autopilot_bytes", tick::autopilot_bytes() as u64)
+        .u(
+            "bench_statics_bytes",
+            (size_of::<canned::FullSogp<N>>()
+                + size_of::<Sogp<N, GP_INPUTS>>()
+                + size_of::<[u32; canned::STEPS]>()
+                + tick::harness_bytes()) as u64,
+        )
+        .end();
 }
 
 #[entry]
@@ -483,15 +487,14 @@ fn main() -> ! {
     }
     let meter = Meter::calibrate();
     let (_, spin_check) = meter.count(|| spin(1_000));
-    hprintln!(
-        "{{\"kind\":\"meta\",\"cpu\":\"{}\",\"n\":{},\"steps\":{},\"cal_ticks_per_200k\":{},\"overhead\":{},\"spin_2000_check\":{}}}",
-        cpu_name(),
-        N,
-        canned::STEPS,
-        meter.cal_ticks,
-        meter.overhead,
-        spin_check
-    );
+    Line::new("meta")
+        .s("cpu", cpu_name())
+        .u("n", N as u64)
+        .u("steps", canned::STEPS as u64)
+        .u("cal_ticks_per_200k", meter.cal_ticks)
+        .u("overhead", meter.overhead)
+        .u("spin_2000_check", spin_check)
+        .end();
     #[cfg(feature = "profile")]
     profile::run();
     #[cfg(not(feature = "profile"))]
@@ -509,7 +512,7 @@ fn main() -> ! {
         sqrt_check();
         sizes();
     }
-    hprintln!("{{\"kind\":\"end\"}}");
+    Line::new("end").end();
     debug::exit(debug::EXIT_SUCCESS);
     loop {
         cortex_m::asm::bkpt();
@@ -519,10 +522,19 @@ fn main() -> ! {
 #[panic_handler]
 fn panic(info: &core::panic::PanicInfo) -> ! {
     // The location only: formatting the message would pull every panic payload's Display into flash.
-    match info.location() {
-        Some(l) => hprintln!("{{\"kind\":\"panic\",\"msg\":\"{}:{}\"}}", l.file(), l.line()),
-        None => hprintln!("{{\"kind\":\"panic\",\"msg\":\"?\"}}"),
+    // `msg` as "file:line": the location's parts, without core::fmt.
+    let mut line = [0u8; 10];
+    let (file, at) = match info.location() {
+        Some(l) => (l.file(), digits(l.line(), &mut line)),
+        None => ("?", 0),
+    };
+    out::write(b"{\"kind\":\"panic\",\"msg\":\"");
+    out::write(file.as_bytes());
+    if at < line.len() {
+        out::write(b":");
+        out::write(&line[at..]);
     }
+    out::write(b"\"}\n");
     debug::exit(debug::EXIT_FAILURE);
     loop {
         cortex_m::asm::bkpt();
@@ -531,9 +543,39 @@ fn panic(info: &core::panic::PanicInfo) -> ! {
 
 #[exception]
 unsafe fn HardFault(ef: &ExceptionFrame) -> ! {
-    hprintln!("{{\"kind\":\"panic\",\"msg\":\"hard fault at pc {:#x}\"}}", ef.pc());
+    let mut pc = [0u8; 10];
+    let at = hex(ef.pc(), &mut pc);
+    out::write(b"{\"kind\":\"panic\",\"msg\":\"hard fault at pc 0x");
+    out::write(&pc[at..]);
+    out::write(b"\"}\n");
     debug::exit(debug::EXIT_FAILURE);
     loop {
         cortex_m::asm::bkpt();
+    }
+}
+
+/// `v` in decimal at the end of `buf`; returns where the digits start.
+fn digits(mut v: u32, buf: &mut [u8; 10]) -> usize {
+    let mut i = buf.len();
+    loop {
+        i -= 1;
+        buf[i] = b'0' + (v % 10) as u8;
+        v /= 10;
+        if v == 0 {
+            return i;
+        }
+    }
+}
+
+/// `v` in lower-case hexadecimal at the end of `buf`; returns where the digits start.
+fn hex(mut v: u32, buf: &mut [u8; 10]) -> usize {
+    let mut i = buf.len();
+    loop {
+        i -= 1;
+        buf[i] = b"0123456789abcdef"[(v & 0xF) as usize];
+        v >>= 4;
+        if v == 0 {
+            return i;
+        }
     }
 }

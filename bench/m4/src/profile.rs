@@ -17,9 +17,9 @@
 
 use core::ptr::{addr_of, addr_of_mut, write_volatile};
 
-use cortex_m_semihosting::hprintln;
 use plumb_firmware::{Controller, FlightCore};
 
+use crate::out::Line;
 use crate::{__etext, __stext, CORE, N, addr, canned};
 
 /// SysTick reload: a prime number of 25 MHz ticks (≈ 311 instructions at 3.2 ticks each).
@@ -125,19 +125,18 @@ fn fly(c: Controller) {
     let total: u32 = hits.iter().sum();
     // SAFETY: sampling is off.
     let lost = unsafe { *addr_of!(LOST) };
-    hprintln!(
-        "{{\"kind\":\"profile\",\"controller\":\"{}\",\"n\":{},\"samples\":{},\"lost\":{},\"period_ticks\":{}}}",
-        c.name(),
-        N,
-        total,
-        lost,
-        PERIOD_TICKS
-    );
+    Line::new("profile")
+        .s("controller", c.name())
+        .u("n", N as u64)
+        .u("samples", total)
+        .u("lost", lost)
+        .u("period_ticks", PERIOD_TICKS)
+        .end();
     let at = |b: u32| if b == NO_BIN { 0 } else { lo + 4 * b };
     for (&k, &n) in keys.iter().zip(hits.iter()) {
         if k != 0 {
             let k = k - 1;
-            hprintln!("{{\"kind\":\"pair\",\"pc\":{},\"lr\":{},\"n\":{}}}", at(k >> 16), at(k & 0xFFFF), n);
+            Line::new("pair").u("pc", at(k >> 16)).u("lr", at(k & 0xFFFF)).u("n", n).end();
         }
     }
 }

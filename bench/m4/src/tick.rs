@@ -22,11 +22,11 @@
 use core::mem::MaybeUninit;
 use core::ptr::addr_of_mut;
 
-use cortex_m_semihosting::hprintln;
 use mavlink::MessageData;
 use mavlink::dialects::common as mav;
 use plumb_firmware::Controller;
 use plumb_firmware::flight::Outputs;
+use plumb_firmware::nav::FlightMode;
 use plumb_firmware::tick::{BoardLoop, Stack};
 use plumb_firmware::timing::LOOP_RATE_HZ;
 use plumb_hal::{
@@ -36,6 +36,7 @@ use plumb_hal::{
 use plumb_mavlink::frame::{FrameReader, FrameWriter};
 use plumb_mavlink::{Autopilot, Home, LINK_COUNT};
 
+use crate::out::Line;
 use crate::{Meter, N, canned, paint_stack, stack_used};
 
 /// Periods of the whole-tick flight (12 s).
@@ -392,34 +393,41 @@ pub fn fly(meter: &Meter, c: Controller) {
         *f = (sum / TICKS as u64, c[(TICKS - 1) * 99 / 100], c[TICKS - 1], worst_k);
     }
     let nav = ap.navigator();
-    hprintln!(
-        "{{\"kind\":\"tick\",\"controller\":\"{}\",\"ticks\":{},\"mean\":{},\"p99\":{},\"worst\":{},\"worst_k\":{},\"receive_mean\":{},\"receive_worst\":{},\"step_mean\":{},\"step_p99\":{},\"step_worst\":{},\"transmit_mean\":{},\"transmit_worst\":{},\"stack_bytes\":{},\"rx_bytes\":{},\"tx_bytes\":{},\"rx_max_tick\":{},\"tx_max_tick\":{},\"mission_items_sent\":{},\"mission_accepted\":{},\"armed\":{},\"mode\":\"{:?}\",\"max_alt_mm\":{},\"link_errors\":{},\"gp_updates\":{}}}",
-        c.name(),
-        TICKS,
-        fig[0].0,
-        fig[0].1,
-        fig[0].2,
-        fig[0].3,
-        fig[1].0,
-        fig[1].2,
-        fig[2].0,
-        fig[2].1,
-        fig[2].2,
-        fig[3].0,
-        fig[3].2,
-        stack,
-        links[0].rx_total + links[1].rx_total,
-        links[0].tx_total + links[1].tx_total,
-        rx_max,
-        tx_max,
-        gcs.items_sent,
-        gcs.mission_acked,
-        nav.is_armed(),
-        nav.mode(),
-        (max_alt_m * 1000.0) as i32,
-        stats.link_errors,
-        gp_updates
-    );
+    let mode = match nav.mode() {
+        FlightMode::Hold => "Hold",
+        FlightMode::Takeoff => "Takeoff",
+        FlightMode::Mission => "Mission",
+        FlightMode::Rtl => "Rtl",
+        FlightMode::Land => "Land",
+        FlightMode::Offboard => "Offboard",
+    };
+    Line::new("tick")
+        .s("controller", c.name())
+        .u("ticks", TICKS as u64)
+        .u("mean", fig[0].0)
+        .u("p99", fig[0].1)
+        .u("worst", fig[0].2)
+        .u("worst_k", fig[0].3 as u64)
+        .u("receive_mean", fig[1].0)
+        .u("receive_worst", fig[1].2)
+        .u("step_mean", fig[2].0)
+        .u("step_p99", fig[2].1)
+        .u("step_worst", fig[2].2)
+        .u("transmit_mean", fig[3].0)
+        .u("transmit_worst", fig[3].2)
+        .u("stack_bytes", stack as u64)
+        .u("rx_bytes", (links[0].rx_total + links[1].rx_total) as u64)
+        .u("tx_bytes", (links[0].tx_total + links[1].tx_total) as u64)
+        .u("rx_max_tick", rx_max as u64)
+        .u("tx_max_tick", tx_max as u64)
+        .u("mission_items_sent", gcs.items_sent as u64)
+        .b("mission_accepted", gcs.mission_acked)
+        .b("armed", nav.is_armed())
+        .s("mode", mode)
+        .i("max_alt_mm", i64::from((max_alt_m * 1000.0) as i32))
+        .u("link_errors", stats.link_errors)
+        .u("gp_updates", gp_updates)
+        .end();
 }
 
 /// Bytes of the autopilot (endpoint, navigator, core).
