@@ -45,23 +45,18 @@ impl Line {
     }
 
     // Not inlined, and the digits above 2^32 through the library's u64 division (LLVM would
-    // otherwise expand each u64 division by 10 in line, at every caller).
+    // otherwise expand each u64 division by 10 in line); the index passes through `black_box`
+    // so that LLVM does not unroll the loop twenty times either.
     #[inline(never)]
     fn decimal(&mut self, mut v: u64) {
         let mut d = [0u8; 20];
         let mut i = d.len();
         let ten = core::hint::black_box(10u64);
-        while v > u64::from(u32::MAX) {
-            i -= 1;
+        loop {
+            i = core::hint::black_box(i) - 1;
             d[i] = b'0' + (v % ten) as u8;
             v /= ten;
-        }
-        let mut w = v as u32;
-        loop {
-            i -= 1;
-            d[i] = b'0' + (w % 10) as u8;
-            w /= 10;
-            if w == 0 {
+            if v == 0 {
                 break;
             }
         }

@@ -387,10 +387,7 @@ pub fn fly(meter: &Meter, c: Controller) {
     let stats = tick_loop.stats();
     let mut fig = [(0u64, 0u32, 0u32, 0usize); 4];
     for (f, c) in fig.iter_mut().zip(counts.iter_mut()) {
-        let sum: u64 = c.iter().map(|&n| u64::from(n)).sum();
-        let (worst_k, _) = c.iter().enumerate().fold((0, 0), |b, (k, &n)| if n > b.1 { (k, n) } else { b });
-        crate::sort_counts(c);
-        *f = (sum / TICKS as u64, c[(TICKS - 1) * 99 / 100], c[TICKS - 1], worst_k);
+        *f = figures(c);
     }
     let nav = ap.navigator();
     let mode = match nav.mode() {
@@ -428,6 +425,16 @@ pub fn fly(meter: &Meter, c: Controller) {
         .u("link_errors", stats.link_errors)
         .u("gp_updates", gp_updates)
         .end();
+}
+
+/// Mean, p99, worst and the tick of the worst of one series (sorted in place); one copy for the
+/// four series.
+#[inline(never)]
+fn figures(c: &mut [u32; TICKS]) -> (u64, u32, u32, usize) {
+    let sum: u64 = c.iter().map(|&n| u64::from(n)).sum();
+    let (worst_k, _) = c.iter().enumerate().fold((0, 0), |b, (k, &n)| if n > b.1 { (k, n) } else { b });
+    crate::sort_counts(c);
+    (sum / TICKS as u64, c[(TICKS - 1) * 99 / 100], c[TICKS - 1], worst_k)
 }
 
 /// Bytes of the autopilot (endpoint, navigator, core).
