@@ -490,9 +490,15 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
         target("M4 image flash bytes", z50["flash"], TARGET_FLASH_BYTES, "B",
                why="the image holds the whole autopilot (MAVLink endpoint with the common dialect's decode "
                    "and encode of the messages it handles, navigator, board tick), the flight core and the benchmark "
-                   "harness; built fat LTO, opt-level 3, inline threshold 40 (opt-level \"s\" for every crate "
-                   "would save about a fifth of it and miss the tick gate: the SOGP quantum costs 35 % more); code and data "
-                   "by crate (bytes): "
+                   "harness; built fat LTO, opt-level 3, inline threshold 40 (100 for #[inline] callees), and "
+                   "opt-level \"z\" for the cold crates (the dialect's generated code, heapless, semihosting), \"s\" "
+                   "for libm; every generic instance (the flight core, the SOGP, the autopilot, the tick: generic over "
+                   "N) is compiled in the image's own crate, at its opt-level 3 (opt-level \"s\" for every crate would "
+                   "save about a fifth and miss the tick gate: the SOGP quantum costs 35 % more; \"s\" for every "
+                   "dependency saves 18 KB and misses it by 3 k; \"z\" for the MAVLink stack saves 9 KB and costs "
+                   "the transmit a third more; \"s\" for plumb-firmware alone saves 2 KB for +750 on the cascade; "
+                   "LLVM's machine outliner saves 6 KB, left out: see bench/m4/.cargo/config.toml); "
+                   "code and data by crate (bytes): "
                    + ", ".join(f"{k} {fmt(v)}" for k, v in syms.items())
                    + f"; without the benchmark harness and its semihosting output a board image would be about "
                      f"{(z50['flash'] - harness) / 1024:.0f} KiB")
