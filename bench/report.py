@@ -490,7 +490,8 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
         target("M4 image flash bytes", z50["flash"], TARGET_FLASH_BYTES, "B",
                why="the image holds the whole autopilot (MAVLink endpoint with the common dialect's decode "
                    "and encode of the messages it handles, navigator, board tick), the flight core and the benchmark "
-                   "harness; built fat LTO, opt-level 3, inline threshold 40 (100 for #[inline] callees), and "
+                   "harness; built fat LTO, opt-level 3, inline threshold 40 (100 for #[inline] callees), loops "
+                   "unrolled up to a cost of 150, no tail duplication in block placement, and "
                    "opt-level \"z\" for the cold crates (the dialect's generated code, heapless, semihosting), \"s\" "
                    "for libm; every generic instance (the flight core, the SOGP, the autopilot, the tick: generic over "
                    "N) is compiled in the image's own crate, at its opt-level 3 (opt-level \"s\" for every crate would "
