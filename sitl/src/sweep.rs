@@ -171,6 +171,27 @@ pub struct Matrix {
     pub cable_setting_factor: Vec<f64>,
 }
 
+impl Matrix {
+    /// The number of levels of each crossed factor, in the order of the design's columns:
+    /// payload, cable, sensors, delay, dropout, wind, gust, seed, parameter set, cable-setting
+    /// factor. An empty payload or cable-setting list is one level (the scenario's payload, the
+    /// setting unset).
+    pub fn levels(&self) -> [usize; 10] {
+        [
+            self.payload_kg.len().max(1),
+            self.cable_m.len(),
+            self.sensors.len(),
+            self.sensor_delay.len(),
+            self.dropout.len(),
+            self.wind.len(),
+            self.gust.len(),
+            self.seeds.len(),
+            self.params.len(),
+            self.cable_setting_factor.len().max(1),
+        ]
+    }
+}
+
 fn default_cable() -> Vec<f64> {
     vec![crate::scenario::CABLE_M]
 }
@@ -624,18 +645,7 @@ impl Plan {
         } else {
             m.cable_setting_factor.iter().copied().map(Some).collect()
         };
-        let levels = [
-            payloads.len(),
-            m.cable_m.len(),
-            m.sensors.len(),
-            m.sensor_delay.len(),
-            m.dropout.len(),
-            m.wind.len(),
-            m.gust.len(),
-            m.seeds.len(),
-            m.params.len(),
-            factors.len(),
-        ];
+        let levels = m.levels();
         let points = design_points(&levels, &grid.design)?;
         let mut cases = Vec::with_capacity(points.len() * scenarios.len() * controllers.len());
         for (p, lv) in points.iter().enumerate() {

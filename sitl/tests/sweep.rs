@@ -103,18 +103,7 @@ fn the_ranges_design_balances_every_factor_and_covers_every_pair_of_levels() {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/grids/ranges.toml")).unwrap();
     let grid: Grid = toml::from_str(&text).unwrap();
     let m = &grid.matrix;
-    let levels = [
-        m.payload_kg.len(),
-        m.cable_m.len(),
-        m.sensors.len(),
-        m.sensor_delay.len(),
-        m.dropout.len(),
-        m.wind.len(),
-        m.gust.len(),
-        m.seeds.len(),
-        m.params.len(),
-        m.cable_setting_factor.len(),
-    ];
+    let levels = m.levels();
     let points = design_points(&levels, &grid.design).unwrap();
     let n = points.len();
     for (f, &k) in levels.iter().enumerate() {
