@@ -209,22 +209,23 @@ impl Key {
     }
 }
 
-/// ULog log levels of 'L' messages (syslog's, sent as ASCII digits as PX4 does).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Log levels: syslog's, the scale of ULog's 'L' messages (sent as ASCII digits, as PX4 does)
+/// and of MAVLink's MAV_SEVERITY (the MAVLink crate's `Severity` is this type).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Level {
-    /// '0' EMERG.
+    /// '0' EMERG: the system is unusable.
     Emergency,
-    /// '1' ALERT.
+    /// '1' ALERT: action must be taken immediately.
     Alert,
-    /// '2' CRIT.
+    /// '2' CRIT: critical condition.
     Critical,
-    /// '3' ERR.
+    /// '3' ERR: error condition.
     Error,
-    /// '4' WARNING.
+    /// '4' WARNING: something may go wrong.
     Warning,
-    /// '5' NOTICE.
+    /// '5' NOTICE: normal but significant.
     Notice,
-    /// '6' INFO.
+    /// '6' INFO: informational.
     Info,
     /// '7' DEBUG.
     Debug,

@@ -28,26 +28,9 @@ pub type EventQueue = heapless::Deque<Event, EVENT_QUEUE_LEN>;
 /// A mission list of at most [`MISSION_CAPACITY`] items, for the vehicle's accepted copy.
 pub type MissionList = heapless::Vec<MissionItem, MISSION_CAPACITY>;
 
-/// STATUSTEXT severity (MAV_SEVERITY).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-pub enum Severity {
-    /// System is unusable.
-    Emergency,
-    /// Action must be taken immediately.
-    Alert,
-    /// Critical condition.
-    Critical,
-    /// Error condition.
-    Error,
-    /// Warning: something may go wrong.
-    Warning,
-    /// Normal but significant.
-    Notice,
-    /// Informational.
-    Info,
-    /// Debug.
-    Debug,
-}
+/// STATUSTEXT severity (MAV_SEVERITY): the syslog scale, Emergency (0) to Debug (7), which the
+/// flight log's 'L' messages use too; one type for both, declared with the log in the core.
+pub use plumb_firmware::ulog::Level as Severity;
 
 /// A STATUSTEXT: severity and up to [`STATUSTEXT_LEN`] bytes of text.
 #[derive(Debug, Clone, PartialEq, Eq)]
