@@ -274,7 +274,8 @@ impl SwingObserver {
         let l = fmax(g.cable_m, 0.05);
         // Effective gravity of the pendulum: the suspension point's vertical acceleration adds.
         let w0_sq = effective_gravity(acc.z) / l;
-        let wo = g.obs_factor * crate::math::sqrt(w0_sq);
+        let w0 = crate::math::sqrt(w0_sq);
+        let wo = g.obs_factor * w0;
         // s² + l1 s + (ω₀² + l2) = s² + 2ζ ω_o s + ω_o², ζ = 0.7.
         let l1 = 1.4 * wo;
         let l2 = wo * wo - w0_sq;
@@ -284,7 +285,7 @@ impl SwingObserver {
         let q_dot = self.est.q_dot + dt_s * (-w0_sq * self.est.q - a_h / l + l2 * e);
         let q = self.est.q + dt_s * (q_dot + l1 * e);
         // One-pole low-pass with a time constant of one pendulum period.
-        let tau = 2.0 * core::f32::consts::PI / crate::math::sqrt(w0_sq);
+        let tau = 2.0 * core::f32::consts::PI / w0;
         let lp = dt_s / (tau + dt_s);
         // The reference pendulum: the same model at the shaper's frequency (so a shaped move
         // leaves it at rest), driven by the reference's acceleration; lightly damped
