@@ -24,7 +24,7 @@ use plumb_hal::{Instant, MotorCommands, NavSample};
 
 use crate::actuator::MotorModel;
 use crate::att_ibks::{AttEstimate, AttOutput, AttitudeIbks};
-use crate::gains::{Controller, Gains, PositionLaw};
+use crate::gains::{Controller, Gains, NavPrediction, PositionLaw};
 use crate::gp_obs::{GP_INPUTS, GpConfig, GpFeatures, GpObserver, GpStats, GpTarget};
 use crate::ibs::ibs_accel;
 use crate::math::{GRAVITY_M_S2, clamp, e3, euler_zyx, finite3};
@@ -154,11 +154,10 @@ pub struct CoreStats {
 /// State carried from one step to the next for the increments.
 #[derive(Debug, Clone, Copy)]
 struct Previous {
-    t_valid: Instant,
-    omega_frd_rad_s: Vector3<f32>,
     torque_0_frd_nm: Vector3<f32>,
     spec_thrust_cmd_ned_m_s2: Vector3<f32>,
-    /// The sample the step flew on (received or predicted).
+    /// The sample the step flew on (received or predicted): its time of validity and gyro
+    /// are what the next increments difference against.
     nav: NavSample,
     /// The increment pair of that step: ω̇₀ and the torque it was measured with.
     omega_dot_frd_rad_s2: Vector3<f32>,
@@ -455,13 +454,13 @@ impl<const N: usize> FlightCore<N> {
         }
         // The difference spans the real interval since the last accepted sample (one period, or
         // more after refused samples); beyond MAX_GAP_US the increments restart.
-        let gap_us = self.prev.map_or(0, |p| nav.t_valid.micros_since(p.t_valid));
+        let gap_us = self.prev.map_or(0, |p| nav.t_valid.micros_since(p.nav.t_valid));
         let prev = self.prev.filter(|_| gap_us > 0 && gap_us <= MAX_GAP_US);
         let (omega_dot, torque_0, omega_0, f_d_prev) = match prev {
             Some(p) => (
-                (omega - p.omega_frd_rad_s) / (gap_us as f32 * 1e-6),
+                (omega - p.nav.gyro_frd_rad_s) / (gap_us as f32 * 1e-6),
                 0.5 * (p.torque_0_frd_nm + w0.torque_frd_nm),
-                0.5 * (p.omega_frd_rad_s + omega),
+                0.5 * (p.nav.gyro_frd_rad_s + omega),
                 p.spec_thrust_cmd_ned_m_s2,
             ),
             None => (Vector3::zeros(), w0.torque_frd_nm, omega, at0),
@@ -470,15 +469,18 @@ impl<const N: usize> FlightCore<N> {
         // The feedback acts on the state of now: a delayed sample is carried forward by its
         // age (whole periods, within the wrench history) with the same model; the increments
         // and the GP keep the sample's own time, at which their pairs were measured.
-        let age_periods =
-            ((now.micros_since(nav.t_valid) + PERIOD_US / 2) / PERIOD_US).min(NAV_TIMEOUT_US / PERIOD_US);
-        let fb = if g.nav_pred >= 2 && age_periods > 0 {
-            self.carried(nav, &omega_dot, &torque_0, age_periods, &g, now).unwrap_or(*nav)
-        } else {
-            *nav
+        let age_us = now.micros_since(nav.t_valid);
+        let age_periods = ((age_us + PERIOD_US / 2) / PERIOD_US).min(NAV_TIMEOUT_US / PERIOD_US);
+        let carried = match g.nav_pred {
+            NavPrediction::LostAndLate if age_periods > 0 => {
+                self.carried(nav, &omega_dot, &torque_0, age_periods, &g, now)
+            }
+            _ => None,
         };
-        let eta_fb = if age_periods > 0 { euler_zyx(&fb.q_frd_to_ned) } else { eta };
-        let r_e3_fb = fb.q_frd_to_ned.to_rotation_matrix() * e3();
+        let (fb, eta_fb, r_e3_fb) = match carried {
+            Some(c) => (c, euler_zyx(&c.q_frd_to_ned), c.q_frd_to_ned.to_rotation_matrix() * e3()),
+            None => (*nav, eta, r_e3),
+        };
 
         // 3. position law and GP.
         let est_fb = PosEstimate {
@@ -525,7 +527,7 @@ impl<const N: usize> FlightCore<N> {
             self.cable_est.step(&swing.q_meas, &a0.xy(), effective_gravity(a0.z), swing.gate, DT_S);
         }
         // The damper acts on the swing of now, not of the sample's time of validity.
-        let age_s = now.micros_since(nav.t_valid) as f32 * 1e-6;
+        let age_s = age_us as f32 * 1e-6;
         // The acceleration terms also look ahead by their own actuation lag; the reference
         // offset acts through the position loop, whose lag it is designed around.
         let w_sw = g.swing.omega0();
@@ -612,8 +614,6 @@ impl<const N: usize> FlightCore<N> {
 
         self.motors.sent(&mixed.speed_cmd);
         self.prev = Some(Previous {
-            t_valid: nav.t_valid,
-            omega_frd_rad_s: omega,
             torque_0_frd_nm: w0.torque_frd_nm,
             spec_thrust_cmd_ned_m_s2: f_d,
             nav: *nav,
@@ -693,11 +693,15 @@ impl<const N: usize> FlightCore<N> {
     /// The last sample carried forward one period by [`Self::carried`] (a repeated sample,
     /// `predicted_run` below [`MAX_PREDICTED`], armed and engaged; else `None`).
     fn predicted_sample(&self, g: &Gains, now: Instant) -> Option<NavSample> {
-        if g.nav_pred == 0 || !self.armed || !self.engaged || self.predicted_run >= MAX_PREDICTED {
+        if g.nav_pred == NavPrediction::Off
+            || !self.armed
+            || !self.engaged
+            || self.predicted_run >= MAX_PREDICTED
+        {
             return None;
         }
         let p = self.prev?;
-        if !valid_at(p.t_valid.add_micros(PERIOD_US), now) {
+        if !valid_at(p.nav.t_valid.add_micros(PERIOD_US), now) {
             return None;
         }
         self.carried(&p.nav, &p.omega_dot_frd_rad_s2, &p.torque_mid_frd_nm, 1, g, now)

@@ -126,9 +126,8 @@ pub struct Gains {
     pub motor_tau_s: f32,
     /// Motor command delay for the u0 estimate \[periods\].
     pub motor_delay: usize,
-    /// What the core does with lost and delayed samples (`PLB_NAV_PRED`): 0 nothing, 1 fly a
-    /// lost one on a prediction, 2 also carry a delayed one forward to now for the feedback.
-    pub nav_pred: u8,
+    /// What the core does with lost and delayed samples (`PLB_NAV_PRED`).
+    pub nav_pred: NavPrediction,
     /// Attitude loop.
     pub att: AttGains,
     /// Position IBKS.
@@ -143,6 +142,30 @@ pub struct Gains {
     pub gp: GpConfig,
     /// Payload-swing observer, damping and reference shaping.
     pub swing: SwingGains,
+}
+
+/// What the core does with lost and delayed navigation samples (`PLB_NAV_PRED`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NavPrediction {
+    /// 0: as received; a repeated (lost) sample holds the commands for its period.
+    Off,
+    /// 1: a lost sample is flown on the model's one-period prediction.
+    Lost,
+    /// 2: that, and a delayed sample is carried forward to now for the feedback.
+    LostAndLate,
+}
+
+impl NavPrediction {
+    /// From the parameter's value (0, 1, 2; the table's range keeps it there).
+    pub fn from_param(v: f32) -> Self {
+        if v >= 1.5 {
+            NavPrediction::LostAndLate
+        } else if v >= 0.5 {
+            NavPrediction::Lost
+        } else {
+            NavPrediction::Off
+        }
+    }
 }
 
 fn filter(wn_rad_s: f32, zeta: f32, mag_limit: f32, rate_limit: f32) -> FilterConfig {
@@ -261,7 +284,7 @@ impl Gains {
             mass_kg,
             motor_tau_s: v(P::PLB_MOT_TAU),
             motor_delay: v(P::PLB_MOT_DELAY) as usize,
-            nav_pred: v(P::PLB_NAV_PRED) as u8,
+            nav_pred: NavPrediction::from_param(v(P::PLB_NAV_PRED)),
             att,
             ibks,
             ibs,
