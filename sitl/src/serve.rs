@@ -134,6 +134,34 @@ pub struct ServeSummary {
     pub sim_time_s: f64,
     /// Tick lateness against the wall-clock deadlines.
     pub timing: LatenessStats,
+    /// What each link did, GCS then API.
+    pub links: [LinkSummary; 2],
+}
+
+/// The counters of one link a user checks after a session: what arrived, what was refused and
+/// what the vehicle could not send.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct LinkSummary {
+    /// Frames that passed the CRC.
+    pub rx_frames: u32,
+    /// Frames refused by signing (unsigned, bad signature, replay or stale).
+    pub rx_refused: u32,
+    /// Replies dropped because their sender used up its share of one tick's reply queue
+    /// (`plumb_mavlink::REPLY_QUOTA_BYTES`): a client that waits for them resends.
+    pub reply_dropped: u32,
+    /// Frames dropped because the outbox was full.
+    pub tx_dropped: u32,
+}
+
+impl LinkSummary {
+    fn of(s: plumb_mavlink::LinkStats) -> Self {
+        Self {
+            rx_frames: s.rx.frames,
+            rx_refused: s.rx_unsigned.saturating_add(s.rx_bad_signature).saturating_add(s.rx_replay),
+            reply_dropped: s.reply_dropped,
+            tx_dropped: s.tx_dropped,
+        }
+    }
 }
 
 /// Largest instance: system ids are 1..=254 and MAVSDK/QGC keep 245 and 255 for themselves,
@@ -449,7 +477,12 @@ pub fn serve(cfg: &ServeConfig, stop: Arc<AtomicBool>) -> Result<ServeSummary, S
     if cfg.status_line {
         println!();
     }
-    Ok(ServeSummary { sim_time_s: Instant::from_micros(k * PERIOD_US).as_secs_f64(), timing: pacer.stats() })
+    let links = plumb_mavlink::Link::ALL.map(|l| LinkSummary::of(ap.endpoint().stats(l)));
+    Ok(ServeSummary {
+        sim_time_s: Instant::from_micros(k * PERIOD_US).as_secs_f64(),
+        timing: pacer.stats(),
+        links,
+    })
 }
 
 /// What the ULog shows of one serve tick: the autopilot's estimate (as its telemetry) and the

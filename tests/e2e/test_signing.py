@@ -15,6 +15,7 @@ from test_pymavlink import M, Link
 KEY = bytes(range(32))
 N = 1000
 BATCH = 10
+BATCH_WAIT_S = 3.0
 UNKNOWN_CMD = 31000  # MAV_CMD_WAYPOINT_USER_1: answered UNSUPPORTED, changes nothing
 
 
@@ -48,16 +49,19 @@ def acks_for(link, frames, refused=False):
             while (a := link.m.recv_match(type="COMMAND_ACK", blocking=False)) is not None:
                 got += a.command == UNKNOWN_CMD
         frames = []
+    # Each batch waits for its own ACKs (up to BATCH_WAIT_S) before the next is sent: a vehicle
+    # stalled by a loaded machine must not get two batches in one tick, where the sender's reply
+    # share (REPLY_QUOTA_BYTES, ~14 signed ACKs) would drop the excess by design.
     for i in range(0, len(frames), BATCH):
-        for f in frames[i:i + BATCH]:
+        batch = frames[i:i + BATCH]
+        for f in batch:
             port.sendto(f, dest)
-        end = time.monotonic() + 0.3
-        while time.monotonic() < end:
+        want = got + len(batch)
+        end = time.monotonic() + BATCH_WAIT_S
+        while time.monotonic() < end and got < want:
             a = link.m.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.05)
             if a is not None and a.command == UNKNOWN_CMD:
                 got += 1
-                if got % BATCH == 0:
-                    break
     # Stragglers.
     end = time.monotonic() + 1.0
     while time.monotonic() < end:
@@ -212,5 +216,5 @@ def test_the_key_set_by_setup_signing_survives_a_restart_through_the_key_store(v
         "unsigned": acks_for(link2, unsigned, refused=True),
     }
     print(f"\nafter a restart from the key store, accepted of {n}: {got}")
-    assert got == {"new key": n, "old key": 0, "unsigned": 0}, out
+    assert got == {"new key": n, "old key": 0, "unsigned": 0}, out + v2.stop()
     assert link2.m.mav.signing.badsig_count == 0 and link2.m.mav.signing.goodsig_count > 0
