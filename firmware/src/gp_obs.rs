@@ -18,8 +18,9 @@
 //!   model does not explain (cable pull, mass mismatch, wind). The correction is subtracted from
 //!   the specific-thrust command, `f_d ← f_d − K_GP ŷ`, `K_GP = diag(k_xy, k_xy, 1)`: this is
 //!   eq. 54 (`u = u₀ + y_GP`) expressed before the thrust/attitude conversion.
-//! - **Effectiveness** (paper eq. 52–53, sheet (3.13)–(3.14)): `ζ = Δa₀/Δa_T,0`, accepted only
-//!   when `|Δa_T,0| > ε_u` (eq. 53 with the absolute value). The GP learns `ζ − 1` (so that its
+//! - **Effectiveness** (paper eq. 52–53, sheet (3.13)–(3.14)): `ζ = Δa₀/Δa_T,0`, the increments
+//!   taken over [`EFF_SPAN`] periods (not one: see there), accepted only when `|Δa_T,0| > ε_u`
+//!   (eq. 53 with the absolute value) and `ζ` lies within what the GP may predict. The GP learns `ζ − 1` (so that its
 //!   zero prior is the nominal effectiveness) and `Ĝ = 1 + μ`, clamped to `[0.3, 3]`, divides the
 //!   increment of the IBKS law or the command of PID/IBS. For IBKS this is the GP's proper role:
 //!   the incremental law already cancels the residual through `a₀`, so a residual correction on
@@ -132,6 +133,15 @@ pub struct GpStats {
     pub basis: [u16; 3],
 }
 
+/// The effectiveness sample's increments span this many periods: `ζ = (a₀,k − a₀,k−S) /
+/// (a_T,0,k − a_T,0,k−S)`. Over one period the increments of a point hold are the loop's
+/// answer to sensor noise, and the command of step k answers the noise of sample k−1, which
+/// `a₀,k − a₀,k−1` also holds: the ratio is biased upward (realistic sensors in wind taught
+/// North 1.2–2.0, true 1, and `ibks-sogp` did up to 8 % worse than `ibks`). Over S periods
+/// a commanded change grows S-fold while the accelerometer's noise in `Δa₀` does not, and the
+/// noise sample shared with the command is one of S.
+pub const EFF_SPAN: usize = 5;
+
 /// Smallest and largest learned effectiveness relative to nominal (sheet (3.14)).
 const EFF_MIN: f32 = 0.3;
 const EFF_MAX: f32 = 3.0;
@@ -171,7 +181,11 @@ fn sogp_config(cfg: &GpConfig, axis: usize) -> SogpConfig<GP_INPUTS> {
 pub struct GpObserver<const N: usize> {
     gps: [Sogp<N, GP_INPUTS, GpScalar>; 3],
     cfg: GpConfig,
-    prev: Option<(Vector3<f32>, Vector3<f32>)>,
+    /// The last [`EFF_SPAN`] `(a₀, a_T,0)` pairs, oldest at `prev_head` once full.
+    prev: [(Vector3<f32>, Vector3<f32>); EFF_SPAN],
+    /// How many of `prev` are filled (0..=EFF_SPAN).
+    prev_len: usize,
+    prev_head: usize,
     stats: GpStats,
     /// The latest accepted sample of each axis, not yet learned (see the module doc).
     queued: [Option<([f32; GP_INPUTS], f32)>; 3],
@@ -192,7 +206,9 @@ impl<const N: usize> GpObserver<N> {
         Ok(Self {
             gps: [mk(0)?, mk(1)?, mk(2)?],
             cfg: *cfg,
-            prev: None,
+            prev: [(Vector3::zeros(), Vector3::zeros()); EFF_SPAN],
+            prev_len: 0,
+            prev_head: 0,
             stats: GpStats::default(),
             queued: [None; 3],
             turn: 0,
@@ -210,7 +226,7 @@ impl<const N: usize> GpObserver<N> {
             gp.reconfigure(sogp_config(cfg, axis)).map_err(|_| GpConfigError)?;
         }
         self.cfg = *cfg;
-        self.prev = None;
+        self.prev_len = 0;
         self.queued = [None; 3];
         self.turn = 0;
         self.stats.basis = [0; 3];
@@ -227,7 +243,7 @@ impl<const N: usize> GpObserver<N> {
         for gp in &mut self.gps {
             gp.reset();
         }
-        self.prev = None;
+        self.prev_len = 0;
         self.queued = [None; 3];
         self.turn = 0;
         self.stats.basis = [0; 3];
@@ -340,20 +356,29 @@ impl<const N: usize> GpObserver<N> {
             let mu = self.predict(axis, xa).unwrap_or(0.0);
             g[axis] = clamp(1.0 + mu, EFF_MIN, EFF_MAX);
         }
-        if let (true, Some((a_prev, u_prev))) = (train, self.prev) {
+        // The pair EFF_SPAN periods back (the oldest in the ring, once it is full).
+        let oldest = self.prev.get(self.prev_head).copied().filter(|_| self.prev_len == EFF_SPAN);
+        if let (true, Some((a_prev, u_prev))) = (train, oldest) {
             let da = a0 - a_prev;
             let du = at0 - u_prev;
             for (axis, xa) in x.iter().enumerate() {
                 if du[axis].abs() > self.cfg.eps_u_m_s2 {
                     let zeta = da[axis] / du[axis];
-                    // A bounded target: the ratio of two small increments can be wild.
-                    let target = clamp(zeta - 1.0, EFF_MIN - 1.0, EFF_MAX - 1.0);
-                    self.queue(axis, xa, target);
+                    // A ratio outside what the GP may predict measures a disturbance's change
+                    // or noise, not the effectiveness: refused (clamped, it pulled the GP to
+                    // the bounds).
+                    if (EFF_MIN..=EFF_MAX).contains(&zeta) {
+                        self.queue(axis, xa, zeta - 1.0);
+                    }
                 }
             }
         }
         self.work(train);
-        self.prev = Some((*a0, *at0));
+        if let Some(slot) = self.prev.get_mut(self.prev_head) {
+            *slot = (*a0, *at0);
+        }
+        self.prev_head = (self.prev_head + 1) % EFF_SPAN;
+        self.prev_len = (self.prev_len + 1).min(EFF_SPAN);
         if g.iter().all(|v| v.is_finite()) { g } else { Vector3::repeat(1.0) }
     }
 }
@@ -404,6 +429,52 @@ mod tests {
         for axis in 0..3 {
             assert!((g[axis] - ratio).abs() < 0.05, "axis {axis}: {}", g[axis]);
         }
+    }
+
+    /// A point hold with a noisy accelerometer under an incremental law (the command cancels
+    /// the measured acceleration, through a first-order motor): every increment of the thrust
+    /// answers noise that the acceleration increment also holds, so `ζ` is biased upward. For
+    /// this loop (`u_k = ρ u_k−1 − α n_k−1`, `ρ = 1 − α`) the bias of the S-period ratio is, in
+    /// closed form, `E[Δa Δu]/E[Δu²] − 1 = ρ^(S−1) (1 − ρ²) / (2α (1 − ρ^S))`: 4.5 over one
+    /// period, 0.55 over [`EFF_SPAN`] = 5. What the GP learns (true effectiveness 1) must be
+    /// above 1 and within that bound (the ε_u threshold and the refusal of ratios outside
+    /// [0.3, 3] only lower it; a misaligned span would not).
+    #[test]
+    fn effectiveness_of_a_noisy_hold_is_biased_no_more_than_its_span_allows() {
+        let alpha = 0.2f32;
+        let rho = 1.0 - alpha;
+        let bias = |s: i32| rho.powi(s - 1) * (1.0 - rho * rho) / (2.0 * alpha * (1.0 - rho.powi(s)));
+        assert!((bias(1) - 4.5).abs() < 1e-3 && bias(EFF_SPAN as i32) < 0.6);
+        let mut obs = GpObserver::<16>::new(&config(2.0)).unwrap();
+        let mut rng = 0x2545_f491_4f6c_dd1du64;
+        let mut noise = || {
+            let mut s = 0.0f32;
+            for _ in 0..12 {
+                rng ^= rng << 13;
+                rng ^= rng >> 7;
+                rng ^= rng << 17;
+                s += (rng >> 40) as f32 / (1u64 << 24) as f32;
+            }
+            0.1 * (s - 6.0)
+        };
+        let (mut u, mut cmd) = (0.0f32, 0.0f32);
+        let mut g = Vector3::repeat(1.0);
+        for _ in 0..3000 {
+            // Motor lag 50 ms at 10 ms; the achieved thrust is what the core's model knows.
+            u += (cmd - u) * alpha;
+            let a = u + noise();
+            let at0 = Vector3::new(u, 0.0, -GRAVITY_M_S2);
+            g = obs.effectiveness_step(&[[0.0; GP_INPUTS]; 3], &Vector3::new(a, 0.0, 0.0), &at0, true);
+            // Incremental hold: cancel the measured acceleration.
+            cmd = u - a;
+        }
+        assert!(obs.stats().basis[0] >= 1, "it learned something on x");
+        let learned = g.x - 1.0;
+        assert!(
+            learned > 0.0 && learned <= bias(EFF_SPAN as i32) + 0.05,
+            "learned bias {learned}, closed form at {EFF_SPAN} periods {}",
+            bias(EFF_SPAN as i32)
+        );
     }
 
     #[test]
