@@ -259,6 +259,7 @@ impl Gains {
             k_xy: v(P::PLB_GP_KXY),
             y_max_m_s2: Vector3::new(v(P::PLB_GP_YMAX_XY), v(P::PLB_GP_YMAX_XY), v(P::PLB_GP_YMAX_Z)),
             eps_u_m_s2: v(P::PLB_GP_EPS_U),
+            eff_span: v(P::PLB_GP_ESPAN) as usize,
         };
         let swing = SwingGains {
             damping: v(P::PLB_SW_DAMP) >= 0.5,

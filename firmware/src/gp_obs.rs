@@ -19,7 +19,7 @@
 //!   the specific-thrust command, `f_d ← f_d − K_GP ŷ`, `K_GP = diag(k_xy, k_xy, 1)`: this is
 //!   eq. 54 (`u = u₀ + y_GP`) expressed before the thrust/attitude conversion.
 //! - **Effectiveness** (paper eq. 52–53, sheet (3.13)–(3.14)): `ζ = Δa₀/Δa_T,0`, the increments
-//!   taken over [`EFF_SPAN`] periods (not one: see there), accepted only when `|Δa_T,0| > ε_u`
+//!   taken over `PLB_GP_ESPAN` periods (not one: see [`EFF_SPAN_MAX`]), accepted only when `|Δa_T,0| > ε_u`
 //!   (eq. 53 with the absolute value) and `ζ` lies within what the GP may predict. The GP learns `ζ − 1` (so that its
 //!   zero prior is the nominal effectiveness) and `Ĝ = 1 + μ`, clamped to `[0.3, 3]`, divides the
 //!   increment of the IBKS law or the command of PID/IBS. For IBKS this is the GP's proper role:
@@ -114,8 +114,10 @@ pub struct GpConfig {
     pub k_xy: f32,
     /// Bound of |ŷ| per axis \[m/s²\].
     pub y_max_m_s2: Vector3<f32>,
-    /// Smallest |Δa_T,0| of an effectiveness sample \[m/s²\].
+    /// Smallest |Δa_T,0| of an effectiveness sample \[m/s²\] (over its span).
     pub eps_u_m_s2: f32,
+    /// Periods an effectiveness sample's increments span, 1..=[`EFF_SPAN_MAX`].
+    pub eff_span: usize,
 }
 
 /// Counters of the observer, for telemetry.
@@ -133,14 +135,16 @@ pub struct GpStats {
     pub basis: [u16; 3],
 }
 
-/// The effectiveness sample's increments span this many periods: `ζ = (a₀,k − a₀,k−S) /
-/// (a_T,0,k − a_T,0,k−S)`. Over one period the increments of a point hold are the loop's
-/// answer to sensor noise, and the command of step k answers the noise of sample k−1, which
-/// `a₀,k − a₀,k−1` also holds: the ratio is biased upward (realistic sensors in wind taught
-/// North 1.2–2.0, true 1, and `ibks-sogp` did up to 8 % worse than `ibks`). Over S periods
-/// a commanded change grows S-fold while the accelerometer's noise in `Δa₀` does not, and the
-/// noise sample shared with the command is one of S.
-pub const EFF_SPAN: usize = 5;
+/// Longest span of an effectiveness sample's increments \[periods\] (`PLB_GP_ESPAN`, default 5):
+/// `ζ = (a₀,k − a₀,k−S) / (a_T,0,k − a_T,0,k−S)`. Over one period the increments of a point
+/// hold are the loop's answer to sensor noise, and the command of step k answers the noise of
+/// sample k−1, which `a₀,k − a₀,k−1` also holds: the ratio is biased upward (realistic sensors
+/// in wind taught North 1.2–2.0, true 1, and `ibks-sogp` did up to 8 % worse than `ibks`).
+/// Over S periods a commanded change grows S-fold while the accelerometer's noise in `Δa₀`
+/// does not, and the noise sample shared with the command is one of S; a longer span lets more
+/// of a disturbance's own change in (the ranges sweep: 5 periods best, 10 worse). The ring of
+/// past pairs holds this many: 10 × 24 bytes.
+pub const EFF_SPAN_MAX: usize = 10;
 
 /// Smallest and largest learned effectiveness relative to nominal (sheet (3.14)).
 const EFF_MIN: f32 = 0.3;
@@ -181,9 +185,9 @@ fn sogp_config(cfg: &GpConfig, axis: usize) -> SogpConfig<GP_INPUTS> {
 pub struct GpObserver<const N: usize> {
     gps: [Sogp<N, GP_INPUTS, GpScalar>; 3],
     cfg: GpConfig,
-    /// The last [`EFF_SPAN`] `(a₀, a_T,0)` pairs, oldest at `prev_head` once full.
-    prev: [(Vector3<f32>, Vector3<f32>); EFF_SPAN],
-    /// How many of `prev` are filled (0..=EFF_SPAN).
+    /// The last [`EFF_SPAN_MAX`] `(a₀, a_T,0)` pairs; `prev_head` is the next to write.
+    prev: [(Vector3<f32>, Vector3<f32>); EFF_SPAN_MAX],
+    /// How many of `prev` are filled (0..=EFF_SPAN_MAX).
     prev_len: usize,
     prev_head: usize,
     stats: GpStats,
@@ -206,7 +210,7 @@ impl<const N: usize> GpObserver<N> {
         Ok(Self {
             gps: [mk(0)?, mk(1)?, mk(2)?],
             cfg: *cfg,
-            prev: [(Vector3::zeros(), Vector3::zeros()); EFF_SPAN],
+            prev: [(Vector3::zeros(), Vector3::zeros()); EFF_SPAN_MAX],
             prev_len: 0,
             prev_head: 0,
             stats: GpStats::default(),
@@ -356,8 +360,10 @@ impl<const N: usize> GpObserver<N> {
             let mu = self.predict(axis, xa).unwrap_or(0.0);
             g[axis] = clamp(1.0 + mu, EFF_MIN, EFF_MAX);
         }
-        // The pair EFF_SPAN periods back (the oldest in the ring, once it is full).
-        let oldest = self.prev.get(self.prev_head).copied().filter(|_| self.prev_len == EFF_SPAN);
+        // The pair `span` periods back.
+        let span = self.cfg.eff_span.clamp(1, EFF_SPAN_MAX);
+        let back = (self.prev_head + EFF_SPAN_MAX - span) % EFF_SPAN_MAX;
+        let oldest = self.prev.get(back).copied().filter(|_| self.prev_len >= span);
         if let (true, Some((a_prev, u_prev))) = (train, oldest) {
             let da = a0 - a_prev;
             let du = at0 - u_prev;
@@ -377,8 +383,8 @@ impl<const N: usize> GpObserver<N> {
         if let Some(slot) = self.prev.get_mut(self.prev_head) {
             *slot = (*a0, *at0);
         }
-        self.prev_head = (self.prev_head + 1) % EFF_SPAN;
-        self.prev_len = (self.prev_len + 1).min(EFF_SPAN);
+        self.prev_head = (self.prev_head + 1) % EFF_SPAN_MAX;
+        self.prev_len = (self.prev_len + 1).min(EFF_SPAN_MAX);
         if g.iter().all(|v| v.is_finite()) { g } else { Vector3::repeat(1.0) }
     }
 }
@@ -431,21 +437,15 @@ mod tests {
         }
     }
 
-    /// A point hold with a noisy accelerometer under an incremental law (the command cancels
-    /// the measured acceleration, through a first-order motor): every increment of the thrust
-    /// answers noise that the acceleration increment also holds, so `ζ` is biased upward. For
-    /// this loop (`u_k = ρ u_k−1 − α n_k−1`, `ρ = 1 − α`) the bias of the S-period ratio is, in
-    /// closed form, `E[Δa Δu]/E[Δu²] − 1 = ρ^(S−1) (1 − ρ²) / (2α (1 − ρ^S))`: 4.5 over one
-    /// period, 0.55 over [`EFF_SPAN`] = 5. What the GP learns (true effectiveness 1) must be
-    /// above 1 and within that bound (the ε_u threshold and the refusal of ratios outside
-    /// [0.3, 3] only lower it; a misaligned span would not).
-    #[test]
-    fn effectiveness_of_a_noisy_hold_is_biased_no_more_than_its_span_allows() {
-        let alpha = 0.2f32;
-        let rho = 1.0 - alpha;
-        let bias = |s: i32| rho.powi(s - 1) * (1.0 - rho * rho) / (2.0 * alpha * (1.0 - rho.powi(s)));
-        assert!((bias(1) - 4.5).abs() < 1e-3 && bias(EFF_SPAN as i32) < 0.6);
-        let mut obs = GpObserver::<16>::new(&config(2.0)).unwrap();
+    /// The effectiveness a point hold teaches, with a noisy accelerometer under an incremental
+    /// law (the command cancels the measured acceleration, through a first-order motor), over
+    /// increments of `span` periods, with a threshold ε_u both spans pass (0.02 m/s²: the
+    /// hold's one-period increments are about 0.03). The true effectiveness is 1.
+    fn hold_teaches(span: usize) -> f32 {
+        let mut cfg = config(2.0);
+        cfg.eff_span = span;
+        cfg.eps_u_m_s2 = 0.02;
+        let mut obs = GpObserver::<16>::new(&cfg).unwrap();
         let mut rng = 0x2545_f491_4f6c_dd1du64;
         let mut noise = || {
             let mut s = 0.0f32;
@@ -461,20 +461,34 @@ mod tests {
         let mut g = Vector3::repeat(1.0);
         for _ in 0..3000 {
             // Motor lag 50 ms at 10 ms; the achieved thrust is what the core's model knows.
-            u += (cmd - u) * alpha;
+            u += (cmd - u) * 0.2;
             let a = u + noise();
             let at0 = Vector3::new(u, 0.0, -GRAVITY_M_S2);
             g = obs.effectiveness_step(&[[0.0; GP_INPUTS]; 3], &Vector3::new(a, 0.0, 0.0), &at0, true);
             // Incremental hold: cancel the measured acceleration.
             cmd = u - a;
         }
-        assert!(obs.stats().basis[0] >= 1, "it learned something on x");
-        let learned = g.x - 1.0;
-        assert!(
-            learned > 0.0 && learned <= bias(EFF_SPAN as i32) + 0.05,
-            "learned bias {learned}, closed form at {EFF_SPAN} periods {}",
-            bias(EFF_SPAN as i32)
-        );
+        assert!(obs.stats().basis[0] >= 1, "span {span}: it learned something on x");
+        g.x
+    }
+
+    /// Every thrust increment of a point hold answers noise the acceleration increment also
+    /// holds, so `ζ` is biased upward. For this loop (`u_k = ρ u_k−1 − α n_k−1`, `ρ = 1 − α`)
+    /// the bias of the S-period slope is, in closed form, `ρ^(S−1) (1 − ρ²) / (2α (1 − ρ^S))`:
+    /// 4.5 over one period, 0.55 over five. The GP averages ratios and refuses those outside
+    /// [0.3, 3], which caps the one-period bias near 1; over the default span it must be above
+    /// zero (the analysis's sign), within the closed form's 0.55 and under half the one-period
+    /// figure. (A high ε_u selects the largest noise answers and raises it: 1.1 at 0.1 m/s².)
+    #[test]
+    fn effectiveness_of_a_noisy_hold_is_less_biased_over_a_longer_span() {
+        let rho = 0.8f32;
+        let bias = |s: i32| rho.powi(s - 1) * (1.0 - rho * rho) / (2.0 * 0.2 * (1.0 - rho.powi(s)));
+        assert!((bias(1) - 4.5).abs() < 1e-3 && (bias(5) - 0.548).abs() < 1e-3);
+        let span = config(2.0).eff_span;
+        assert_eq!(span, 5, "the default span");
+        let (one, long) = (hold_teaches(1) - 1.0, hold_teaches(span) - 1.0);
+        assert!(one > 0.0 && long > 0.0, "biased upward: {one}, {long}");
+        assert!(long <= bias(5) + 0.05 && long < one / 2.0, "over {span} periods {long}, over one {one}");
     }
 
     #[test]

@@ -256,8 +256,12 @@ params! {
     PLB_GP_YMAX_XY: Float = 0.3 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 20.0, law;
     /// Bound of the vertical GP correction.
     PLB_GP_YMAX_Z: Float = 1.0 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 30.0, law;
-    /// Smallest |delta u| accepted for an effectiveness sample (eq. 53 with the absolute value).
-    PLB_GP_EPS_U: Float = 0.05, unit "m/s^2", min 1e-4, max 10.0, law;
+    /// Smallest |delta u| accepted for an effectiveness sample (eq. 53 with the absolute value),
+    /// the increment over the sample's span (PLB_GP_ESPAN).
+    PLB_GP_EPS_U: Float = 0.1, unit "m/s^2", min 1e-4, max 10.0, law;
+    /// Periods an effectiveness sample's increments span: over one, a point hold's increments
+    /// answer sensor noise and bias the learned effectiveness upward (gp_obs::EFF_SPAN_MAX).
+    PLB_GP_ESPAN: Int = 5.0, unit "", min 1.0, max 10.0, law;
 
     /// Payload-swing damping (swing-rate feedback from the IMU residual): 0 off, 1 on.
     PLB_SW_DAMP: Int = 1.0, unit "", min 0.0, max 1.0, hover;
