@@ -14,7 +14,8 @@ use crate::math::{GRAVITY_M_S2, clamp, finite3, fmax, fmin, sat, sin_cos};
 pub struct ThrustAttLimits {
     /// Mass the controllers assume, m_hat \[kg\].
     pub mass_kg: f32,
-    /// Per-axis tilt limit for roll and pitch \[rad\] (the paper's ±30°).
+    /// Tilt limit of the thrust from the vertical \[rad\] (PX4's MPC_TILTMAX_AIR: the whole
+    /// tilt; the paper's ±30° was per axis).
     pub tilt_max_rad: f32,
     /// Smallest total thrust \[N\] (4 f_min).
     pub thrust_min_n: f32,
@@ -58,7 +59,20 @@ pub fn thrust_attitude(
         };
     }
     // (2.20) force upward thrust.
-    let f = Vector3::new(f_d_ned_m_s2.x, f_d_ned_m_s2.y, fmin(f_d_ned_m_s2.z, -MIN_UP_SPECIFIC_THRUST_M_S2));
+    let mut f =
+        Vector3::new(f_d_ned_m_s2.x, f_d_ned_m_s2.y, fmin(f_d_ned_m_s2.z, -MIN_UP_SPECIFIC_THRUST_M_S2));
+    // (2.23) the tilt limit, on the thrust's whole tilt from the vertical as PX4's
+    // MPC_TILTMAX_AIR: the horizontal part is shortened, its direction and the vertical part
+    // kept (altitude first). The paper's per-axis ±30° let a diagonal command tilt to 39°.
+    let (s_max, c_max) = sin_cos(lim.tilt_max_rad);
+    let f_h = f.xy().norm();
+    let f_h_max = -f.z * s_max / fmax(c_max, 1e-6);
+    let tilt_limited = f_h > f_h_max;
+    if tilt_limited {
+        let k = f_h_max / f_h;
+        f.x *= k;
+        f.y *= k;
+    }
     // (2.21) into the yaw frame.
     let (s_psi, c_psi) = sin_cos(yaw_rad);
     let fx = c_psi * f.x + s_psi * f.y;
@@ -67,10 +81,9 @@ pub fn thrust_attitude(
     // (2.22) |f| ≥ 0.2 g > 0 here, so the division is safe.
     let phi = libm::asinf(clamp(fy / norm, -1.0, 1.0));
     let theta = libm::atan2f(-fx, -f.z);
-    // (2.23) per-axis tilt limit (the paper's ±30°).
+    // Each angle is within the whole tilt; the bound only guards rounding.
     let phi_c = sat(phi, lim.tilt_max_rad);
     let theta_c = sat(theta, lim.tilt_max_rad);
-    let tilt_limited = phi_c != phi || theta_c != theta;
     // (2.24) altitude priority: compensate the measured tilt, bounded at 45°.
     let r33 = if r33_measured.is_finite() { r33_measured } else { 1.0 };
     let thrust = lim.mass_kg * (-f.z) / fmax(r33, MIN_TILT_COMPENSATION);
@@ -87,6 +100,7 @@ pub fn thrust_attitude(
 mod tests {
     use super::*;
     use crate::math::{e3, quat_from_euler};
+    use nalgebra::Vector2;
 
     const LIM: ThrustAttLimits = ThrustAttLimits {
         mass_kg: 17.0,
@@ -132,6 +146,26 @@ mod tests {
             assert!(c.tilt_limited);
             assert!(c.thrust_n >= LIM.thrust_min_n && c.thrust_n <= LIM.thrust_max_n);
         }
+    }
+
+    /// The whole tilt, not each angle, is bounded: a diagonal command at 45° of heading is cut
+    /// to the limit along its own direction (roll and pitch each 30° made 39° of tilt); a
+    /// command inside the limit passes unchanged.
+    #[test]
+    fn the_tilt_limit_bounds_the_whole_tilt_along_the_commands_direction() {
+        for (x, y, yaw) in [(20.0f32, 20.0f32, 0.0f32), (-15.0, 30.0, 0.4), (1e5, -1e5, -2.0)] {
+            let c = thrust_attitude(&Vector3::new(x, y, -GRAVITY_M_S2), yaw, 1.0, &LIM);
+            let up = quat_from_euler(&c.euler_rad) * (-e3());
+            let tilt = libm::acosf(clamp(-up.z, -1.0, 1.0));
+            assert!(c.tilt_limited && (tilt - LIM.tilt_max_rad).abs() < 1e-4, "tilt {tilt}");
+            // Same horizontal direction as the command.
+            let dir = Vector2::new(x, y).normalize();
+            assert!((Vector2::new(up.x, up.y).normalize() - dir).norm() < 1e-4);
+        }
+        let inside = Vector3::new(3.0, -3.0, -GRAVITY_M_S2);
+        let c = thrust_attitude(&inside, 0.0, 1.0, &LIM);
+        let up = quat_from_euler(&c.euler_rad) * (-e3());
+        assert!(!c.tilt_limited && (up - inside / inside.norm()).norm() < 1e-5);
     }
 
     #[test]
