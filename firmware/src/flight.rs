@@ -568,10 +568,14 @@ impl<const N: usize> FlightCore<N> {
         let f_d = match g.controller.law() {
             PositionLaw::Ibks => {
                 // The increment must not cancel the swinging part of the cable's pull (see
-                // `swing`): that cancellation is what leaves IBKS's payload swinging.
+                // `swing`): that cancellation is what leaves IBKS's payload swinging. Its
+                // steady part (a payload hanging off the vertical in wind) it cancels like any
+                // steady force; left in, it held the vehicle 0.18–0.22 m off its point in
+                // 8 m/s of wind with 15 kg. (The one-period `swing_pull` is too quick: it let
+                // the increment cancel the last swing, 0.8° left after a step instead of 0.1°.)
                 let mut est_i = est_fb;
                 if g.swing.damping {
-                    let p = swing.cable_pull();
+                    let p = swing.unsteady_pull();
                     est_i.acc_ned_m_s2 -= Vector3::new(p.x, p.y, 0.0);
                 }
                 // The generator knows its acceleration: hand IBKS the reference velocity advanced

@@ -181,6 +181,9 @@ pub struct SwingEstimate {
     pub q_dot_ref: Vector2<f32>,
     /// The slow part of `q − q_ref` (low-pass over one period): steady angles (wind, drag).
     pub dev_slow: Vector2<f32>,
+    /// The steady angle: `q` through a low-pass of [`STEADY_ANGLE_S`], too slow to hold any
+    /// swing (a payload hanging off the vertical in wind), learned while the reference holds.
+    pub q_steady: Vector2<f32>,
 }
 
 impl SwingEstimate {
@@ -194,6 +197,13 @@ impl SwingEstimate {
     /// The whole horizontal pull of the cable as the observer explains it \[m/s², North, East\].
     pub fn cable_pull(&self) -> Vector2<f32> {
         self.q * (self.pull_m_s2 * self.gate)
+    }
+
+    /// The cable's pull but its steady part [`Self::q_steady`] \[m/s², North, East\]: what an
+    /// incremental law must not cancel (it would cancel the damping), while it keeps cancelling
+    /// a steady pull like any steady force.
+    pub fn unsteady_pull(&self) -> Vector2<f32> {
+        (self.q - self.q_steady) * (self.pull_m_s2 * self.gate)
     }
 
     /// The swing the damper acts on: angle and rate apart from what the reference asks for
@@ -298,14 +308,29 @@ impl SwingObserver {
                     - acc_ref / l);
         let q_ref = self.est.q_ref + dt_s * q_dot_ref;
         let dev_slow = self.est.dev_slow + lp * (q - q_ref - self.est.dev_slow);
-        let est = SwingEstimate { q, q_dot, q_meas, gate, pull_m_s2: norm, q_ref, q_dot_ref, dev_slow };
-        if [q, q_dot, q_ref, q_dot_ref, dev_slow].iter().all(|v| v.iter().all(|x| x.is_finite())) {
+        // Learned only while the reference holds (its pendulum at rest): a move's trailing
+        // angle is not a steady one.
+        let holding = q_ref.norm() < REF_AT_REST && q_dot_ref.norm() < REF_AT_REST;
+        let q_steady = if holding {
+            self.est.q_steady + (q - self.est.q_steady) * (dt_s / (STEADY_ANGLE_S + dt_s))
+        } else {
+            self.est.q_steady
+        };
+        let est =
+            SwingEstimate { q, q_dot, q_meas, gate, pull_m_s2: norm, q_ref, q_dot_ref, dev_slow, q_steady };
+        if [q, q_dot, q_ref, q_dot_ref, dev_slow, q_steady].iter().all(|v| v.iter().all(|x| x.is_finite())) {
             self.est = est;
         } else {
             self.reset();
         }
     }
 }
+
+/// Time constant of [`SwingEstimate::q_steady`] \[s\]: above the longest pendulum period
+/// the core flies (3.6 s at 3.2 m), so a swing barely shows in it.
+pub const STEADY_ANGLE_S: f32 = 5.0;
+/// The reference pendulum is at rest below this angle \[-\] and rate \[1/s\] (0.6°).
+const REF_AT_REST: f32 = 0.01;
 
 /// Natural frequency and damping of the state-variable filter of [`CableEstimator`] \[rad/s\]:
 /// above every pendulum it must see (√(g/0.1 m) = 9.9 rad/s), below the noise.

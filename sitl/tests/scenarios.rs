@@ -105,3 +105,26 @@ fn golden_trajectory_payload_step_x_ibks_sogp() {
         panic!("trajectory changed from the golden file (first differing line: {first:?}); bless on purpose");
     }
 }
+
+/// IBKS holds its point against a payload hanging off the vertical in steady wind: its
+/// increment cancels any steady force, the cable's steady pull included (only the swinging part
+/// is left to the damper). 15 kg on 0.3 m in 8 m/s from 45°, ideal sensors, the altitude step
+/// (no horizontal command): the payload's drag (0.05 kg/m · 64 m²/s² = 3.2 N) pulls the vehicle
+/// 0.19 m/s² sideways; with that pull left in the residual IBKS ended 0.18–0.22 m off its point
+/// (the ranges sweep; 0.02–0.06 m now).
+#[test]
+fn ibks_cancels_the_steady_pull_of_a_payload_hanging_in_wind() {
+    for controller in [Controller::Ibks, Controller::IbksSogp] {
+        let mut spec = RunSpec::new(ScenarioName::PayloadStepZ, controller);
+        spec.set_payload_kg(15.0);
+        spec.plant.cable_m = 0.3;
+        spec.params.push((plumb_firmware::params::ParamId::PLB_SW_L, 0.3));
+        spec.wind = plumb_sitl::wind::WindConfig::from_speed_dir(8.0, 45.0, 0.0);
+        let s = run(&spec).unwrap().summary;
+        assert!(
+            s.final_pos_error_m.horizontal <= 0.1,
+            "{controller:?}: {} m off its point",
+            s.final_pos_error_m.horizontal
+        );
+    }
+}
