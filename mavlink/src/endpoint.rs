@@ -10,8 +10,7 @@
 #![allow(deprecated)]
 
 use crate::frame::{
-    Frame, FrameReader, FrameWriter, MAX_PAYLOAD_LEN, MAX_RX_FRAME_LEN, MAX_TX_FRAME_LEN, ReaderStats,
-    sign_frame, v2_frame_len,
+    Frame, FrameReader, FrameWriter, MAX_RX_FRAME_LEN, ReaderStats, sign_frame, v2_frame_len,
 };
 use crate::services;
 use crate::signing::{
@@ -146,48 +145,62 @@ pub(crate) fn bump(counter: &mut u32) {
     *counter = counter.saturating_add(1);
 }
 
-/// Serialise one of the messages the endpoint sends: `(id, CRC_EXTRA, payload length)`.
+/// Serialise one of the messages the endpoint sends: `(id, CRC_EXTRA, payload length)`, and
+/// [`MAX_SENT_LEN`], the largest of their payloads (the buffer `push` serialises into: zeroing
+/// 255 bytes for each message sent was a tenth of a busy tick's transmit).
 ///
 /// Matching only these (rather than `MavMessage::ser` over the whole dialect) keeps the other
 /// ~200 serialisers out of the firmware (~14 KB of Cortex-M4 code). `None` for anything else,
 /// which the endpoint never builds.
-fn serialize_sent(msg: &MavMessage, payload: &mut [u8; MAX_PAYLOAD_LEN]) -> Option<(u32, u8, usize)> {
-    macro_rules! ser {
-        ($($variant:ident => $data:ident),+ $(,)?) => {
+macro_rules! sent_messages {
+    ($($variant:ident => $data:ident),+ $(,)?) => {
+        /// The largest payload of the messages [`serialize_sent`] writes \[bytes\].
+        const MAX_SENT_LEN: usize = {
+            let mut m = 0;
+            $(if mav::$data::ENCODED_LEN > m {
+                m = mav::$data::ENCODED_LEN;
+            })+
+            m
+        };
+
+        fn serialize_sent(msg: &MavMessage, payload: &mut [u8; MAX_SENT_LEN]) -> Option<(u32, u8, usize)> {
+            // `ser` panics only on a buffer shorter than its message: none is longer than
+            // MAX_SENT_LEN.
             match msg {
                 $(MavMessage::$variant(d) => {
                     Some((mav::$data::ID, mav::$data::EXTRA_CRC, d.ser(MavlinkVersion::V2, payload)))
                 })+
                 _ => None,
             }
-        };
-    }
-    ser!(
-        HEARTBEAT => HEARTBEAT_DATA,
-        SYS_STATUS => SYS_STATUS_DATA,
-        EXTENDED_SYS_STATE => EXTENDED_SYS_STATE_DATA,
-        ATTITUDE => ATTITUDE_DATA,
-        ATTITUDE_QUATERNION => ATTITUDE_QUATERNION_DATA,
-        LOCAL_POSITION_NED => LOCAL_POSITION_NED_DATA,
-        GLOBAL_POSITION_INT => GLOBAL_POSITION_INT_DATA,
-        GPS_RAW_INT => GPS_RAW_INT_DATA,
-        HOME_POSITION => HOME_POSITION_DATA,
-        BATTERY_STATUS => BATTERY_STATUS_DATA,
-        VFR_HUD => VFR_HUD_DATA,
-        NAMED_VALUE_FLOAT => NAMED_VALUE_FLOAT_DATA,
-        NAMED_VALUE_INT => NAMED_VALUE_INT_DATA,
-        AUTOPILOT_VERSION => AUTOPILOT_VERSION_DATA,
-        PROTOCOL_VERSION => PROTOCOL_VERSION_DATA,
-        STATUSTEXT => STATUSTEXT_DATA,
-        MISSION_ITEM_REACHED => MISSION_ITEM_REACHED_DATA,
-        MISSION_ITEM_INT => MISSION_ITEM_INT_DATA,
-        MISSION_REQUEST_INT => MISSION_REQUEST_INT_DATA,
-        PARAM_VALUE => PARAM_VALUE_DATA,
-        PARAM_ERROR => PARAM_ERROR_DATA,
-        PING => PING_DATA,
-        SYSTEM_TIME => SYSTEM_TIME_DATA,
-    )
+        }
+    };
 }
+
+sent_messages!(
+    HEARTBEAT => HEARTBEAT_DATA,
+    SYS_STATUS => SYS_STATUS_DATA,
+    EXTENDED_SYS_STATE => EXTENDED_SYS_STATE_DATA,
+    ATTITUDE => ATTITUDE_DATA,
+    ATTITUDE_QUATERNION => ATTITUDE_QUATERNION_DATA,
+    LOCAL_POSITION_NED => LOCAL_POSITION_NED_DATA,
+    GLOBAL_POSITION_INT => GLOBAL_POSITION_INT_DATA,
+    GPS_RAW_INT => GPS_RAW_INT_DATA,
+    HOME_POSITION => HOME_POSITION_DATA,
+    BATTERY_STATUS => BATTERY_STATUS_DATA,
+    VFR_HUD => VFR_HUD_DATA,
+    NAMED_VALUE_FLOAT => NAMED_VALUE_FLOAT_DATA,
+    NAMED_VALUE_INT => NAMED_VALUE_INT_DATA,
+    AUTOPILOT_VERSION => AUTOPILOT_VERSION_DATA,
+    PROTOCOL_VERSION => PROTOCOL_VERSION_DATA,
+    STATUSTEXT => STATUSTEXT_DATA,
+    MISSION_ITEM_REACHED => MISSION_ITEM_REACHED_DATA,
+    MISSION_ITEM_INT => MISSION_ITEM_INT_DATA,
+    MISSION_REQUEST_INT => MISSION_REQUEST_INT_DATA,
+    PARAM_VALUE => PARAM_VALUE_DATA,
+    PARAM_ERROR => PARAM_ERROR_DATA,
+    PING => PING_DATA,
+    SYSTEM_TIME => SYSTEM_TIME_DATA,
+);
 
 /// A stream's state on one link.
 #[derive(Debug, Clone, Copy)]
@@ -278,7 +291,7 @@ impl LinkState {
 
     /// Queue a typed message.
     pub(crate) fn push(&mut self, msg: &MavMessage) {
-        let mut payload = [0u8; MAX_PAYLOAD_LEN];
+        let mut payload = [0u8; MAX_SENT_LEN];
         match serialize_sent(msg, &mut payload) {
             Some((msg_id, extra_crc, len)) if let Some(p) = payload.get(..len) => {
                 self.push_raw(msg_id, extra_crc, p)
@@ -287,25 +300,25 @@ impl LinkState {
         }
     }
 
-    /// Queue a raw payload.
+    /// Queue a raw payload: encoded in place at the end of its queue (no frame buffer to
+    /// zero and then copy over: a tenth of a busy tick's transmit).
     pub(crate) fn push_raw(&mut self, msg_id: u32, extra_crc: u8, payload: &[u8]) {
-        let mut buf = [0u8; MAX_TX_FRAME_LEN];
         let reply = REPLY_IDS.contains(&msg_id);
         if reply && !self.charge_reply(V2_MAX_OVERHEAD + payload.len()) {
             return bump(&mut self.stats.reply_dropped);
         }
-        match self.writer.encode_raw(msg_id, extra_crc, payload, &mut buf) {
-            Some(n) if let Some(frame) = buf.get(..n) => {
-                if !reply {
-                    self.push_frame(frame)
-                } else if self.replies.extend_from_slice(frame).is_ok() {
-                    bump(&mut self.stats.tx_frames);
-                    self.stats.tx_bytes = self.stats.tx_bytes.saturating_add(frame.len() as u32);
-                } else {
-                    bump(&mut self.stats.reply_dropped);
-                }
+        let sent = if reply {
+            encode_into(&mut self.writer, &mut self.replies, msg_id, extra_crc, payload)
+        } else {
+            encode_into(&mut self.writer, &mut self.outbox, msg_id, extra_crc, payload)
+        };
+        match sent {
+            Ok(n) => {
+                bump(&mut self.stats.tx_frames);
+                self.stats.tx_bytes = self.stats.tx_bytes.saturating_add(n as u32);
             }
-            _ => bump(&mut self.stats.tx_dropped),
+            Err(Unsent::Full) if reply => bump(&mut self.stats.reply_dropped),
+            Err(_) => bump(&mut self.stats.tx_dropped),
         }
     }
 
@@ -338,15 +351,6 @@ impl LinkState {
         }
         entry.1 = used as u16;
         true
-    }
-
-    fn push_frame(&mut self, frame: &[u8]) {
-        if self.outbox.extend_from_slice(frame).is_ok() {
-            bump(&mut self.stats.tx_frames);
-            self.stats.tx_bytes = self.stats.tx_bytes.saturating_add(frame.len() as u32);
-        } else {
-            bump(&mut self.stats.tx_dropped);
-        }
     }
 
     /// Queue a typed or raw message.
@@ -386,23 +390,61 @@ impl LinkState {
     }
 }
 
+/// Why [`encode_into`] queued nothing.
+enum Unsent {
+    /// The payload or id cannot be framed (no sequence number used).
+    Invalid,
+    /// The queue has no room for the frame (its sequence number is used all the same, as when
+    /// a frame is lost on the wire).
+    Full,
+}
+
+/// Encode a v2 frame at the end of `queue`; its length.
+fn encode_into<const C: usize>(
+    writer: &mut FrameWriter,
+    queue: &mut heapless::Vec<u8, C>,
+    msg_id: u32,
+    extra_crc: u8,
+    payload: &[u8],
+) -> Result<usize, Unsent> {
+    let n = FrameWriter::frame_len(msg_id, payload).ok_or(Unsent::Invalid)?;
+    let at = queue.len();
+    if queue.resize(at + n, 0).is_err() {
+        writer.skip();
+        return Err(Unsent::Full);
+    }
+    match queue.get_mut(at..).and_then(|out| writer.encode_raw(msg_id, extra_crc, payload, out)) {
+        Some(n) => Ok(n),
+        None => {
+            queue.truncate(at);
+            Err(Unsent::Invalid)
+        }
+    }
+}
+
 /// Pass each frame of `queue` to `sink`, signed for `link` if `signing` is given.
-fn send_frames(queue: &[u8], link: Link, mut signing: Option<&mut Signing>, sink: &mut impl FnMut(&[u8])) {
-    let mut signed = [0u8; MAX_RX_FRAME_LEN];
+fn send_frames(queue: &[u8], link: Link, signing: Option<&mut Signing>, sink: &mut impl FnMut(&[u8])) {
     let mut rest = queue;
+    let Some(sig) = signing else {
+        while let Some(n) = v2_frame_len(rest)
+            && let Some((frame, tail)) = rest.split_at_checked(n)
+        {
+            sink(frame);
+            rest = tail;
+        }
+        return;
+    };
+    // Only a signed link needs the buffer (zeroing it on every flush of an unsigned link cost
+    // more than the flush).
+    let mut signed = [0u8; MAX_RX_FRAME_LEN];
     while let Some(n) = v2_frame_len(rest)
         && let Some((frame, tail)) = rest.split_at_checked(n)
     {
-        match signing.as_deref_mut() {
-            // One link id per link (the spec: it stops cross-link replay).
-            Some(sig) => {
-                if let Some(m) = sign_frame(frame, sig, link.index() as u8, &mut signed)
-                    && let Some(f) = signed.get(..m)
-                {
-                    sink(f);
-                }
-            }
-            None => sink(frame),
+        // One link id per link (the spec: it stops cross-link replay).
+        if let Some(m) = sign_frame(frame, sig, link.index() as u8, &mut signed)
+            && let Some(f) = signed.get(..m)
+        {
+            sink(f);
         }
         rest = tail;
     }
@@ -784,7 +826,9 @@ impl Endpoint {
         self.sync_policy(vehicle);
         let mut input = bytes;
         let mut accepted = false;
-        while let Some(frame) = self.link_mut(link).reader.next_frame(&mut input) {
+        // One frame for the whole chunk, filled in place (see `FrameReader::next_frame_into`).
+        let mut frame = Frame::empty();
+        while self.link_mut(link).reader.next_frame_into(&mut input, &mut frame) {
             if !self.authenticated(link, &frame) {
                 continue;
             }

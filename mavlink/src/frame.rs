@@ -58,6 +58,22 @@ pub struct Frame {
 }
 
 impl Frame {
+    /// An empty frame (a v1 frame of id 0, no payload), for [`FrameReader::next_frame_into`]
+    /// to fill.
+    pub const fn empty() -> Self {
+        Self {
+            version: MavlinkVersion::V1,
+            header: MavHeader { system_id: 0, component_id: 0, sequence: 0 },
+            msg_id: 0,
+            signed: false,
+            payload: [0; MAX_PAYLOAD_LEN],
+            payload_len: 0,
+            header_raw: [0; V2_HEADER_LEN],
+            crc: [0; CRC_LEN],
+            trailer: None,
+        }
+    }
+
     /// The payload as received (v2 payloads may be truncated of trailing zeros).
     pub fn payload(&self) -> &[u8] {
         &self.payload[..usize::from(self.payload_len)]
@@ -186,12 +202,21 @@ impl FrameReader {
     /// this keeps the valid frame that follows garbage; on a byte stream it could only cost a
     /// real frame whose payload happens to contain a whole CRC-valid frame.
     pub fn next_frame(&mut self, input: &mut &[u8]) -> Option<Frame> {
+        let mut frame = Frame::empty();
+        self.next_frame_into(input, &mut frame).then_some(frame)
+    }
+
+    /// [`next_frame`](Self::next_frame) into `frame`: true if a frame was read (`frame` is
+    /// then that frame; otherwise it is unchanged). The endpoint reads every frame of a chunk
+    /// into one `Frame`: returning ~300 bytes by value, and zeroing a whole payload for each,
+    /// cost a third of the receive (issue 10).
+    pub fn next_frame_into(&mut self, input: &mut &[u8], frame: &mut Frame) -> bool {
         loop {
-            if let Some(frame) = self.parse() {
-                return Some(frame);
+            if self.parse(frame) {
+                return true;
             }
             if input.is_empty() {
-                return self.salvage();
+                return self.salvage(frame);
             }
             self.compact();
             // parse() left less than one maximal frame buffered, so there is room.
@@ -269,11 +294,14 @@ impl FrameReader {
         }
     }
 
-    fn parse(&mut self) -> Option<Frame> {
+    fn parse(&mut self, frame: &mut Frame) -> bool {
         while self.seek_marker() {
             let counter = match self.candidate_at(self.start) {
-                Candidate::Valid { len, header_len } => return Some(self.take(len, header_len)),
-                Candidate::Incomplete => return None,
+                Candidate::Valid { len, header_len } => {
+                    self.take(len, header_len, frame);
+                    return true;
+                }
+                Candidate::Incomplete => return false,
                 Candidate::BadFlags => &mut self.stats.bad_flags,
                 Candidate::UnknownId => &mut self.stats.unknown_ids,
                 Candidate::BadCrc => &mut self.stats.crc_errors,
@@ -283,57 +311,58 @@ impl FrameReader {
             self.start += 1;
             bump(&mut self.stats.dropped_bytes, 1);
         }
-        None
+        false
     }
 
     /// The head candidate is incomplete and no more bytes are at hand: look for a complete
     /// valid frame after it.
-    fn salvage(&mut self) -> Option<Frame> {
+    fn salvage(&mut self, frame: &mut Frame) -> bool {
         let markers = (self.start + 1..self.end).filter(|&p| self.buf[p] == STX_V1 || self.buf[p] == STX_V2);
-        let found = markers
+        let Some(found) = markers
             .take(SALVAGE_MAX_TRIES)
-            .find(|&p| matches!(self.candidate_at(p), Candidate::Valid { .. }))?;
+            .find(|&p| matches!(self.candidate_at(p), Candidate::Valid { .. }))
+        else {
+            return false;
+        };
         bump(&mut self.stats.dropped_bytes, found - self.start);
         self.start = found;
-        self.parse()
+        self.parse(frame)
     }
 
-    /// Copy out the valid frame of `len` bytes at the head and consume it.
-    fn take(&mut self, len: usize, header_len: usize) -> Frame {
+    /// Copy the valid frame of `len` bytes at the head into `frame` and consume it. Only the
+    /// payload's own bytes are written: [`Frame::payload`] never shows the rest.
+    fn take(&mut self, len: usize, header_len: usize, frame: &mut Frame) {
         let c = &self.buf[self.start..self.start + len];
         let v2 = c[0] == STX_V2;
         let payload_len = usize::from(c[1]);
         let (sequence, system_id, component_id) = if v2 { (c[4], c[5], c[6]) } else { (c[2], c[3], c[4]) };
-        let mut payload = [0u8; MAX_PAYLOAD_LEN];
-        payload[..payload_len].copy_from_slice(&c[header_len..header_len + payload_len]);
+        frame.payload[..payload_len].copy_from_slice(&c[header_len..header_len + payload_len]);
+        frame.payload_len = c[1];
         let crc_at = header_len + payload_len;
         let signed = v2 && c[2] & IFLAG_SIGNED != 0;
-        let mut header_raw = [0u8; V2_HEADER_LEN];
         if v2 {
-            header_raw.copy_from_slice(&c[..V2_HEADER_LEN]);
+            frame.header_raw.copy_from_slice(&c[..V2_HEADER_LEN]);
+        } else {
+            frame.header_raw = [0; V2_HEADER_LEN];
         }
-        let mut trailer = [0u8; SIGNATURE_LEN];
-        if signed {
+        frame.trailer = if signed {
+            let mut trailer = [0u8; SIGNATURE_LEN];
             trailer.copy_from_slice(&c[crc_at + CRC_LEN..crc_at + CRC_LEN + SIGNATURE_LEN]);
-        }
-        let frame = Frame {
-            header_raw,
-            crc: [c[crc_at], c[crc_at + 1]],
-            trailer: signed.then_some(trailer),
-            version: if v2 { MavlinkVersion::V2 } else { MavlinkVersion::V1 },
-            header: MavHeader { system_id: u32::from(system_id), component_id, sequence },
-            msg_id: if v2 { u32::from_le_bytes([c[7], c[8], c[9], 0]) } else { u32::from(c[5]) },
-            signed,
-            payload,
-            payload_len: c[1],
+            Some(trailer)
+        } else {
+            None
         };
+        frame.crc = [c[crc_at], c[crc_at + 1]];
+        frame.version = if v2 { MavlinkVersion::V2 } else { MavlinkVersion::V1 };
+        frame.header = MavHeader { system_id: u32::from(system_id), component_id, sequence };
+        frame.msg_id = if v2 { u32::from_le_bytes([c[7], c[8], c[9], 0]) } else { u32::from(c[5]) };
+        frame.signed = signed;
         self.start += len;
         if self.start == self.end {
             self.start = 0;
             self.end = 0;
         }
         bump(&mut self.stats.frames, 1);
-        frame
     }
 }
 
@@ -366,6 +395,18 @@ impl FrameWriter {
         self.encode_raw(id, MavMessage::extra_crc(id), &payload[..len], out)
     }
 
+    /// Length of the frame [`encode_raw`](Self::encode_raw) writes for `payload`, or `None` if
+    /// it writes none (a payload over 255 bytes once truncated, or an id over 24 bits).
+    pub fn frame_len(msg_id: u32, payload: &[u8]) -> Option<usize> {
+        let len = truncated_len(payload);
+        (len <= MAX_PAYLOAD_LEN && msg_id <= 0x00FF_FFFF).then_some(V2_HEADER_LEN + len + CRC_LEN)
+    }
+
+    /// Use a sequence number without sending a frame (one the queue had no room for).
+    pub fn skip(&mut self) {
+        self.sequence = self.sequence.wrapping_add(1);
+    }
+
     /// Encode a raw payload (trailing zeros are truncated, as MAVLink 2 requires); for messages
     /// whose fields the typed dialect cannot express (e.g. a COMMAND_ACK for a command id it
     /// does not know).
@@ -376,10 +417,7 @@ impl FrameWriter {
         payload: &[u8],
         out: &mut [u8],
     ) -> Option<usize> {
-        let mut len = payload.len();
-        while len > 1 && payload[len - 1] == 0 {
-            len -= 1;
-        }
+        let len = truncated_len(payload);
         if len > MAX_PAYLOAD_LEN || msg_id > 0x00FF_FFFF {
             return None;
         }
@@ -404,6 +442,15 @@ impl FrameWriter {
         self.sequence = self.sequence.wrapping_add(1);
         Some(total)
     }
+}
+
+/// Length of `payload` with its trailing zeros truncated (MAVLink 2 keeps at least one byte).
+fn truncated_len(payload: &[u8]) -> usize {
+    let mut len = payload.len();
+    while len > 1 && payload[len - 1] == 0 {
+        len -= 1;
+    }
+    len
 }
 
 /// Length of the v2 frame starting at `bytes[0]` (as written by [`FrameWriter`]), if complete.
