@@ -10,7 +10,7 @@
 #![allow(deprecated)]
 
 use crate::frame::{
-    Frame, FrameReader, FrameWriter, MAX_RX_FRAME_LEN, ReaderStats, sign_frame, v2_frame_len,
+    Frame, FrameReader, FrameWriter, MAX_RX_FRAME_LEN, ReaderStats, Unsent, sign_frame, v2_frame_len,
 };
 use crate::services;
 use crate::signing::{
@@ -308,9 +308,9 @@ impl LinkState {
             return bump(&mut self.stats.reply_dropped);
         }
         let sent = if reply {
-            encode_into(&mut self.writer, &mut self.replies, msg_id, extra_crc, payload)
+            self.writer.encode_onto(msg_id, extra_crc, payload, &mut self.replies)
         } else {
-            encode_into(&mut self.writer, &mut self.outbox, msg_id, extra_crc, payload)
+            self.writer.encode_onto(msg_id, extra_crc, payload, &mut self.outbox)
         };
         match sent {
             Ok(n) => {
@@ -386,38 +386,6 @@ impl LinkState {
             }
             slot.due = due;
             streams::build(def.msg_id, snap, &mut |e| self.emit(e));
-        }
-    }
-}
-
-/// Why [`encode_into`] queued nothing.
-enum Unsent {
-    /// The payload or id cannot be framed (no sequence number used).
-    Invalid,
-    /// The queue has no room for the frame (its sequence number is used all the same, as when
-    /// a frame is lost on the wire).
-    Full,
-}
-
-/// Encode a v2 frame at the end of `queue`; its length.
-fn encode_into<const C: usize>(
-    writer: &mut FrameWriter,
-    queue: &mut heapless::Vec<u8, C>,
-    msg_id: u32,
-    extra_crc: u8,
-    payload: &[u8],
-) -> Result<usize, Unsent> {
-    let n = FrameWriter::frame_len(msg_id, payload).ok_or(Unsent::Invalid)?;
-    let at = queue.len();
-    if queue.resize(at + n, 0).is_err() {
-        writer.skip();
-        return Err(Unsent::Full);
-    }
-    match queue.get_mut(at..).and_then(|out| writer.encode_raw(msg_id, extra_crc, payload, out)) {
-        Some(n) => Ok(n),
-        None => {
-            queue.truncate(at);
-            Err(Unsent::Invalid)
         }
     }
 }

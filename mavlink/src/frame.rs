@@ -8,7 +8,7 @@
 
 use mavlink::dialects::common::MavMessage;
 use mavlink::error::ParserError;
-use mavlink::{MavHeader, MavlinkVersion, Message, calculate_crc};
+use mavlink::{MavHeader, MavlinkVersion, Message};
 
 /// Largest MAVLink payload.
 pub const MAX_PAYLOAD_LEN: usize = 255;
@@ -37,6 +37,33 @@ pub const MAX_TX_FRAME_LEN: usize = V2_HEADER_LEN + MAX_PAYLOAD_LEN + CRC_LEN;
 /// What a signature covers: header, payload, CRC, and the trailer if signed.
 pub type SignedParts<'a> =
     (&'a [u8; V2_HEADER_LEN], &'a [u8], [u8; CRC_LEN], Option<&'a [u8; SIGNATURE_LEN]>);
+
+/// The MAVLink checksum's table (CRC-16/MCRF4XX: X.25's polynomial 0x1021, reflected as
+/// 0x8408), built at compile time.
+const CRC_TABLE: [u16; 256] = {
+    let mut t = [0u16; 256];
+    let mut i = 0;
+    while i < 256 {
+        let mut c = i as u16;
+        let mut k = 0;
+        while k < 8 {
+            c = if c & 1 != 0 { (c >> 1) ^ 0x8408 } else { c >> 1 };
+            k += 1;
+        }
+        t[i] = c;
+        i += 1;
+    }
+    t
+};
+
+/// The MAVLink checksum of `data` (a frame from its length byte to the end of the payload)
+/// followed by the message's CRC_EXTRA: the same value as `mavlink::calculate_crc`, a table
+/// lookup per byte in a register loop (the crate's runs through its generic digest: a busy
+/// tick checks and signs ~1.5 KB, and this halves that part of it).
+pub fn crc(data: &[u8], extra_crc: u8) -> u16 {
+    let step = |c: u16, b: u8| (c >> 8) ^ CRC_TABLE[usize::from(c as u8 ^ b)];
+    step(data.iter().fold(0xFFFF, |c, &b| step(c, b)), extra_crc)
+}
 
 /// One CRC-checked frame, copied out of the reader (owned, so handlers can borrow freely).
 #[derive(Clone, Debug)]
@@ -270,7 +297,7 @@ impl FrameReader {
         let Some(extra) = extra_crc(msg_id) else { return Candidate::UnknownId };
         let crc_at = header_len + payload_len;
         let expected = u16::from_le_bytes([c[crc_at], c[crc_at + 1]]);
-        if calculate_crc(&c[1..crc_at], extra) != expected {
+        if crc(&c[1..crc_at], extra) != expected {
             return Candidate::BadCrc;
         }
         Candidate::Valid { len, header_len }
@@ -366,6 +393,17 @@ impl FrameReader {
     }
 }
 
+/// Why [`FrameWriter::encode_onto`] queued nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Unsent {
+    /// A payload over 255 bytes once truncated, or an id over 24 bits: no frame, no sequence
+    /// number used.
+    Invalid,
+    /// The queue has no room for the frame; its sequence number is used all the same, as for
+    /// a frame lost on the wire.
+    Full,
+}
+
 /// A MAVLink 2 encoder for one sender on one link: fixed sysid/compid, its own sequence counter.
 #[derive(Debug, Clone)]
 pub struct FrameWriter {
@@ -395,16 +433,44 @@ impl FrameWriter {
         self.encode_raw(id, MavMessage::extra_crc(id), &payload[..len], out)
     }
 
-    /// Length of the frame [`encode_raw`](Self::encode_raw) writes for `payload`, or `None` if
-    /// it writes none (a payload over 255 bytes once truncated, or an id over 24 bits).
-    pub fn frame_len(msg_id: u32, payload: &[u8]) -> Option<usize> {
-        let len = truncated_len(payload);
-        (len <= MAX_PAYLOAD_LEN && msg_id <= 0x00FF_FFFF).then_some(V2_HEADER_LEN + len + CRC_LEN)
-    }
-
     /// Use a sequence number without sending a frame (one the queue had no room for).
     pub fn skip(&mut self) {
         self.sequence = self.sequence.wrapping_add(1);
+    }
+
+    /// The v2 header of the next frame, for a payload of `len` ≤ 255 bytes (truncated) and an
+    /// id of 24 bits (both checked by the callers).
+    fn header(&self, msg_id: u32, len: usize) -> [u8; V2_HEADER_LEN] {
+        let id = msg_id.to_le_bytes();
+        [STX_V2, len as u8, 0, 0, self.sequence, self.system_id, self.component_id, id[0], id[1], id[2]]
+    }
+
+    /// Append the v2 frame of a raw payload to `queue`, as [`encode_raw`](Self::encode_raw)
+    /// writes it (in place: no frame buffer to zero and copy over); its length.
+    pub fn encode_onto<const C: usize>(
+        &mut self,
+        msg_id: u32,
+        extra_crc: u8,
+        payload: &[u8],
+        queue: &mut heapless::Vec<u8, C>,
+    ) -> Result<usize, Unsent> {
+        let len = truncated_len(payload);
+        if len > MAX_PAYLOAD_LEN || msg_id > 0x00FF_FFFF {
+            return Err(Unsent::Invalid);
+        }
+        let at = queue.len();
+        let total = V2_HEADER_LEN + len + CRC_LEN;
+        let header = self.header(msg_id, len);
+        self.sequence = self.sequence.wrapping_add(1);
+        if queue.capacity() - at < total {
+            return Err(Unsent::Full);
+        }
+        // Room checked above: the three pushes fit.
+        let _ = queue.extend_from_slice(&header);
+        let _ = queue.extend_from_slice(&payload[..len]);
+        let crc = crc(&queue[at + 1..], extra_crc);
+        let _ = queue.extend_from_slice(&crc.to_le_bytes());
+        Ok(total)
     }
 
     /// Encode a raw payload (trailing zeros are truncated, as MAVLink 2 requires); for messages
@@ -423,21 +489,9 @@ impl FrameWriter {
         }
         let total = V2_HEADER_LEN + len + CRC_LEN;
         let out = out.get_mut(..total)?;
-        let id = msg_id.to_le_bytes();
-        out[..V2_HEADER_LEN].copy_from_slice(&[
-            STX_V2,
-            len as u8, // len <= 255, checked above
-            0,
-            0,
-            self.sequence,
-            self.system_id,
-            self.component_id,
-            id[0],
-            id[1],
-            id[2],
-        ]);
+        out[..V2_HEADER_LEN].copy_from_slice(&self.header(msg_id, len));
         out[V2_HEADER_LEN..V2_HEADER_LEN + len].copy_from_slice(&payload[..len]);
-        let crc = calculate_crc(&out[1..V2_HEADER_LEN + len], extra_crc);
+        let crc = crc(&out[1..V2_HEADER_LEN + len], extra_crc);
         out[V2_HEADER_LEN + len..].copy_from_slice(&crc.to_le_bytes());
         self.sequence = self.sequence.wrapping_add(1);
         Some(total)
@@ -470,7 +524,7 @@ pub(crate) fn sign_frame(
     out.get_mut(..body)?.copy_from_slice(frame.get(..body)?);
     out[2] = IFLAG_SIGNED;
     let msg_id = u32::from_le_bytes([out[7], out[8], out[9], 0]);
-    let crc = calculate_crc(out.get(1..body)?, extra_crc(msg_id)?).to_le_bytes();
+    let crc = crc(out.get(1..body)?, extra_crc(msg_id)?).to_le_bytes();
     out.get_mut(body..n)?.copy_from_slice(&crc);
     let trailer = signing.sign(out.get(..V2_HEADER_LEN)?, out.get(V2_HEADER_LEN..body)?, crc, link_id);
     out.get_mut(n..n + SIGNATURE_LEN)?.copy_from_slice(&trailer);
@@ -487,10 +541,25 @@ pub(crate) fn v2_frame_len(bytes: &[u8]) -> Option<usize> {
 mod tests {
     extern crate std;
     use super::*;
+    use mavlink::calculate_crc;
     use mavlink::dialects::common::{
         HEARTBEAT_DATA, MavAutopilot, MavModeFlag, MavState, MavType, PING_DATA,
     };
     use std::vec::Vec;
+
+    #[test]
+    fn crc_is_the_crates_checksum() {
+        // Every length to 300 over a byte pattern that visits all 256 values, every CRC_EXTRA.
+        let data: Vec<u8> = (0..300u32).map(|i| (i.wrapping_mul(151) ^ (i >> 3)) as u8).collect();
+        for n in 0..data.len() {
+            for extra in [0u8, 1, 50, 152, 255] {
+                assert_eq!(crc(&data[..n], extra), calculate_crc(&data[..n], extra), "n {n} extra {extra}");
+            }
+        }
+        for b in 0..=255u8 {
+            assert_eq!(crc(&[b], b), calculate_crc(&[b], b));
+        }
+    }
 
     fn heartbeat(custom_mode: u32) -> MavMessage {
         MavMessage::HEARTBEAT(HEARTBEAT_DATA {

@@ -6,10 +6,11 @@
 //! fails at once instead of retrying for 3 s) followed by the unchanged PARAM_VALUE (QGC and
 //! pymavlink see the old value).
 
-use crate::endpoint::{Endpoint, Link, PARAM_READ_BITS, Peer};
+use crate::endpoint::{Endpoint, Link, LinkState, PARAM_READ_BITS, Peer};
 use crate::vehicle::{ParamKind, ParamSetError, Vehicle};
 use crate::wire::RawParamSet;
 use crate::{PARAM_LIST_PERIOD_US, PARAM_READS_PER_POLL, PARAMS_PER_POLL_MAX};
+use mavlink::MessageData;
 use mavlink::dialects::common::{self as mav, MavMessage, MavParamError, MavParamType};
 use mavlink::types::CharArray;
 use plumb_hal::Instant;
@@ -95,18 +96,32 @@ fn error_code(e: ParamSetError) -> MavParamError {
     }
 }
 
-/// PARAM_VALUE of parameter `index`.
-fn value_msg(vehicle: &impl Vehicle, index: u16) -> Option<MavMessage> {
+/// PARAM_VALUE payload length: param_value, param_count, param_index, param_id, param_type.
+const VALUE_LEN: usize = mav::PARAM_VALUE_DATA::ENCODED_LEN;
+
+/// PARAM_VALUE of parameter `index`, as its raw payload in wire order (value, count, index,
+/// the name cut to 16 bytes and NUL-padded, no terminator at 16, type): the bytes the typed
+/// message serialises to, without building a `MavMessage` for each value of a list or a
+/// burst of reads.
+fn value_msg(vehicle: &impl Vehicle, index: u16) -> Option<[u8; VALUE_LEN]> {
     let p = vehicle.param(index)?;
     let (param_value, param_type) = encode(p.kind, p.value);
-    Some(MavMessage::PARAM_VALUE(mav::PARAM_VALUE_DATA {
-        param_value,
-        param_count: vehicle.param_count(),
-        param_index: index,
-        // Cut to 16 bytes, NUL-padded (no terminator at 16, as the protocol says).
-        param_id: p.name.into(),
-        param_type,
-    }))
+    let mut b = [0u8; VALUE_LEN];
+    b[0..4].copy_from_slice(&param_value.to_le_bytes());
+    b[4..6].copy_from_slice(&vehicle.param_count().to_le_bytes());
+    b[6..8].copy_from_slice(&index.to_le_bytes());
+    let name = p.name.as_bytes();
+    let name = name.get(..16).unwrap_or(name);
+    if let Some(d) = b.get_mut(8..8 + name.len()) {
+        d.copy_from_slice(name);
+    }
+    b[24] = param_type as u8;
+    Some(b)
+}
+
+/// Queue a PARAM_VALUE payload of [`value_msg`] on one link.
+fn push_value(l: &mut LinkState, payload: &[u8; VALUE_LEN]) {
+    l.push_raw(mav::PARAM_VALUE_DATA::ID, mav::PARAM_VALUE_DATA::EXTRA_CRC, payload);
 }
 
 fn error_msg(to: Peer, param_id: CharArray<16>, param_index: i16, e: ParamSetError) -> MavMessage {
@@ -151,7 +166,7 @@ impl Endpoint {
             Some(word) if i < PARAM_READ_BITS => *word |= 1 << (i % 32),
             _ => {
                 if let Some(msg) = value_msg(vehicle, index) {
-                    self.queue(link, &msg);
+                    push_value(self.link_mut(link), &msg);
                 }
             }
         }
@@ -173,7 +188,7 @@ impl Endpoint {
                 *word &= !(1 << bit);
                 let index = (w * 32) as u16 + bit as u16;
                 if let Some(msg) = value_msg(vehicle, index) {
-                    l.push(&msg);
+                    push_value(l, &msg);
                 }
                 sent += 1;
             }
@@ -208,13 +223,17 @@ impl Endpoint {
             .and_then(|v| vehicle.param_set(index, v));
         let echo = value_msg(vehicle, index);
         match (result, echo) {
-            (Ok(()), Some(echo)) => self.queue_all(&echo),
+            (Ok(()), Some(echo)) => {
+                for l in &mut self.links {
+                    push_value(l, &echo);
+                }
+            }
             (Ok(()), None) => {}
             (Err(e), echo) => {
                 let param_index = i16::try_from(index).unwrap_or(-1);
                 self.queue(link, &error_msg(src, m.param_id, param_index, e));
                 if let Some(echo) = echo {
-                    self.queue(link, &echo);
+                    push_value(self.link_mut(link), &echo);
                 }
             }
         }
@@ -229,7 +248,7 @@ impl Endpoint {
             let mut sent = 0;
             while c.due <= now && sent < PARAMS_PER_POLL_MAX && c.next < count {
                 if let Some(msg) = value_msg(vehicle, c.next) {
-                    l.push(&msg);
+                    push_value(l, &msg);
                 }
                 c.next += 1;
                 c.due = c.due.add_micros(PARAM_LIST_PERIOD_US);
