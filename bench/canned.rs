@@ -324,6 +324,7 @@ const WORST_SEARCH: usize = 400;
 pub fn empty_sogp<const N: usize>() -> Sogp<N, GP_INPUTS> {
     match Sogp::new(sogp_config()) {
         Ok(gp) => gp,
-        Err(e) => panic!("the default GP config is refused: {e:?}"),
+        // No `{e:?}`: the M4 image would link core::fmt's Debug machinery for it (~1 KB).
+        Err(_) => panic!("the default GP config is refused"),
     }
 }

@@ -161,15 +161,13 @@ fn event_text(e: NavEvent) -> Option<(Severity, &'static str)> {
 
 /// "Mission item 3: outside the inclusion fence".
 fn mission_fence_text(index: usize, v: nav::FenceViolation) -> StatusText {
-    use core::fmt::Write as _;
-    let mut s: heapless::String<80> = heapless::String::new();
-    let _ = write!(s, "Mission item {index}: {}", v.reason());
-    StatusText::new(Severity::Warning, &s)
+    let mut s = crate::vehicle::Text::<80>::new();
+    s.s("Mission item ").u(index as u32).s(": ").s(v.reason());
+    StatusText::new(Severity::Warning, s.as_str())
 }
 
 /// "Fence breach: outside the inclusion fence, hold" (≤ 50 bytes for every reason and action).
 fn breach_text(v: nav::FenceViolation, action: nav::FenceAction) -> Option<StatusText> {
-    use core::fmt::Write as _;
     use nav::FenceAction as A;
     let what = match action {
         A::None => return None,
@@ -178,9 +176,9 @@ fn breach_text(v: nav::FenceViolation, action: nav::FenceAction) -> Option<Statu
         A::Rtl => ", RTL",
         A::Land => ", land",
     };
-    let mut s: heapless::String<80> = heapless::String::new();
-    let _ = write!(s, "Fence breach: {}{what}", v.reason());
-    Some(StatusText::new(Severity::Critical, &s))
+    let mut s = crate::vehicle::Text::<80>::new();
+    s.s("Fence breach: ").s(v.reason()).s(what);
+    Some(StatusText::new(Severity::Critical, s.as_str()))
 }
 
 fn finite_or_none(v: f32) -> Option<f32> {
@@ -287,12 +285,9 @@ impl<const N: usize> AutopilotVehicle<N> {
         for (i, item) in items.iter().enumerate() {
             let c = item.command;
             if c.is_camera() && !items.iter().take(i).any(|x| x.command == c) {
-                let mut s = heapless::String::<64>::new();
-                let _ = core::fmt::Write::write_fmt(
-                    &mut s,
-                    format_args!("Mission: {} ignored (no camera)", c.name()),
-                );
-                self.text(Severity::Info, &s);
+                let mut s = crate::vehicle::Text::<64>::new();
+                s.s("Mission: ").s(c.name()).s(" ignored (no camera)");
+                self.text(Severity::Info, s.as_str());
             }
         }
         Ok(())

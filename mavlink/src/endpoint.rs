@@ -694,17 +694,14 @@ impl Endpoint {
         if total != reported && at.is_none_or(|t| now.micros_since(t) >= 1_000_000) {
             self.sig_reported = (total, Some(now));
             let last = self.sig_last;
-            let mut text = heapless::String::<50>::new();
-            let _ = core::fmt::Write::write_fmt(
-                &mut text,
-                format_args!(
-                    "Signing: {} refused, {} {}",
-                    total,
-                    last.text(),
-                    self.signing_refused_for(last)
-                ),
-            );
-            self.queue_text_all(&StatusText::new(crate::vehicle::Severity::Warning, &text));
+            let mut text = crate::vehicle::Text::<50>::new();
+            text.s("Signing: ")
+                .u(total)
+                .s(" refused, ")
+                .s(last.text())
+                .s(" ")
+                .u(self.signing_refused_for(last));
+            self.queue_text_all(&StatusText::new(crate::vehicle::Severity::Warning, text.as_str()));
         }
         let due = self.sig_counters_sent.is_none_or(|t| now.micros_since(t) >= 1_000_000);
         if due && (self.policy != SignPolicy::Off || total > 0) {

@@ -32,11 +32,10 @@ use crate::vehicle::{AltRef, MissionError, MissionFrame, Severity, StatusText};
 
 /// The STATUSTEXT of a refused fence or rally item: "Fence item 3: reason" (cut at 50 bytes).
 pub fn refusal_text(kind: PlanKind, index: u16, reason: &str) -> StatusText {
-    use core::fmt::Write as _;
-    let mut s: heapless::String<80> = heapless::String::new();
+    let mut s = crate::vehicle::Text::<80>::new();
     let what = if kind == PlanKind::Fence { "Fence" } else { "Rally" };
-    let _ = write!(s, "{what} item {index}: {reason}");
-    StatusText::new(Severity::Warning, &s)
+    s.s(what).s(" item ").u(u32::from(index)).s(": ").s(reason);
+    StatusText::new(Severity::Warning, s.as_str())
 }
 
 /// Most items of a fence upload: every vertex and every circle.

@@ -54,6 +54,56 @@ impl StatusText {
     }
 }
 
+/// A STATUSTEXT's text built from pieces into a `heapless::String<CAP>` as `write!` builds it
+/// there (a piece that does not fit whole is dropped, and everything after it), without
+/// `core::fmt`: its `write`, padding and integer `Display` were ~2.5 KB of the M4 image (issue 10).
+pub(crate) struct Text<const CAP: usize> {
+    s: heapless::String<CAP>,
+    full: bool,
+}
+
+impl<const CAP: usize> Text<CAP> {
+    pub(crate) fn new() -> Self {
+        Self { s: heapless::String::new(), full: false }
+    }
+
+    /// Append `piece`.
+    pub(crate) fn s(&mut self, piece: &str) -> &mut Self {
+        if !self.full && self.s.push_str(piece).is_err() {
+            self.full = true;
+        }
+        self
+    }
+
+    /// Append `v` in decimal.
+    pub(crate) fn u(&mut self, v: u32) -> &mut Self {
+        let mut digits = [0u8; 10];
+        let mut n = 0;
+        let mut v = v;
+        for d in digits.iter_mut() {
+            *d = b'0' + (v % 10) as u8;
+            n += 1;
+            v /= 10;
+            if v == 0 {
+                break;
+            }
+        }
+        if self.full || CAP - self.s.len() < n {
+            self.full = true;
+            return self;
+        }
+        for &d in digits.iter().take(n).rev() {
+            let _ = self.s.push(char::from(d));
+        }
+        self
+    }
+
+    /// The text so far.
+    pub(crate) fn as_str(&self) -> &str {
+        &self.s
+    }
+}
+
 /// A command result, mapped 1:1 onto MAV_RESULT 0–6.
 ///
 /// MAV_RESULT 7, 8 and 9 are deliberately absent: MAVSDK 4.1 aborts its process on them.
@@ -579,13 +629,14 @@ pub struct MissionRefusal {
 impl MissionRefusal {
     /// `Item 3 DO_SET_SERVO: not PLB_SPRAY_SERVO`: the STATUSTEXT (cut to 50 bytes).
     pub fn text(&self) -> StatusText {
-        use core::fmt::Write as _;
-        let mut s = heapless::String::<96>::new();
-        let _ = match MissionCommand::from_id(self.command) {
-            Some(c) => write!(s, "Item {} {}: {}", self.seq, c.name(), self.error.reason()),
-            None => write!(s, "Item {} cmd {}: {}", self.seq, self.command, self.error.reason()),
+        let mut s = Text::<96>::new();
+        s.s("Item ").u(u32::from(self.seq)).s(" ");
+        match MissionCommand::from_id(self.command) {
+            Some(c) => s.s(c.name()),
+            None => s.s("cmd ").u(u32::from(self.command)),
         };
-        StatusText::new(Severity::Error, &s)
+        s.s(": ").s(self.error.reason());
+        StatusText::new(Severity::Error, s.as_str())
     }
 }
 
