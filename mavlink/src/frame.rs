@@ -266,7 +266,15 @@ impl FrameReader {
 
     fn compact(&mut self) {
         if self.start > 0 {
-            self.buf.copy_within(self.start..self.end, 0);
+            // A forward byte loop (the destination is below the source, so it never overwrites
+            // a byte before reading it) instead of `copy_within`: that is the image's only
+            // memmove, 1.5 KB of compiler_builtins for at most one partial frame here (issue
+            // 10). The index goes through `black_box` so that LLVM does not turn the loop back
+            // into a memmove call.
+            for i in 0..self.end - self.start {
+                let i = core::hint::black_box(i);
+                self.buf[i] = self.buf[self.start + i];
+            }
             self.end -= self.start;
             self.start = 0;
         }
