@@ -266,14 +266,21 @@ impl FrameReader {
 
     fn compact(&mut self) {
         if self.start > 0 {
-            // A forward byte loop (the destination is below the source, so it never overwrites
-            // a byte before reading it) instead of `copy_within`: that is the image's only
-            // memmove, 1.5 KB of compiler_builtins for at most one partial frame here (issue
-            // 10). The index goes through `black_box` so that LLVM does not turn the loop back
-            // into a memmove call.
-            for i in 0..self.end - self.start {
-                let i = core::hint::black_box(i);
-                self.buf[i] = self.buf[self.start + i];
+            // Not `copy_within`: that is the image's only memmove, 1.5 KB of compiler_builtins
+            // for at most one partial frame here (issue 10). When the bytes kept do not overlap
+            // their new place (the usual case: less is kept than was consumed), one memcpy;
+            // otherwise a forward byte loop (the destination is below the source, so no byte
+            // is overwritten before it is read), its index through `black_box` so that LLVM
+            // does not turn it back into a memmove call.
+            let n = self.end - self.start;
+            if n <= self.start {
+                let (dst, src) = self.buf.split_at_mut(self.start);
+                dst[..n].copy_from_slice(&src[..n]);
+            } else {
+                for i in 0..n {
+                    let i = core::hint::black_box(i);
+                    self.buf[i] = self.buf[self.start + i];
+                }
             }
             self.end -= self.start;
             self.start = 0;
