@@ -8,7 +8,7 @@
 
 use mavlink::dialects::common::MavMessage;
 use mavlink::error::ParserError;
-use mavlink::{MavHeader, MavlinkVersion, Message, calculate_crc};
+use mavlink::{MavHeader, MavlinkVersion, Message};
 
 /// Largest MAVLink payload.
 pub const MAX_PAYLOAD_LEN: usize = 255;
@@ -38,6 +38,33 @@ pub const MAX_TX_FRAME_LEN: usize = V2_HEADER_LEN + MAX_PAYLOAD_LEN + CRC_LEN;
 pub type SignedParts<'a> =
     (&'a [u8; V2_HEADER_LEN], &'a [u8], [u8; CRC_LEN], Option<&'a [u8; SIGNATURE_LEN]>);
 
+/// The MAVLink checksum's table (CRC-16/MCRF4XX: X.25's polynomial 0x1021, reflected as
+/// 0x8408), built at compile time.
+const CRC_TABLE: [u16; 256] = {
+    let mut t = [0u16; 256];
+    let mut i = 0;
+    while i < 256 {
+        let mut c = i as u16;
+        let mut k = 0;
+        while k < 8 {
+            c = if c & 1 != 0 { (c >> 1) ^ 0x8408 } else { c >> 1 };
+            k += 1;
+        }
+        t[i] = c;
+        i += 1;
+    }
+    t
+};
+
+/// The MAVLink checksum of `data` (a frame from its length byte to the end of the payload)
+/// followed by the message's CRC_EXTRA: the same value as `mavlink::calculate_crc`, a table
+/// lookup per byte in a register loop (the crate's runs through its generic digest: a busy
+/// tick checks and signs ~1.5 KB, and this halves that part of it).
+pub fn crc(data: &[u8], extra_crc: u8) -> u16 {
+    let step = |c: u16, b: u8| (c >> 8) ^ CRC_TABLE[usize::from(c as u8 ^ b)];
+    step(data.iter().fold(0xFFFF, |c, &b| step(c, b)), extra_crc)
+}
+
 /// One CRC-checked frame, copied out of the reader (owned, so handlers can borrow freely).
 #[derive(Clone, Debug)]
 pub struct Frame {
@@ -58,6 +85,22 @@ pub struct Frame {
 }
 
 impl Frame {
+    /// An empty frame (a v1 frame of id 0, no payload), for [`FrameReader::next_frame_into`]
+    /// to fill.
+    pub const fn empty() -> Self {
+        Self {
+            version: MavlinkVersion::V1,
+            header: MavHeader { system_id: 0, component_id: 0, sequence: 0 },
+            msg_id: 0,
+            signed: false,
+            payload: [0; MAX_PAYLOAD_LEN],
+            payload_len: 0,
+            header_raw: [0; V2_HEADER_LEN],
+            crc: [0; CRC_LEN],
+            trailer: None,
+        }
+    }
+
     /// The payload as received (v2 payloads may be truncated of trailing zeros).
     pub fn payload(&self) -> &[u8] {
         &self.payload[..usize::from(self.payload_len)]
@@ -186,12 +229,21 @@ impl FrameReader {
     /// this keeps the valid frame that follows garbage; on a byte stream it could only cost a
     /// real frame whose payload happens to contain a whole CRC-valid frame.
     pub fn next_frame(&mut self, input: &mut &[u8]) -> Option<Frame> {
+        let mut frame = Frame::empty();
+        self.next_frame_into(input, &mut frame).then_some(frame)
+    }
+
+    /// [`next_frame`](Self::next_frame) into `frame`: true if a frame was read (`frame` is
+    /// then that frame; otherwise it is unchanged). The endpoint reads every frame of a chunk
+    /// into one `Frame`: returning ~300 bytes by value, and zeroing a whole payload for each,
+    /// cost a third of the receive (issue 10).
+    pub fn next_frame_into(&mut self, input: &mut &[u8], frame: &mut Frame) -> bool {
         loop {
-            if let Some(frame) = self.parse() {
-                return Some(frame);
+            if self.parse(frame) {
+                return true;
             }
             if input.is_empty() {
-                return self.salvage();
+                return self.salvage(frame);
             }
             self.compact();
             // parse() left less than one maximal frame buffered, so there is room.
@@ -214,7 +266,22 @@ impl FrameReader {
 
     fn compact(&mut self) {
         if self.start > 0 {
-            self.buf.copy_within(self.start..self.end, 0);
+            // Not `copy_within`: that is the image's only memmove, 1.5 KB of compiler_builtins
+            // for at most one partial frame here (issue 10). When the bytes kept do not overlap
+            // their new place (the usual case: less is kept than was consumed), one memcpy;
+            // otherwise a forward byte loop (the destination is below the source, so no byte
+            // is overwritten before it is read), its index through `black_box` so that LLVM
+            // does not turn it back into a memmove call.
+            let n = self.end - self.start;
+            if n <= self.start {
+                let (dst, src) = self.buf.split_at_mut(self.start);
+                dst[..n].copy_from_slice(&src[..n]);
+            } else {
+                for i in 0..n {
+                    let i = core::hint::black_box(i);
+                    self.buf[i] = self.buf[self.start + i];
+                }
+            }
             self.end -= self.start;
             self.start = 0;
         }
@@ -245,7 +312,7 @@ impl FrameReader {
         let Some(extra) = extra_crc(msg_id) else { return Candidate::UnknownId };
         let crc_at = header_len + payload_len;
         let expected = u16::from_le_bytes([c[crc_at], c[crc_at + 1]]);
-        if calculate_crc(&c[1..crc_at], extra) != expected {
+        if crc(&c[1..crc_at], extra) != expected {
             return Candidate::BadCrc;
         }
         Candidate::Valid { len, header_len }
@@ -269,11 +336,14 @@ impl FrameReader {
         }
     }
 
-    fn parse(&mut self) -> Option<Frame> {
+    fn parse(&mut self, frame: &mut Frame) -> bool {
         while self.seek_marker() {
             let counter = match self.candidate_at(self.start) {
-                Candidate::Valid { len, header_len } => return Some(self.take(len, header_len)),
-                Candidate::Incomplete => return None,
+                Candidate::Valid { len, header_len } => {
+                    self.take(len, header_len, frame);
+                    return true;
+                }
+                Candidate::Incomplete => return false,
                 Candidate::BadFlags => &mut self.stats.bad_flags,
                 Candidate::UnknownId => &mut self.stats.unknown_ids,
                 Candidate::BadCrc => &mut self.stats.crc_errors,
@@ -283,58 +353,70 @@ impl FrameReader {
             self.start += 1;
             bump(&mut self.stats.dropped_bytes, 1);
         }
-        None
+        false
     }
 
     /// The head candidate is incomplete and no more bytes are at hand: look for a complete
     /// valid frame after it.
-    fn salvage(&mut self) -> Option<Frame> {
+    fn salvage(&mut self, frame: &mut Frame) -> bool {
         let markers = (self.start + 1..self.end).filter(|&p| self.buf[p] == STX_V1 || self.buf[p] == STX_V2);
-        let found = markers
+        let Some(found) = markers
             .take(SALVAGE_MAX_TRIES)
-            .find(|&p| matches!(self.candidate_at(p), Candidate::Valid { .. }))?;
+            .find(|&p| matches!(self.candidate_at(p), Candidate::Valid { .. }))
+        else {
+            return false;
+        };
         bump(&mut self.stats.dropped_bytes, found - self.start);
         self.start = found;
-        self.parse()
+        self.parse(frame)
     }
 
-    /// Copy out the valid frame of `len` bytes at the head and consume it.
-    fn take(&mut self, len: usize, header_len: usize) -> Frame {
+    /// Copy the valid frame of `len` bytes at the head into `frame` and consume it. Only the
+    /// payload's own bytes are written: [`Frame::payload`] never shows the rest.
+    fn take(&mut self, len: usize, header_len: usize, frame: &mut Frame) {
         let c = &self.buf[self.start..self.start + len];
         let v2 = c[0] == STX_V2;
         let payload_len = usize::from(c[1]);
         let (sequence, system_id, component_id) = if v2 { (c[4], c[5], c[6]) } else { (c[2], c[3], c[4]) };
-        let mut payload = [0u8; MAX_PAYLOAD_LEN];
-        payload[..payload_len].copy_from_slice(&c[header_len..header_len + payload_len]);
+        frame.payload[..payload_len].copy_from_slice(&c[header_len..header_len + payload_len]);
+        frame.payload_len = c[1];
         let crc_at = header_len + payload_len;
         let signed = v2 && c[2] & IFLAG_SIGNED != 0;
-        let mut header_raw = [0u8; V2_HEADER_LEN];
         if v2 {
-            header_raw.copy_from_slice(&c[..V2_HEADER_LEN]);
+            frame.header_raw.copy_from_slice(&c[..V2_HEADER_LEN]);
+        } else {
+            frame.header_raw = [0; V2_HEADER_LEN];
         }
-        let mut trailer = [0u8; SIGNATURE_LEN];
-        if signed {
+        frame.trailer = if signed {
+            let mut trailer = [0u8; SIGNATURE_LEN];
             trailer.copy_from_slice(&c[crc_at + CRC_LEN..crc_at + CRC_LEN + SIGNATURE_LEN]);
-        }
-        let frame = Frame {
-            header_raw,
-            crc: [c[crc_at], c[crc_at + 1]],
-            trailer: signed.then_some(trailer),
-            version: if v2 { MavlinkVersion::V2 } else { MavlinkVersion::V1 },
-            header: MavHeader { system_id: u32::from(system_id), component_id, sequence },
-            msg_id: if v2 { u32::from_le_bytes([c[7], c[8], c[9], 0]) } else { u32::from(c[5]) },
-            signed,
-            payload,
-            payload_len: c[1],
+            Some(trailer)
+        } else {
+            None
         };
+        frame.crc = [c[crc_at], c[crc_at + 1]];
+        frame.version = if v2 { MavlinkVersion::V2 } else { MavlinkVersion::V1 };
+        frame.header = MavHeader { system_id: u32::from(system_id), component_id, sequence };
+        frame.msg_id = if v2 { u32::from_le_bytes([c[7], c[8], c[9], 0]) } else { u32::from(c[5]) };
+        frame.signed = signed;
         self.start += len;
         if self.start == self.end {
             self.start = 0;
             self.end = 0;
         }
         bump(&mut self.stats.frames, 1);
-        frame
     }
+}
+
+/// Why [`FrameWriter::encode_onto`] queued nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Unsent {
+    /// A payload over 255 bytes once truncated, or an id over 24 bits: no frame, no sequence
+    /// number used.
+    Invalid,
+    /// The queue has no room for the frame; its sequence number is used all the same, as for
+    /// a frame lost on the wire.
+    Full,
 }
 
 /// A MAVLink 2 encoder for one sender on one link: fixed sysid/compid, its own sequence counter.
@@ -366,6 +448,46 @@ impl FrameWriter {
         self.encode_raw(id, MavMessage::extra_crc(id), &payload[..len], out)
     }
 
+    /// Use a sequence number without sending a frame (one the queue had no room for).
+    pub fn skip(&mut self) {
+        self.sequence = self.sequence.wrapping_add(1);
+    }
+
+    /// The v2 header of the next frame, for a payload of `len` ≤ 255 bytes (truncated) and an
+    /// id of 24 bits (both checked by the callers).
+    fn header(&self, msg_id: u32, len: usize) -> [u8; V2_HEADER_LEN] {
+        let id = msg_id.to_le_bytes();
+        [STX_V2, len as u8, 0, 0, self.sequence, self.system_id, self.component_id, id[0], id[1], id[2]]
+    }
+
+    /// Append the v2 frame of a raw payload to `queue`, as [`encode_raw`](Self::encode_raw)
+    /// writes it (in place: no frame buffer to zero and copy over); its length.
+    pub fn encode_onto<const C: usize>(
+        &mut self,
+        msg_id: u32,
+        extra_crc: u8,
+        payload: &[u8],
+        queue: &mut heapless::Vec<u8, C>,
+    ) -> Result<usize, Unsent> {
+        let len = truncated_len(payload);
+        if len > MAX_PAYLOAD_LEN || msg_id > 0x00FF_FFFF {
+            return Err(Unsent::Invalid);
+        }
+        let at = queue.len();
+        let total = V2_HEADER_LEN + len + CRC_LEN;
+        let header = self.header(msg_id, len);
+        self.sequence = self.sequence.wrapping_add(1);
+        if queue.capacity() - at < total {
+            return Err(Unsent::Full);
+        }
+        // Room checked above: the three pushes fit.
+        let _ = queue.extend_from_slice(&header);
+        let _ = queue.extend_from_slice(&payload[..len]);
+        let crc = crc(&queue[at + 1..], extra_crc);
+        let _ = queue.extend_from_slice(&crc.to_le_bytes());
+        Ok(total)
+    }
+
     /// Encode a raw payload (trailing zeros are truncated, as MAVLink 2 requires); for messages
     /// whose fields the typed dialect cannot express (e.g. a COMMAND_ACK for a command id it
     /// does not know).
@@ -376,34 +498,28 @@ impl FrameWriter {
         payload: &[u8],
         out: &mut [u8],
     ) -> Option<usize> {
-        let mut len = payload.len();
-        while len > 1 && payload[len - 1] == 0 {
-            len -= 1;
-        }
+        let len = truncated_len(payload);
         if len > MAX_PAYLOAD_LEN || msg_id > 0x00FF_FFFF {
             return None;
         }
         let total = V2_HEADER_LEN + len + CRC_LEN;
         let out = out.get_mut(..total)?;
-        let id = msg_id.to_le_bytes();
-        out[..V2_HEADER_LEN].copy_from_slice(&[
-            STX_V2,
-            len as u8, // len <= 255, checked above
-            0,
-            0,
-            self.sequence,
-            self.system_id,
-            self.component_id,
-            id[0],
-            id[1],
-            id[2],
-        ]);
+        out[..V2_HEADER_LEN].copy_from_slice(&self.header(msg_id, len));
         out[V2_HEADER_LEN..V2_HEADER_LEN + len].copy_from_slice(&payload[..len]);
-        let crc = calculate_crc(&out[1..V2_HEADER_LEN + len], extra_crc);
+        let crc = crc(&out[1..V2_HEADER_LEN + len], extra_crc);
         out[V2_HEADER_LEN + len..].copy_from_slice(&crc.to_le_bytes());
         self.sequence = self.sequence.wrapping_add(1);
         Some(total)
     }
+}
+
+/// Length of `payload` with its trailing zeros truncated (MAVLink 2 keeps at least one byte).
+fn truncated_len(payload: &[u8]) -> usize {
+    let mut len = payload.len();
+    while len > 1 && payload[len - 1] == 0 {
+        len -= 1;
+    }
+    len
 }
 
 /// Length of the v2 frame starting at `bytes[0]` (as written by [`FrameWriter`]), if complete.
@@ -423,7 +539,7 @@ pub(crate) fn sign_frame(
     out.get_mut(..body)?.copy_from_slice(frame.get(..body)?);
     out[2] = IFLAG_SIGNED;
     let msg_id = u32::from_le_bytes([out[7], out[8], out[9], 0]);
-    let crc = calculate_crc(out.get(1..body)?, extra_crc(msg_id)?).to_le_bytes();
+    let crc = crc(out.get(1..body)?, extra_crc(msg_id)?).to_le_bytes();
     out.get_mut(body..n)?.copy_from_slice(&crc);
     let trailer = signing.sign(out.get(..V2_HEADER_LEN)?, out.get(V2_HEADER_LEN..body)?, crc, link_id);
     out.get_mut(n..n + SIGNATURE_LEN)?.copy_from_slice(&trailer);
@@ -440,10 +556,25 @@ pub(crate) fn v2_frame_len(bytes: &[u8]) -> Option<usize> {
 mod tests {
     extern crate std;
     use super::*;
+    use mavlink::calculate_crc;
     use mavlink::dialects::common::{
         HEARTBEAT_DATA, MavAutopilot, MavModeFlag, MavState, MavType, PING_DATA,
     };
     use std::vec::Vec;
+
+    #[test]
+    fn crc_is_the_crates_checksum() {
+        // Every length to 300 over a byte pattern that visits all 256 values, every CRC_EXTRA.
+        let data: Vec<u8> = (0..300u32).map(|i| (i.wrapping_mul(151) ^ (i >> 3)) as u8).collect();
+        for n in 0..data.len() {
+            for extra in [0u8, 1, 50, 152, 255] {
+                assert_eq!(crc(&data[..n], extra), calculate_crc(&data[..n], extra), "n {n} extra {extra}");
+            }
+        }
+        for b in 0..=255u8 {
+            assert_eq!(crc(&[b], b), calculate_crc(&[b], b));
+        }
+    }
 
     fn heartbeat(custom_mode: u32) -> MavMessage {
         MavMessage::HEARTBEAT(HEARTBEAT_DATA {
