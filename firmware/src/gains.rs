@@ -239,6 +239,7 @@ impl Gains {
         let thrust = ThrustAttLimits {
             mass_kg,
             tilt_max_rad: tilt,
+            tan_tilt_max: libm::tanf(tilt),
             thrust_min_n: 4.0 * airframe.f_min_n,
             thrust_max_n: (THRUST_HEADROOM * 4.0 * airframe.f_max_n).max(4.0 * airframe.f_min_n),
         };

@@ -17,6 +17,9 @@ pub struct ThrustAttLimits {
     /// Tilt limit of the thrust from the vertical \[rad\] (PX4's MPC_TILTMAX_AIR: the whole
     /// tilt; the paper's ±30° was per axis).
     pub tilt_max_rad: f32,
+    /// `tan(tilt_max_rad)`, computed once where the limits are set (it bounds the horizontal
+    /// specific thrust against the vertical each step).
+    pub tan_tilt_max: f32,
     /// Smallest total thrust \[N\] (4 f_min).
     pub thrust_min_n: f32,
     /// Largest total thrust \[N\] (0.9 · 4 f_max, keeping attitude headroom).
@@ -64,12 +67,11 @@ pub fn thrust_attitude(
     // (2.23) the tilt limit, on the thrust's whole tilt from the vertical as PX4's
     // MPC_TILTMAX_AIR: the horizontal part is shortened, its direction and the vertical part
     // kept (altitude first). The paper's per-axis ±30° let a diagonal command tilt to 39°.
-    let (s_max, c_max) = sin_cos(lim.tilt_max_rad);
-    let f_h = f.xy().norm();
-    let f_h_max = -f.z * s_max / fmax(c_max, 1e-6);
-    let tilt_limited = f_h > f_h_max;
+    let f_h2 = f.xy().norm_squared();
+    let f_h_max = -f.z * lim.tan_tilt_max;
+    let tilt_limited = f_h2 > f_h_max * f_h_max;
     if tilt_limited {
-        let k = f_h_max / f_h;
+        let k = f_h_max / crate::math::sqrt(f_h2);
         f.x *= k;
         f.y *= k;
     }
@@ -105,6 +107,7 @@ mod tests {
     const LIM: ThrustAttLimits = ThrustAttLimits {
         mass_kg: 17.0,
         tilt_max_rad: 30.0 * core::f32::consts::PI / 180.0,
+        tan_tilt_max: 0.577_350_26,
         thrust_min_n: 4.0 * 6.6,
         thrust_max_n: 0.9 * 4.0 * 132.4,
     };
