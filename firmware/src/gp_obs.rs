@@ -64,6 +64,7 @@
 //! * When training is off (on the ground, saturated, landing) the queue is emptied; a pending
 //!   deletion is still completed, so the model is never left half-updated.
 
+use heapless::HistoryBuf;
 use nalgebra::Vector3;
 
 use crate::math::{GRAVITY_M_S2, clamp, sat};
@@ -185,11 +186,8 @@ fn sogp_config(cfg: &GpConfig, axis: usize) -> SogpConfig<GP_INPUTS> {
 pub struct GpObserver<const N: usize> {
     gps: [Sogp<N, GP_INPUTS, GpScalar>; 3],
     cfg: GpConfig,
-    /// The last [`EFF_SPAN_MAX`] `(a₀, a_T,0)` pairs; `prev_head` is the next to write.
-    prev: [(Vector3<f32>, Vector3<f32>); EFF_SPAN_MAX],
-    /// How many of `prev` are filled (0..=EFF_SPAN_MAX).
-    prev_len: usize,
-    prev_head: usize,
+    /// The last [`EFF_SPAN_MAX`] `(a₀, a_T,0)` pairs.
+    prev: HistoryBuf<(Vector3<f32>, Vector3<f32>), EFF_SPAN_MAX>,
     stats: GpStats,
     /// The latest accepted sample of each axis, not yet learned (see the module doc).
     queued: [Option<([f32; GP_INPUTS], f32)>; 3],
@@ -210,9 +208,7 @@ impl<const N: usize> GpObserver<N> {
         Ok(Self {
             gps: [mk(0)?, mk(1)?, mk(2)?],
             cfg: *cfg,
-            prev: [(Vector3::zeros(), Vector3::zeros()); EFF_SPAN_MAX],
-            prev_len: 0,
-            prev_head: 0,
+            prev: HistoryBuf::new(),
             stats: GpStats::default(),
             queued: [None; 3],
             turn: 0,
@@ -230,7 +226,7 @@ impl<const N: usize> GpObserver<N> {
             gp.reconfigure(sogp_config(cfg, axis)).map_err(|_| GpConfigError)?;
         }
         self.cfg = *cfg;
-        self.prev_len = 0;
+        self.prev.clear();
         self.queued = [None; 3];
         self.turn = 0;
         self.stats.basis = [0; 3];
@@ -247,7 +243,7 @@ impl<const N: usize> GpObserver<N> {
         for gp in &mut self.gps {
             gp.reset();
         }
-        self.prev_len = 0;
+        self.prev.clear();
         self.queued = [None; 3];
         self.turn = 0;
         self.stats.basis = [0; 3];
@@ -362,8 +358,7 @@ impl<const N: usize> GpObserver<N> {
         }
         // The pair `span` periods back.
         let span = self.cfg.eff_span.clamp(1, EFF_SPAN_MAX);
-        let back = (self.prev_head + EFF_SPAN_MAX - span) % EFF_SPAN_MAX;
-        let oldest = self.prev.get(back).copied().filter(|_| self.prev_len >= span);
+        let oldest = self.prev.oldest_ordered().rev().nth(span - 1).copied();
         if let (true, Some((a_prev, u_prev))) = (train, oldest) {
             let da = a0 - a_prev;
             let du = at0 - u_prev;
@@ -380,11 +375,7 @@ impl<const N: usize> GpObserver<N> {
             }
         }
         self.work(train);
-        if let Some(slot) = self.prev.get_mut(self.prev_head) {
-            *slot = (*a0, *at0);
-        }
-        self.prev_head = (self.prev_head + 1) % EFF_SPAN_MAX;
-        self.prev_len = (self.prev_len + 1).min(EFF_SPAN_MAX);
+        self.prev.write((*a0, *at0));
         if g.iter().all(|v| v.is_finite()) { g } else { Vector3::repeat(1.0) }
     }
 }
@@ -446,17 +437,8 @@ mod tests {
         cfg.eff_span = span;
         cfg.eps_u_m_s2 = 0.02;
         let mut obs = GpObserver::<16>::new(&cfg).unwrap();
-        let mut rng = 0x2545_f491_4f6c_dd1du64;
-        let mut noise = || {
-            let mut s = 0.0f32;
-            for _ in 0..12 {
-                rng ^= rng << 13;
-                rng ^= rng >> 7;
-                rng ^= rng << 17;
-                s += (rng >> 40) as f32 / (1u64 << 24) as f32;
-            }
-            0.1 * (s - 6.0)
-        };
+        let mut normal = crate::test_noise::normal(0x2545_f491_4f6c_dd1d);
+        let mut noise = || 0.1 * normal();
         let (mut u, mut cmd) = (0.0f32, 0.0f32);
         let mut g = Vector3::repeat(1.0);
         for _ in 0..3000 {

@@ -50,6 +50,8 @@ pub mod ulog;
 mod flight_tests;
 #[cfg(test)]
 mod position_tests;
+#[cfg(test)]
+mod test_noise;
 
 pub use flight::{FlightCore, Inputs, Outputs, Setpoint, Telemetry};
 pub use gains::Controller;

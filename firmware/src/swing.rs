@@ -683,18 +683,7 @@ mod tests {
         let gains = gains(l_setting);
         let mut obs = SwingObserver::new();
         let (mut th, mut w) = (0.35f64, 0.0f64);
-        let mut rng = 0x9e37_79b9_7f4a_7c15u64;
-        let mut normal = || {
-            // Sum of 12 uniforms − 6: unit variance, deterministic.
-            let mut s = 0.0f32;
-            for _ in 0..12 {
-                rng ^= rng << 13;
-                rng ^= rng >> 7;
-                rng ^= rng << 17;
-                s += (rng >> 40) as f32 / (1u64 << 24) as f32;
-            }
-            s - 6.0
-        };
+        let mut normal = crate::test_noise::normal(0x9e37_79b9_7f4a_7c15);
         let (mut worst_q, mut worst_rate) = (0.0f32, 0.0f32);
         for k in 0..1500 {
             let t = k as f64 * DT as f64;

@@ -740,7 +740,11 @@ fn serve_mode(a: &ServeArgs) -> Result<(), String> {
         "plumb-sitl: stopped after {:.1} s simulated; tick lateness p50 {} µs, p99 {} µs, max {} µs, {} missed deadlines of {} ticks, {} stalls",
         summary.sim_time_s, t.p50_us, t.p99_us, t.max_us, t.missed_deadlines, t.ticks, t.stalls
     );
-    for (name, l) in ["GCS", "API"].iter().zip(summary.links) {
+    for (link, l) in plumb_mavlink::Link::ALL.iter().zip(summary.links) {
+        let name = match link {
+            plumb_mavlink::Link::Gcs => "GCS",
+            plumb_mavlink::Link::Api => "API",
+        };
         println!(
             "plumb-sitl: {name} link: {} frames in, {} refused by signing, {} replies dropped (sender over its share of a tick), {} frames dropped (outbox full)",
             l.rx_frames, l.rx_refused, l.reply_dropped, l.tx_dropped

@@ -134,8 +134,8 @@ pub struct ServeSummary {
     pub sim_time_s: f64,
     /// Tick lateness against the wall-clock deadlines.
     pub timing: LatenessStats,
-    /// What each link did, GCS then API.
-    pub links: [LinkSummary; 2],
+    /// What each link did, in `plumb_mavlink::Link::ALL` order (GCS, API).
+    pub links: [LinkSummary; plumb_mavlink::LINK_COUNT],
 }
 
 /// The counters of one link a user checks after a session: what arrived, what was refused and
