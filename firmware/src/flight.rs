@@ -33,8 +33,8 @@ use crate::params::{ParamError, ParamId, Params};
 use crate::pid::Pid;
 use crate::pos_ibks::{PosEstimate, PosRef, PositionIbks};
 use crate::swing::{
-    CableEstimator, RefShaper, RefXy, ShaperKind, SwingEstimate, SwingGains, SwingObserver, damping,
-    effective_gravity, reference_offset,
+    CableEstimator, DragCorrection, RefShaper, RefXy, ShaperKind, SwingEstimate, SwingGains, SwingObserver,
+    damping, effective_gravity, reference_offset,
 };
 use crate::thrust_att::thrust_attitude;
 use crate::timing::{DT_S, PERIOD_US};
@@ -190,6 +190,7 @@ pub struct FlightCore<const N: usize = DEFAULT_GP_BUDGET> {
     gp: Option<GpObserver<N>>,
     swing_obs: SwingObserver,
     cable_est: CableEstimator,
+    drag: DragCorrection,
     wrench_hist: [Wrench; WRENCH_HISTORY],
     wrench_head: usize,
     shaper: RefShaper,
@@ -259,6 +260,7 @@ impl<const N: usize> FlightCore<N> {
             gp,
             swing_obs: SwingObserver::new(),
             cable_est: CableEstimator::new(),
+            drag: DragCorrection::new(),
             wrench_hist: [Wrench { thrust_n: 0.0, torque_frd_nm: Vector3::zeros() }; WRENCH_HISTORY],
             wrench_head: 0,
             shaper: RefShaper::new(&Vector2::zeros()),
@@ -521,7 +523,19 @@ impl<const N: usize> FlightCore<N> {
         // A predicted sample carries no new measurement: the observer only propagates. The
         // cable estimator runs on it as on a held measurement: its filters must see the period
         // pass (skipping a fifth of the periods biased its length and detuned the shaper).
-        self.swing_obs.step(&residual, &a0, &r.acc_ned_m_s2.xy(), &sw, airborne, !predicted, DT_S);
+        // The vehicle's own drag change with its speed is not swing (`DragCorrection`).
+        let learn_hold = airborne && !predicted && self.swing_obs.estimate().holding();
+        let residual_sw = self.drag.corrected(&residual, &nav.vel_ned_m_s, sw.drag_per_kg, learn_hold, DT_S);
+        self.swing_obs.step(
+            &residual_sw,
+            &self.drag.steady_h(),
+            &a0,
+            &r.acc_ned_m_s2.xy(),
+            &sw,
+            airborne,
+            !predicted,
+            DT_S,
+        );
         let swing = *self.swing_obs.estimate();
         if g.swing.estimate_cable && airborne {
             self.cable_est.step(&swing.q_meas, &a0.xy(), effective_gravity(a0.z), swing.gate, DT_S);
@@ -687,6 +701,7 @@ impl<const N: usize> FlightCore<N> {
         self.shaper.reset(&nav.pos_ned_m.xy(), &nav.vel_ned_m_s.xy());
         self.swing_obs.reset();
         self.cable_est.reset();
+        self.drag.reset();
         self.ref_lag_s = self.gains.swing.ref_lag_bare_s;
         self.pid.reset();
         self.prev = None;

@@ -277,6 +277,11 @@ params! {
     PLB_SW_KQ: Float = 0.7, unit "", min -1.0, max 2.0, hover;
     /// Swing rate gain k_r (twice the damping ratio given to an ideal acceleration source).
     PLB_SW_KR: Float = 0.2, unit "", min 0.0, max 4.0, hover;
+    /// The vehicle's quadratic drag coefficient c (drag force -c |v_air| v_air): the swing
+    /// observer takes the change of the vehicle's own drag with its speed out of the residual
+    /// (in wind it reads as swing: 9 deg per m/s with 2 kg at 8 m/s). 0 off. Default: the
+    /// simulated airframe's (plumb-sitl's vehicle drag in wind, sitl/src/wind.rs).
+    PLB_SW_DRAG: Float = 0.2, unit "kg/m", min 0.0, max 5.0, hover;
     /// Payload-offset gain: the X-Y reference moves toward the payload's swinging offset, times the cable length.
     PLB_SW_KOFF: Float = 0.3, unit "", min 0.0, max 2.0, hover;
     /// Swing observer poles, as a multiple of the pendulum frequency sqrt(g/L).

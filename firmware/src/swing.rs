@@ -127,6 +127,8 @@ pub struct SwingGains {
     pub k_rate: f32,
     /// Payload-offset gain k_o \[-\]: the reference moves by k_o L times the swing deviation.
     pub k_offset: f32,
+    /// The vehicle's drag coefficient per unit mass, `c/m_Q` \[1/m\] ([`DragCorrection`]; 0 off).
+    pub drag_per_kg: f32,
     /// Observer poles at this multiple of ω₀ \[-\].
     pub obs_factor: f32,
     /// Bound of |Δa_h| \[m/s²\].
@@ -167,7 +169,8 @@ pub struct SwingEstimate {
     pub q: Vector2<f32>,
     /// Their rate \[1/s\].
     pub q_dot: Vector2<f32>,
-    /// The measured q_m this step \[-\].
+    /// The measured cable direction this step, from the hold's steady residual: what the
+    /// cable estimator reads \[-\].
     pub q_meas: Vector2<f32>,
     /// 0..1: how much a payload is seen (|y| between the gates).
     pub gate: f32,
@@ -204,6 +207,11 @@ impl SwingEstimate {
     /// a steady pull like any steady force.
     pub fn unsteady_pull(&self) -> Vector2<f32> {
         (self.q - self.q_steady) * (self.pull_m_s2 * self.gate)
+    }
+
+    /// The reference pendulum is at rest: the reference holds a point (no shaped move under way).
+    pub fn holding(&self) -> bool {
+        self.q_ref.norm() < REF_AT_REST && self.q_dot_ref.norm() < REF_AT_REST
     }
 
     /// The swing the damper acts on: angle and rate apart from what the reference asks for
@@ -260,6 +268,7 @@ impl SwingObserver {
     pub fn step(
         &mut self,
         residual: &Vector3<f32>,
+        steady_h: &Vector2<f32>,
         acc: &Vector3<f32>,
         acc_ref: &Vector2<f32>,
         g: &SwingGains,
@@ -272,7 +281,6 @@ impl SwingObserver {
             self.reset();
             return;
         }
-        let norm = residual.norm();
         // The cable pulls down (y_z > 0 in NED); wind drag on the vehicle pulls sideways. Only
         // a downward pull says a payload hangs there.
         let gate = clamp((residual.z - Y_GATE_LO) / (Y_GATE_HI - Y_GATE_LO), 0.0, 1.0);
@@ -280,7 +288,16 @@ impl SwingObserver {
             self.reset();
             return;
         }
+        let norm = residual.norm();
         let q_meas = Vector2::new(residual.x, residual.y) / norm;
+        // For the cable estimator, the cable's angle from the hold's steady residual over the
+        // vertical pull: tan = (y_h − ȳ_h)/y_z. Not y_h/|y|: the vehicle's steady drag in |y|
+        // shrinks every swing's reading (by 21 % with 2 kg in 8 m/s) while the estimator's
+        // equation adds the vehicle's acceleration at full scale, and the length came out long
+        // (3.8° of swing left instead of 0.8° in 8 m/s with 2 kg on 1.5 m). The observer keeps
+        // y_h/|y| with |y| as the pull: its products with the pull are forces, exact either way.
+        let t = (Vector2::new(residual.x, residual.y) - steady_h) / residual.z;
+        let q_rel = t / crate::math::sqrt(1.0 + t.norm_squared());
         let l = fmax(g.cable_m, 0.05);
         // Effective gravity of the pendulum: the suspension point's vertical acceleration adds.
         let w0_sq = effective_gravity(acc.z) / l;
@@ -310,14 +327,23 @@ impl SwingObserver {
         let dev_slow = self.est.dev_slow + lp * (q - q_ref - self.est.dev_slow);
         // Learned only while the reference holds (its pendulum at rest): a move's trailing
         // angle is not a steady one.
-        let holding = q_ref.norm() < REF_AT_REST && q_dot_ref.norm() < REF_AT_REST;
+        let holding = SwingEstimate { q_ref, q_dot_ref, ..SwingEstimate::default() }.holding();
         let q_steady = if holding {
             self.est.q_steady + (q - self.est.q_steady) * (dt_s / (STEADY_ANGLE_S + dt_s))
         } else {
             self.est.q_steady
         };
-        let est =
-            SwingEstimate { q, q_dot, q_meas, gate, pull_m_s2: norm, q_ref, q_dot_ref, dev_slow, q_steady };
+        let est = SwingEstimate {
+            q,
+            q_dot,
+            q_meas: q_rel,
+            gate,
+            pull_m_s2: norm,
+            q_ref,
+            q_dot_ref,
+            dev_slow,
+            q_steady,
+        };
         if [q, q_dot, q_ref, q_dot_ref, dev_slow, q_steady].iter().all(|v| v.iter().all(|x| x.is_finite())) {
             self.est = est;
         } else {
@@ -421,6 +447,81 @@ impl CableEstimator {
         let c = self.den / (self.den + CABLE_TRUST);
         let l = c * l_hat + (1.0 - c) * setting_m;
         if l.is_finite() { l } else { setting_m }
+    }
+}
+
+/// The change of the vehicle's own drag with its speed, taken out of the residual before the
+/// swing observer reads it.
+///
+/// In wind the residual holds the vehicle's drag `−κ|v_a| v_a` (`κ = c/m_Q`, `v_a = v − w`).
+/// Its steady part the observer leaves to its steady angles; its change with the vehicle's
+/// speed it would read as swing: about the drag's slope over the cable's pull, 9° per m/s for
+/// 2 kg under 17 kg at 8 m/s. Linearised about the hold (`v̄`, `ȳ`, learned while the
+/// reference holds), the drag changes by `−√(κ|ȳ|) (I + ŵŵᵀ)(v − v̄)`: `|ȳ| = κ|v_a|²` gives the
+/// airspeed without a wind estimate, `ŵ = ȳ/|ȳ|` its direction. The steady residual also holds
+/// the payload's own drag (its cable's steady angle), so the slope comes out somewhat high (12 %
+/// with 2 kg in 8 m/s in `plumb-sitl`); in still air `ȳ ≈ 0` and so is the correction, as the
+/// quadratic drag's slope is.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct DragCorrection {
+    /// Steady horizontal residual \[m/s²\] and velocity \[m/s\], through a low-pass of
+    /// [`STEADY_ANGLE_S`].
+    y_bar: Vector2<f32>,
+    v_bar: Vector3<f32>,
+    /// A hold sample has been seen since the reset.
+    primed: bool,
+}
+
+impl DragCorrection {
+    /// Nothing learned: no correction.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Forget the hold (engage, disarm).
+    pub fn reset(&mut self) {
+        *self = Self::default();
+    }
+
+    /// The steady horizontal residual of the hold \[m/s², North, East\]: the vehicle's steady
+    /// drag and the cable's steady angle together, which the swing observer measures from.
+    pub fn steady_h(&self) -> Vector2<f32> {
+        self.y_bar
+    }
+
+    /// The residual with the drag's change since the hold taken out \[m/s², NED\]. `learn`
+    /// (the reference holds, a fresh sample) updates the hold's steady residual and velocity.
+    /// `drag_per_kg` 0 or anything non-finite returns `residual` unchanged.
+    pub fn corrected(
+        &mut self,
+        residual: &Vector3<f32>,
+        vel: &Vector3<f32>,
+        drag_per_kg: f32,
+        learn: bool,
+        dt_s: f32,
+    ) -> Vector3<f32> {
+        if !residual.iter().chain(vel.iter()).all(|x| x.is_finite()) {
+            return *residual;
+        }
+        if learn {
+            // The first hold sample primes the means: no 5 s ramp after takeoff.
+            let k = if self.primed { dt_s / (STEADY_ANGLE_S + dt_s) } else { 1.0 };
+            self.y_bar += (residual.xy() - self.y_bar) * k;
+            self.v_bar += (vel - self.v_bar) * k;
+            self.primed = true;
+        }
+        if !drag_per_kg.is_finite() || drag_per_kg <= 0.0 {
+            return *residual;
+        }
+        let n = self.y_bar.norm();
+        if !n.is_finite() || n <= 0.0 {
+            return *residual;
+        }
+        let slope = crate::math::sqrt(drag_per_kg * n);
+        let w = Vector3::new(self.y_bar.x / n, self.y_bar.y / n, 0.0);
+        let dv = vel - self.v_bar;
+        let c = residual + (dv + w * w.dot(&dv)) * slope;
+        if c.iter().all(|x| x.is_finite()) { c } else { *residual }
     }
 }
 
@@ -648,6 +749,7 @@ mod tests {
             ref_lag_bare_s: 0.0,
             lead_s: 0.0,
             k_offset: 0.3,
+            drag_per_kg: 0.0,
         }
     }
 
@@ -698,7 +800,7 @@ mod tests {
                 (tension * th.cos() / m_q) as f32 + noise * normal(),
             );
             let acc = Vector3::new(a as f32, 0.0, 0.0);
-            obs.step(&y, &acc, &Vector2::zeros(), &gains, true, true, DT);
+            obs.step(&y, &Vector2::zeros(), &acc, &Vector2::zeros(), &gains, true, true, DT);
             if t > 3.0 {
                 let e = obs.estimate();
                 worst_q = worst_q.max((e.q.x - th.sin() as f32).abs());
@@ -746,16 +848,90 @@ mod tests {
     }
 
     #[test]
+    fn the_cable_estimator_reads_the_swing_at_full_scale_under_the_vehicles_drag() {
+        // 2 kg under 17 kg, 8 m/s of wind: the vehicle's drag (0.2 kg/m · 64 m²/s² / 17 kg =
+        // 0.75 m/s²) sits in the horizontal residual beside a 10° swing. Measured from the
+        // hold's steady residual over the vertical pull, the reading is sin 10° to the
+        // small-angle model; over |y| it would be 21 % short (0.79 = y_z/|y| at rest).
+        let g = gains(1.5);
+        let (pull, drag) = (2.0 * GRAVITY_M_S2 / 17.0, 0.2 * 64.0 / 17.0);
+        let th = 10f32.to_radians();
+        let y = Vector3::new(drag + pull * th.sin(), 0.0, pull * th.cos());
+        let mut obs = SwingObserver::new();
+        obs.step(&y, &Vector2::new(drag, 0.0), &Vector3::zeros(), &Vector2::zeros(), &g, true, true, DT);
+        let q = obs.estimate().q_meas.x;
+        assert!((q - th.sin()).abs() < 1e-4, "q_meas {q}, sin θ {}", th.sin());
+        // Without the steady residual it reads the drag as swing and the swing short.
+        let mut bare = SwingObserver::new();
+        bare.step(&y, &Vector2::zeros(), &Vector3::zeros(), &Vector2::zeros(), &g, true, true, DT);
+        assert!((bare.estimate().q_meas.x - th.sin()).abs() > 0.3, "{}", bare.estimate().q_meas.x);
+    }
+
+    /// The residual of a vehicle with quadratic drag `κ` in wind `w`, moving at `v`, under a
+    /// still payload pulling `pull` straight down \[m/s², NED\].
+    fn drag_residual(kappa: f32, w: &Vector3<f32>, v: &Vector3<f32>, pull: f32) -> Vector3<f32> {
+        let va = v - w;
+        Vector3::new(0.0, 0.0, pull) - va * (kappa * va.norm())
+    }
+
+    #[test]
+    fn drag_correction_takes_the_vehicles_drag_change_out_of_the_residual() {
+        // 17 kg with c = 0.2 kg/m in 8 m/s from the south-west, a still 2 kg payload: after a
+        // hold, the vehicle oscillates at 0.5 m/s along North, then East, then diagonally. The
+        // drag's slope (0.094 m/s² per m/s across the wind, twice that along it) would read as
+        // 4.7-9.4° of swing; what the correction leaves is the quadratic remainder,
+        // κ|Δv|² ≤ 0.003 m/s², under 10 % of the linear change.
+        let kappa = 0.2 / 17.0;
+        let pull = 2.0 * GRAVITY_M_S2 / 17.0;
+        for w in [Vector3::new(5.657, 5.657, 0.0), Vector3::new(-8.0, 0.0, 0.0)] {
+            for dir in
+                [Vector3::new(1.0f32, 0.0, 0.0), Vector3::new(0.0, 1.0, 0.0), Vector3::new(0.6, 0.8, 0.0)]
+            {
+                let mut d = DragCorrection::new();
+                let hover = drag_residual(kappa, &w, &Vector3::zeros(), pull);
+                for _ in 0..3000 {
+                    let c = d.corrected(&hover, &Vector3::zeros(), kappa, true, DT);
+                    assert!((c - hover).norm() < 1e-6);
+                }
+                let (mut raw_max, mut left_max) = (0.0f32, 0.0f32);
+                for k in 0..400 {
+                    let v = dir * (0.5 * libm::sinf(2.0 * k as f32 * DT));
+                    let y = drag_residual(kappa, &w, &v, pull);
+                    let c = d.corrected(&y, &v, kappa, false, DT);
+                    raw_max = raw_max.max((y - hover).norm());
+                    left_max = left_max.max((c - hover).norm());
+                }
+                assert!(raw_max > 0.04, "the drag changes: {raw_max}");
+                assert!(left_max < 0.1 * raw_max, "{w:?} {dir:?}: {left_max} of {raw_max} left");
+            }
+        }
+        // Still air: the steady residual is the payload's pull alone, and nothing is corrected.
+        let mut d = DragCorrection::new();
+        let y = Vector3::new(0.0, 0.0, pull);
+        for _ in 0..1000 {
+            d.corrected(&y, &Vector3::zeros(), kappa, true, DT);
+        }
+        assert_eq!(d.corrected(&y, &Vector3::new(1.0, -1.0, 0.0), kappa, true, DT), y);
+        // Off, or a bad input: the residual unchanged.
+        let bad = Vector3::new(f32::NAN, 0.0, 0.0);
+        assert_eq!(d.corrected(&y, &bad, kappa, true, DT), y);
+        assert_eq!(DragCorrection::new().corrected(&y, &Vector3::x(), 0.0, true, DT), y);
+    }
+
+    #[test]
     fn no_payload_means_no_swing_terms() {
         let g = gains(0.5);
         let mut obs = SwingObserver::new();
         // A residual of noise only (0.1 m/s²): below the gate.
+        let still = |obs: &mut SwingObserver, y: Vector3<f32>| {
+            obs.step(&y, &Vector2::zeros(), &Vector3::zeros(), &Vector2::zeros(), &g, true, true, DT)
+        };
         for k in 0..100 {
             let s = if k % 2 == 0 { 0.1 } else { -0.1 };
-            obs.step(&Vector3::new(s, -s, 0.05), &Vector3::zeros(), &Vector2::zeros(), &g, true, true, DT);
+            still(&mut obs, Vector3::new(s, -s, 0.05));
             assert_eq!(damping(obs.estimate(), &g), Vector2::zeros());
         }
-        obs.step(&Vector3::new(f32::NAN, 0.0, 5.0), &Vector3::zeros(), &Vector2::zeros(), &g, true, true, DT);
+        still(&mut obs, Vector3::new(f32::NAN, 0.0, 5.0));
         assert_eq!(*obs.estimate(), SwingEstimate::default());
     }
 
@@ -912,7 +1088,7 @@ mod tests {
         let mut tail = 0.0f32;
         for k in 0..800 {
             let r = s.step(&sp, &g, DT);
-            obs.step(&hanging, &Vector3::zeros(), &r.acc, &g, true, true, DT);
+            obs.step(&hanging, &Vector2::zeros(), &Vector3::zeros(), &r.acc, &g, true, true, DT);
             let q = obs.estimate().q_ref.x;
             peak = peak.max(q.abs());
             if k >= 600 {
