@@ -568,6 +568,17 @@ impl<const N: usize> FlightCore<N> {
         } else {
             a0
         };
+        // IBS's steady-force feed-forward (`PLB_SW_STEADY_FF`; the other laws cancel a steady
+        // force themselves). What it cancels is out of the GP's target too, or IBS-SOGP would
+        // cancel it twice.
+        let steady_ff = match (g.swing.steady_ff, g.controller.law()) {
+            (true, PositionLaw::Ibs) => {
+                let y = self.drag.steady_h();
+                Vector3::new(y.x, y.y, 0.0)
+            }
+            _ => Vector3::zeros(),
+        };
+        let a0_gp = a0_gp - steady_ff;
         if let (true, Some(gp)) = (g.controller.sogp(), self.gp.as_mut()) {
             match gp_target {
                 Some(GpTarget::Residual) => gp_corr = gp.residual_step(&features, &a0_gp, &at0, train),
@@ -608,7 +619,10 @@ impl<const N: usize> FlightCore<N> {
                 (a_d - GRAVITY_M_S2 * e3()).component_mul(&eff_inv)
             }
             PositionLaw::Ibs => {
-                (ibs_accel(&est_fb, &r, &g.ibs) - GRAVITY_M_S2 * e3()).component_mul(&eff_inv)
+                // IBS alone has nothing that cancels a steady force: in 8 m/s of wind it held the
+                // vehicle 0.3 m off its point. The hold's steady residual is fed forward (the
+                // GP learns what remains, above).
+                (ibs_accel(&est_fb, &r, &g.ibs) - GRAVITY_M_S2 * e3() - steady_ff).component_mul(&eff_inv)
             }
         } - gp_corr
             + Vector3::new(swing_acc.x, swing_acc.y, 0.0);

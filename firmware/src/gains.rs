@@ -272,6 +272,7 @@ impl Gains {
             k_rate: v(P::PLB_SW_KR),
             k_offset: v(P::PLB_SW_KOFF),
             drag_per_kg: v(P::PLB_SW_DRAG) / mass_kg,
+            steady_ff: v(P::PLB_SW_STEADY_FF) >= 0.5,
             obs_factor: v(P::PLB_SW_OBS_K),
             acc_max_m_s2: v(P::PLB_SW_ACC_MAX),
             ref_wn_rad_s: v(P::PLB_SW_REF_WN),

@@ -282,6 +282,11 @@ params! {
     /// (in wind it reads as swing: 9 deg per m/s with 2 kg at 8 m/s). 0 off. Default: the
     /// simulated airframe's (plumb-sitl's vehicle drag in wind, sitl/src/wind.rs).
     PLB_SW_DRAG: Float = 0.2, unit "kg/m", min 0.0, max 5.0, hover;
+    /// Steady-force feed-forward for IBS, the one law that cannot cancel a steady force (no
+    /// integrator, no increment, no GP): the hold's steady horizontal residual (the wind's drag
+    /// on the vehicle and the payload, a cable hanging off the vertical) is subtracted from
+    /// its X-Y command. 0 off (the paper's IBS, 0.3 m off its point in 8 m/s), 1 on.
+    PLB_SW_STEADY_FF: Int = 1.0, unit "", min 0.0, max 1.0, hover;
     /// Payload-offset gain: the X-Y reference moves toward the payload's swinging offset, times the cable length.
     PLB_SW_KOFF: Float = 0.3, unit "", min 0.0, max 2.0, hover;
     /// Swing observer poles, as a multiple of the pendulum frequency sqrt(g/L).

@@ -129,6 +129,9 @@ pub struct SwingGains {
     pub k_offset: f32,
     /// The vehicle's drag coefficient per unit mass, `c/m_Q` \[1/m\] ([`DragCorrection`]; 0 off).
     pub drag_per_kg: f32,
+    /// Feed the hold's steady horizontal residual forward into the laws that cannot cancel a
+    /// steady force ([`DragCorrection::steady_h`]; `PLB_SW_STEADY_FF`).
+    pub steady_ff: bool,
     /// Observer poles at this multiple of ω₀ \[-\].
     pub obs_factor: f32,
     /// Bound of |Δa_h| \[m/s²\].
@@ -309,7 +312,10 @@ impl SwingObserver {
         let a_h = Vector2::new(acc.x, acc.y);
         let e = if correct { q_meas - self.est.q } else { Vector2::zeros() };
         // Semi-implicit Euler: rate first, then angle with the new rate (stable for ω dt < 2).
-        let q_dot = self.est.q_dot + dt_s * (-w0_sq * self.est.q - a_h / l + l2 * e);
+        // The model's equilibrium is the steady angle, not the vertical: held at 0, a payload
+        // hanging off the vertical in wind was balanced by a rate estimate of −l₁ (q_m − q), on
+        // which the damper pushed without end (a steady push of 0.7 m/s² with 2 kg in 8 m/s).
+        let q_dot = self.est.q_dot + dt_s * (-w0_sq * (self.est.q - self.est.q_steady) - a_h / l + l2 * e);
         let q = self.est.q + dt_s * (q_dot + l1 * e);
         // One-pole low-pass with a time constant of one pendulum period.
         let tau = 2.0 * core::f32::consts::PI / w0;
@@ -750,6 +756,7 @@ mod tests {
             lead_s: 0.0,
             k_offset: 0.3,
             drag_per_kg: 0.0,
+            steady_ff: false,
         }
     }
 
@@ -815,16 +822,42 @@ mod tests {
         // 20° of swing, ω ≈ 3.1 rad/s: q̇ peaks near 1.1 /s.
         let (q, r) = observe(0.0, 1.0);
         println!("ideal: |q − sin θ| ≤ {q:.4}, |q̇ − d/dt sin θ| ≤ {r:.4} 1/s");
-        // Bound: 0.02 in q (≈ 1.1°, the small-angle model against a 20° swing) and 0.08 1/s.
-        assert!(q < 0.02 && r < 0.08, "ideal sensors: {q} {r}");
+        // Bound: 0.02 in q (≈ 1.1°, the small-angle model against a 20° swing) and 0.2 1/s.
+        // The rate's bound is set by the model's equilibrium, the steady angle (a 5 s low-pass
+        // of q): the weave's forced swing (1/(L(ω₀² − 0.7²)) ≈ 0.11 rad at 0.7 rad/s) passes
+        // it at 27 %, ≈ 0.03 rad of equilibrium error, ω₀² · 0.03 ≈ 0.3 rad/s² of model error
+        // against l₂ ≈ 3 ω₀²: 0.08 1/s with the equilibrium held at 0, 0.17 with it learned.
+        assert!(q < 0.02 && r < 0.2, "ideal sensors: {q} {r}");
         // 0.05 m/s² white noise per sample (the realistic IMU preset).
         let (q, r) = observe(0.05, 1.0);
         println!("noisy: |q − sin θ| ≤ {q:.4}, |q̇ − d/dt sin θ| ≤ {r:.4} 1/s");
-        assert!(q < 0.03 && r < 0.15, "noisy sensors: {q} {r}");
+        assert!(q < 0.03 && r < 0.25, "noisy sensors: {q} {r}");
         // Cable setting 50 % off: the measurement still pins the angle.
         let (q, r) = observe(0.0, 0.5);
         println!("L setting 50 % short: {q:.4}, {r:.4}");
-        assert!(q < 0.06 && r < 0.7, "L off: {q} {r}");
+        assert!(q < 0.06 && r < 0.8, "L off: {q} {r}");
+    }
+
+    #[test]
+    fn a_steady_angle_is_no_swing_rate_and_no_push() {
+        // A payload hanging 10° off the vertical (2 kg under 17 kg, the payload's drag in
+        // wind), the vehicle holding still: the model's equilibrium follows the steady angle,
+        // so after it has learned it the rate estimate and the damper's push are zero. (With the
+        // equilibrium held at 0 the observer balanced the measurement with a rate of
+        // −l₁ (q_m − q), 0.4 1/s here, and the damper pushed on it without end.)
+        let g = SwingGains { k_angle: 0.7, k_rate: 0.2, ..gains(1.0) };
+        let pull = 2.0 * GRAVITY_M_S2 / 17.0;
+        let th = 10f32.to_radians();
+        let y = Vector3::new(pull * th.sin(), 0.0, pull * th.cos());
+        let mut obs = SwingObserver::new();
+        for _ in 0..6000 {
+            obs.step(&y, &Vector2::zeros(), &Vector3::zeros(), &Vector2::zeros(), &g, true, true, DT);
+        }
+        let e = obs.estimate();
+        assert!((e.q.x - th.sin()).abs() < 1e-3, "q {}", e.q.x);
+        assert!(e.q_dot.norm() < 1e-3, "q̇ {}", e.q_dot);
+        let push = damping(e, &g);
+        assert!(push.norm() < 1e-3, "push {push}");
     }
 
     #[test]

@@ -106,6 +106,37 @@ fn golden_trajectory_payload_step_x_ibks_sogp() {
     }
 }
 
+/// IBS holds its point in steady wind through the steady-force feed-forward (`PLB_SW_STEADY_FF`):
+/// 2 kg on 1 m in 8 m/s from 45°, ideal sensors, the altitude step. Without it the paper's law
+/// (and no swing damping) settles where its stiffness balances the drag: the vehicle's and the payload's (0.2 + 0.05
+/// kg/m · 64 m²/s² on 17 + 2 kg, 0.84 m/s²) over 1 + k_p k_s = 3 (PLB_IBS_KP_XY 1,
+/// PLB_IBS_KS_XY 2), 0.28 m off its point. With it, under half that: the steady residual it
+/// feeds forward is a 5 s low-pass learned while the reference holds, still settling at the end
+/// of the 20 s scenario.
+#[test]
+fn ibs_holds_its_point_in_steady_wind_with_the_steady_force_fed_forward() {
+    use plumb_firmware::params::ParamId;
+    let spec = |controller, ff: f32| {
+        let mut spec = RunSpec::new(ScenarioName::PayloadStepZ, controller);
+        spec.set_payload_kg(2.0);
+        spec.plant.cable_m = 1.0;
+        spec.params.push((ParamId::PLB_SW_L, 1.0));
+        spec.params.push((ParamId::PLB_SW_STEADY_FF, ff));
+        spec.wind = plumb_sitl::wind::WindConfig::from_speed_dir(8.0, 45.0, 0.0);
+        spec
+    };
+    for controller in [Controller::Ibs, Controller::IbsSogp] {
+        let off = run(&spec(controller, 1.0)).unwrap().summary.final_pos_error_m.horizontal;
+        assert!(off <= 0.14, "{controller:?}: {off} m off its point");
+    }
+    let expected = (0.25 * 64.0 / 19.0) / (1.0 + 1.0 * 2.0);
+    // The paper's law alone: no feed-forward, no swing damping.
+    let mut paper = spec(Controller::Ibs, 0.0);
+    paper.params.push((ParamId::PLB_SW_DAMP, 0.0));
+    let off = run(&paper).unwrap().summary.final_pos_error_m.horizontal;
+    assert!((off - expected).abs() < 0.2 * expected, "the paper's IBS: {off} m, expected {expected} m");
+}
+
 /// IBKS holds its point against a payload hanging off the vertical in steady wind: its
 /// increment cancels any steady force, the cable's steady pull included (only the swinging part
 /// is left to the damper). 15 kg on 0.3 m in 8 m/s from 45°, ideal sensors, the altitude step
