@@ -93,6 +93,8 @@
 use core::fmt::Debug;
 use core::ops::{Add, AddAssign, Div, Mul, Neg, Sub, SubAssign};
 
+mod rows;
+
 /// The scalar of a [`Sogp`]: `f32` (flight) or `f64` (oracle).
 pub trait Scalar:
     Copy
@@ -134,10 +136,43 @@ pub trait Scalar:
     fn is_finite(self) -> bool;
     /// The bit pattern (determinism tests).
     fn bits(self) -> u64;
+    /// The O(N²) row loops ([`rows`], which documents them; the factor array `tri` flattened):
+    /// methods of each scalar's impl, so that their f32 instances are compiled in this crate,
+    /// not in the image that instantiates `Sogp<N, ..>`.
+    fn forward_rows(tri: &[Self], ld: &[Self], b: &[Self], from: usize, n: usize, w: &mut [Self]);
+    /// See [`Scalar::forward_rows`].
+    fn backward_rows(tri: &[Self], ld: &[Self], n: usize, x: &mut [Self]);
+    /// See [`Scalar::forward_rows`].
+    fn mt_mul_rows(tri: &[Self], n: usize, h: &[Self], v: &mut [Self]);
+    /// See [`Scalar::forward_rows`].
+    fn rotate_m_rows(tri: &mut [Self], n: usize, c: &[Self], s: &[Self], mu: &mut [Self], scale: Self);
+    /// See [`Scalar::forward_rows`].
+    fn rotate_row(r: &mut [Self], d: Self, j: usize, i: usize, c: &mut [Self], s: &mut [Self]) -> Self;
     /// `√x` for `x ≥ 0` (0 below `TINY`).
     fn sqrt(self) -> Self {
         if self >= Self::TINY { self * self.rsqrt() } else { Self::ZERO }
     }
+}
+
+/// The [`Scalar`] row-loop methods of one scalar type: calls of [`rows`], instantiated here.
+macro_rules! row_loops {
+    () => {
+        fn forward_rows(tri: &[Self], ld: &[Self], b: &[Self], from: usize, n: usize, w: &mut [Self]) {
+            rows::forward(tri, ld, b, from, n, w)
+        }
+        fn backward_rows(tri: &[Self], ld: &[Self], n: usize, x: &mut [Self]) {
+            rows::backward(tri, ld, n, x)
+        }
+        fn mt_mul_rows(tri: &[Self], n: usize, h: &[Self], v: &mut [Self]) {
+            rows::mt_mul(tri, n, h, v)
+        }
+        fn rotate_m_rows(tri: &mut [Self], n: usize, c: &[Self], s: &[Self], mu: &mut [Self], scale: Self) {
+            rows::rotate_m(tri, n, c, s, mu, scale)
+        }
+        fn rotate_row(r: &mut [Self], d: Self, j: usize, i: usize, c: &mut [Self], s: &mut [Self]) -> Self {
+            rows::rotate_row(r, d, j, i, c, s)
+        }
+    };
 }
 
 impl Scalar for f32 {
@@ -174,6 +209,7 @@ impl Scalar for f32 {
     fn bits(self) -> u64 {
         u64::from(self.to_bits())
     }
+    row_loops!();
 }
 
 impl Scalar for f64 {
@@ -208,6 +244,7 @@ impl Scalar for f64 {
     fn bits(self) -> u64 {
         self.to_bits()
     }
+    row_loops!();
 }
 
 /// Hyperparameters of the SOGP (sheet (3.1), §3.5 for starting values).
@@ -1049,15 +1086,7 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
         for v in w[..from].iter_mut() {
             *v = S::ZERO;
         }
-        for i in from..n {
-            // Row i of L reversed: lrow[t] = L_{i, i−1−t}.
-            let lrow = &self.tri[N - 1 - i][N - i..];
-            let mut s = b[i];
-            for (l, wj) in lrow[..i - from].iter().zip(w[from..i].iter().rev()) {
-                s -= *l * *wj;
-            }
-            w[i] = s / self.ldiag[i];
-        }
+        S::forward_rows(self.tri.as_flattened(), &self.ldiag, b, from, n, w);
         if self.pending {
             let mut s = b_x;
             for j in from..n {
@@ -1079,28 +1108,13 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
                 x[j] -= self.extra.l[j] * xe;
             }
         }
-        for k in (0..n).rev() {
-            let xk = x[k] / self.ldiag[k];
-            x[k] = xk;
-            let lrow = &self.tri[N - 1 - k][N - k..];
-            for (l, xi) in lrow.iter().zip(x[..k].iter_mut().rev()) {
-                *xi -= *l * xk;
-            }
-        }
+        S::backward_rows(self.tri.as_flattened(), &self.ldiag, n, x);
     }
 
     /// `v = Mᵀ h`; returns the pending extra column's entry.
     fn mt_mul(&self, h: &[S; N], h_x: S, v: &mut [S; N]) -> S {
         let n = self.rows();
-        for x in v[..n].iter_mut() {
-            *x = S::ZERO;
-        }
-        for i in 0..n {
-            let hi = h[i];
-            for (vj, m) in v[..=i].iter_mut().zip(self.tri[i][..=i].iter()) {
-                *vj += *m * hi;
-            }
-        }
+        S::mt_mul_rows(self.tri.as_flattened(), n, h, v);
         if self.pending {
             for j in 0..n {
                 v[j] += self.extra.m[j] * h_x;
@@ -1141,16 +1155,8 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
             return false;
         }
         let scale = nu / a;
-        for i in 0..self.rows() {
-            let row = &mut self.tri[i][..=i];
-            let mut g = S::ZERO;
-            for ((m, cj), sj) in row.iter_mut().rev().zip(c[..=i].iter().rev()).zip(s[..=i].iter().rev()) {
-                let mv = *m;
-                *m = *cj * mv - *sj * g;
-                g = *cj * g + *sj * mv;
-            }
-            self.mu[i] += g * scale;
-        }
+        let rows = self.rows();
+        S::rotate_m_rows(self.tri.as_flattened_mut(), rows, &c, &s, &mut self.mu, scale);
         if self.pending {
             let ex = &mut self.extra;
             let mv = ex.md;
@@ -1211,7 +1217,7 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
                 }
                 self.ldiag[r]
             };
-            let d_new = rotate_row(&mut buf[..=i], d_old, j, i, &mut c, &mut s);
+            let d_new = S::rotate_row(&mut buf[..=i], d_old, j, i, &mut c, &mut s);
             if !(d_new > S::ZERO && d_new.is_finite()) {
                 return false;
             }
@@ -1237,7 +1243,7 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
                 buf[..=i].copy_from_slice(&self.tri[i + 1][..=i]);
                 self.tri[i + 1][i + 1]
             };
-            let d_new = rotate_row(&mut buf[..=i], d_old, j, i, &mut c, &mut s);
+            let d_new = S::rotate_row(&mut buf[..=i], d_old, j, i, &mut c, &mut s);
             self.tri[i][..i].copy_from_slice(&buf[..i]);
             self.tri[i][i] = d_new;
         }
@@ -1268,40 +1274,6 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
         self.reset();
         self.resets = self.resets.saturating_add(1);
         self.refuse(Reject::Numerical)
-    }
-}
-
-/// One row of a factor whose row j was dropped: `row` holds columns 0..=i of the old row i+1
-/// and `d_old` its diagonal (column i+1). Apply the rotations r = j..i−1 already defined (by the
-/// rows above) to columns (r, r+1), then define rotation i, which zeroes column i+1; return the
-/// new diagonal (column i). `row[..i]` is the new row's strict part.
-fn rotate_row<S: Scalar, const N: usize>(
-    row: &mut [S],
-    d_old: S,
-    j: usize,
-    i: usize,
-    c: &mut [S; N],
-    s: &mut [S; N],
-) -> S {
-    if i >= row.len() || i >= N {
-        return S::ZERO;
-    }
-    let mut carry = row[j];
-    for r in j..i {
-        let b = row[r + 1];
-        row[r] = c[r] * carry + s[r] * b;
-        carry = c[r] * b - s[r] * carry;
-    }
-    let rho2 = carry * carry + d_old * d_old;
-    if rho2 >= S::TINY {
-        let inv = rho2.rsqrt();
-        c[i] = carry * inv;
-        s[i] = d_old * inv;
-        rho2 * inv
-    } else {
-        c[i] = S::ONE;
-        s[i] = S::ZERO;
-        carry
     }
 }
 
