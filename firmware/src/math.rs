@@ -174,7 +174,9 @@ pub fn rsqrt(x: f32) -> f32 {
 /// The tested relative error bound of [`rsqrt`].
 pub const RSQRT_MAX_REL_ERR: f32 = 2e-7;
 
-/// True if every component is finite.
+/// True if every component is finite. Not inlined: one copy for its thirty-odd call sites (flash;
+/// a call costs a few instructions).
+#[inline(never)]
 pub fn finite3(v: &Vector3<f32>) -> bool {
     v.x.is_finite() && v.y.is_finite() && v.z.is_finite()
 }

@@ -1269,7 +1269,10 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
         why
     }
 
-    /// Numerical failure: reset, count, and report.
+    /// Numerical failure: reset, count, and report. Cold and not inlined: one copy for its
+    /// fourteen call sites (flash).
+    #[cold]
+    #[inline(never)]
     fn fail(&mut self) -> Reject {
         self.reset();
         self.resets = self.resets.saturating_add(1);

@@ -582,6 +582,8 @@ impl Navigator {
         }
     }
 
+    // Not inlined: one copy for its thirty-odd call sites (flash).
+    #[inline(never)]
     fn emit(&mut self, e: NavEvent) {
         if self.pending.push(e).is_err() {
             self.stats.events_dropped = self.stats.events_dropped.wrapping_add(1);
