@@ -358,10 +358,16 @@ impl<const N: usize> GpObserver<N> {
         }
         // The pair `span` periods back.
         let span = self.cfg.eff_span.clamp(1, EFF_SPAN_MAX);
-        let oldest = self.prev.oldest_ordered().rev().nth(span - 1).copied();
-        if let (true, Some((a_prev, u_prev))) = (train, oldest) {
-            let da = a0 - a_prev;
-            let du = at0 - u_prev;
+        // The differences read the pair in place: a copy of it out of the history was a
+        // memmove (LLVM could not prove the two apart), which linked compiler-builtins' 1.5 KB
+        // `memmove` into the image for 24 bytes.
+        let diffs = self
+            .prev
+            .oldest_ordered()
+            .rev()
+            .nth(span - 1)
+            .map(|(a_prev, u_prev)| (a0 - a_prev, at0 - u_prev));
+        if let (true, Some((da, du))) = (train, diffs) {
             for (axis, xa) in x.iter().enumerate() {
                 if du[axis].abs() > self.cfg.eps_u_m_s2 {
                     let zeta = da[axis] / du[axis];

@@ -4,7 +4,7 @@
 //! Euler angles: ZYX intrinsic (yaw ψ, pitch θ, roll φ), `R = Rz(ψ) Ry(θ) Rx(φ)`, as in MAVLink
 //! ATTITUDE; stored as `Vector3 [φ, θ, ψ]`.
 
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
 
 /// Standard gravity \[m/s^2\].
 pub const GRAVITY_M_S2: f32 = 9.80665;
@@ -169,6 +169,15 @@ pub fn rsqrt(x: f32) -> f32 {
     y *= 1.5 - hx * y * y;
     y *= 1.5 - hx * y * y;
     y
+}
+
+/// `|v|`, as nalgebra's `norm()` computes it (`√` of `norm_squared()`, the same sum of squares)
+/// but with [`sqrt`]: the same bits (both square roots are correctly rounded), and on the
+/// Cortex-M4F `vsqrt.f32` instead of a call into libm's integer `sqrtf` (nalgebra's `norm()`
+/// goes through simba to libm). For the norms on the flight core's path.
+#[inline]
+pub fn norm<const D: usize>(v: &SVector<f32, D>) -> f32 {
+    sqrt(v.norm_squared())
 }
 
 /// The tested relative error bound of [`rsqrt`].

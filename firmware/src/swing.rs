@@ -42,7 +42,7 @@
 
 use nalgebra::{Vector2, Vector3};
 
-use crate::math::{GRAVITY_M_S2, clamp, fmax};
+use crate::math::{GRAVITY_M_S2, clamp, fmax, norm};
 
 /// Below this downward pull y_z \[m/s²\] there is no payload to observe (≈ 0.5 kg under
 /// 17 kg): the swing terms are off. Full strength from [`Y_GATE_HI`].
@@ -218,7 +218,7 @@ impl SwingEstimate {
 
     /// The reference pendulum is at rest: the reference holds a point (no shaped move under way).
     pub fn holding(&self) -> bool {
-        self.q_ref.norm() < REF_AT_REST && self.q_dot_ref.norm() < REF_AT_REST
+        norm(&self.q_ref) < REF_AT_REST && norm(&self.q_dot_ref) < REF_AT_REST
     }
 
     /// The swing the damper acts on: angle and rate apart from what the reference asks for
@@ -295,7 +295,7 @@ impl SwingObserver {
             self.reset();
             return;
         }
-        let norm = residual.norm();
+        let norm = norm(residual);
         let q_meas = Vector2::new(residual.x, residual.y) / norm;
         // For the cable estimator, the cable's angle from the hold's steady residual over the
         // vertical pull: tan = (y_h − ȳ_h)/y_z. Not y_h/|y|: the vehicle's steady drag in |y|
@@ -523,7 +523,7 @@ impl DragCorrection {
         if !drag_per_kg.is_finite() || drag_per_kg <= 0.0 {
             return *residual;
         }
-        let n = self.y_bar.norm();
+        let n = norm(&self.y_bar);
         if !n.is_finite() || n <= 0.0 {
             return *residual;
         }
@@ -558,7 +558,7 @@ pub fn damping(est: &SwingEstimate, g: &SwingGains) -> Vector2<f32> {
 
 /// `a` scaled down to at most `max` in norm; zero if not finite.
 fn bounded(a: Vector2<f32>, max: f32) -> Vector2<f32> {
-    let n = a.norm();
+    let n = norm(&a);
     if !n.is_finite() {
         Vector2::zeros()
     } else if n > max {
@@ -609,12 +609,17 @@ pub struct RefShaper {
     hist: [[f32; 6]; SHAPER_HISTORY],
     /// Index of the newest entry of `hist`.
     head: usize,
+    /// Entries written since the reset, at most `SHAPER_HISTORY − 1`. A reset writes one entry,
+    /// not the whole history (360 entries: 3 k instructions on the engage step at opt-level
+    /// "s"); [`Self::at`] reads that entry for anything older, as if the history were full of it.
+    since_reset: usize,
 }
 
 impl RefShaper {
     /// At rest at `pos`.
     pub fn new(pos: &Vector2<f32>) -> Self {
-        let mut s = Self { gen_state: RefXy::default(), hist: [[0.0; 6]; SHAPER_HISTORY], head: 0 };
+        let mut s =
+            Self { gen_state: RefXy::default(), hist: [[0.0; 6]; SHAPER_HISTORY], head: 0, since_reset: 0 };
         s.reset(pos, &Vector2::zeros());
         s
     }
@@ -622,9 +627,11 @@ impl RefShaper {
     /// Restart at the measured position and velocity (bumpless engage).
     pub fn reset(&mut self, pos: &Vector2<f32>, vel: &Vector2<f32>) {
         self.gen_state = RefXy { pos: *pos, vel: *vel, acc: Vector2::zeros() };
-        let a = self.gen_state.to_array();
-        self.hist = [a; SHAPER_HISTORY];
         self.head = 0;
+        self.since_reset = 0;
+        if let Some(slot) = self.hist.get_mut(self.head) {
+            *slot = self.gen_state.to_array();
+        }
     }
 
     /// The generator: track `sp` (with its feed-forward) within the limits; a feasible smooth
@@ -646,7 +653,7 @@ impl RefShaper {
         let s = self.gen_state;
         let a_max = g.ref_acc_max_m_s2;
         let e = sp.pos - s.pos;
-        let d = e.norm();
+        let d = norm(&e);
         let a_b = 0.9 * a_max;
         let k = g.ref_wn_rad_s;
         let d_lin = a_b / (k * k);
@@ -658,12 +665,12 @@ impl RefShaper {
         // an acceleration spike as a one-period (dead-beat) response would make it.
         let v_goal = sp.vel + toward;
         let mut a = sp.acc + 10.0 * k * (v_goal - s.vel);
-        let an = a.norm();
+        let an = norm(&a);
         if an > a_max {
             a *= a_max / an;
         }
         let mut v = s.vel + dt_s * a;
-        let vn = v.norm();
+        let vn = norm(&v);
         if vn > g.ref_vel_max_m_s {
             v *= g.ref_vel_max_m_s / vn;
             a = (v - s.vel) / dt_s;
@@ -679,7 +686,7 @@ impl RefShaper {
         let k0 = libm::floorf(k);
         let frac = k - k0;
         let k0 = k0 as usize;
-        let idx = |back: usize| (self.head + SHAPER_HISTORY - back.min(SHAPER_HISTORY - 1)) % SHAPER_HISTORY;
+        let idx = |back: usize| (self.head + SHAPER_HISTORY - back.min(self.since_reset)) % SHAPER_HISTORY;
         let a = self.hist.get(idx(k0)).copied().unwrap_or_default();
         let b = self.hist.get(idx(k0 + 1)).copied().unwrap_or(a);
         let mut out = [0.0; 6];
@@ -695,6 +702,7 @@ impl RefShaper {
         let finite = sp.to_array().iter().all(|x| x.is_finite());
         let r = if finite { self.generate(sp, g, dt_s) } else { self.gen_state };
         self.head = (self.head + 1) % SHAPER_HISTORY;
+        self.since_reset = (self.since_reset + 1).min(SHAPER_HISTORY - 1);
         if let Some(slot) = self.hist.get_mut(self.head) {
             *slot = r.to_array();
         }
