@@ -289,7 +289,7 @@ impl FrameReader {
 
     /// Classify the bytes at `pos` (an STX) without consuming anything.
     fn candidate_at(&self, pos: usize) -> Candidate {
-        let c = &self.buf[pos..self.end];
+        let c = self.buf.get(pos..self.end).unwrap_or_default();
         if c.len() < 3 {
             return Candidate::Incomplete;
         }
@@ -305,14 +305,13 @@ impl FrameReader {
             (V1_HEADER_LEN, 0)
         };
         let len = header_len + payload_len + CRC_LEN + signature_len;
-        if c.len() < len {
-            return Candidate::Incomplete;
-        }
-        let msg_id = if v2 { u32::from_le_bytes([c[7], c[8], c[9], 0]) } else { u32::from(c[5]) };
-        let Some(extra) = extra_crc(msg_id) else { return Candidate::UnknownId };
+        let Some(c) = c.get(..len) else { return Candidate::Incomplete };
+        let Some(extra) = extra_crc(msg_id_of(c, v2)) else { return Candidate::UnknownId };
         let crc_at = header_len + payload_len;
-        let expected = u16::from_le_bytes([c[crc_at], c[crc_at + 1]]);
-        if crc(&c[1..crc_at], extra) != expected {
+        let (Some(body), Some(&[lo, hi])) = (c.get(1..crc_at), c.get(crc_at..crc_at + CRC_LEN)) else {
+            return Candidate::Incomplete;
+        };
+        if crc(body, extra) != u16::from_le_bytes([lo, hi]) {
             return Candidate::BadCrc;
         }
         Candidate::Valid { len, header_len }
@@ -320,7 +319,7 @@ impl FrameReader {
 
     /// Drop bytes before the next start marker; false if there is none.
     fn seek_marker(&mut self) -> bool {
-        let avail = &self.buf[self.start..self.end];
+        let avail = self.buf.get(self.start..self.end).unwrap_or_default();
         match avail.iter().position(|&b| b == STX_V1 || b == STX_V2) {
             None => {
                 bump(&mut self.stats.dropped_bytes, avail.len());
@@ -359,7 +358,8 @@ impl FrameReader {
     /// The head candidate is incomplete and no more bytes are at hand: look for a complete
     /// valid frame after it.
     fn salvage(&mut self, frame: &mut Frame) -> bool {
-        let markers = (self.start + 1..self.end).filter(|&p| self.buf[p] == STX_V1 || self.buf[p] == STX_V2);
+        let markers = (self.start + 1..self.end)
+            .filter(|&p| self.buf.get(p).is_some_and(|&b| b == STX_V1 || b == STX_V2));
         let Some(found) = markers
             .take(SALVAGE_MAX_TRIES)
             .find(|&p| matches!(self.candidate_at(p), Candidate::Valid { .. }))
@@ -373,31 +373,37 @@ impl FrameReader {
 
     /// Copy the valid frame of `len` bytes at the head into `frame` and consume it. Only the
     /// payload's own bytes are written: [`Frame::payload`] never shows the rest.
+    /// Every read goes through `get` ([`Self::candidate_at`] has measured the frame, so none
+    /// fails): no panic branches on the per-frame path (flash).
     fn take(&mut self, len: usize, header_len: usize, frame: &mut Frame) {
-        let c = &self.buf[self.start..self.start + len];
-        let v2 = c[0] == STX_V2;
-        let payload_len = usize::from(c[1]);
-        let (sequence, system_id, component_id) = if v2 { (c[4], c[5], c[6]) } else { (c[2], c[3], c[4]) };
-        frame.payload[..payload_len].copy_from_slice(&c[header_len..header_len + payload_len]);
-        frame.payload_len = c[1];
-        let crc_at = header_len + payload_len;
-        let signed = v2 && c[2] & IFLAG_SIGNED != 0;
-        if v2 {
-            frame.header_raw.copy_from_slice(&c[..V2_HEADER_LEN]);
-        } else {
-            frame.header_raw = [0; V2_HEADER_LEN];
+        let c = self.buf.get(self.start..self.start + len).unwrap_or_default();
+        // The header, zero-padded (a v1 frame may be shorter than a v2 header).
+        let mut h = [0u8; V2_HEADER_LEN];
+        for (d, s) in h.iter_mut().zip(c) {
+            *d = *s;
         }
+        let v2 = h[0] == STX_V2;
+        let payload_len = usize::from(h[1]);
+        let (sequence, system_id, component_id) = if v2 { (h[4], h[5], h[6]) } else { (h[2], h[3], h[4]) };
+        if let Some(p) = c.get(header_len..header_len + payload_len) {
+            frame.payload[..payload_len].copy_from_slice(p);
+        }
+        frame.payload_len = h[1];
+        let crc_at = header_len + payload_len;
+        let signed = v2 && h[2] & IFLAG_SIGNED != 0;
+        frame.header_raw = if v2 { h } else { [0; V2_HEADER_LEN] };
         frame.trailer = if signed {
-            let mut trailer = [0u8; SIGNATURE_LEN];
-            trailer.copy_from_slice(&c[crc_at + CRC_LEN..crc_at + CRC_LEN + SIGNATURE_LEN]);
-            Some(trailer)
+            c.get(crc_at + CRC_LEN..).and_then(|t| t.first_chunk::<SIGNATURE_LEN>()).copied()
         } else {
             None
         };
-        frame.crc = [c[crc_at], c[crc_at + 1]];
+        frame.crc = match c.get(crc_at..crc_at + CRC_LEN) {
+            Some(&[lo, hi]) => [lo, hi],
+            _ => [0; CRC_LEN],
+        };
         frame.version = if v2 { MavlinkVersion::V2 } else { MavlinkVersion::V1 };
         frame.header = MavHeader { system_id: u32::from(system_id), component_id, sequence };
-        frame.msg_id = if v2 { u32::from_le_bytes([c[7], c[8], c[9], 0]) } else { u32::from(c[5]) };
+        frame.msg_id = msg_id_of(c, v2);
         frame.signed = signed;
         self.start += len;
         if self.start == self.end {
@@ -513,10 +519,21 @@ impl FrameWriter {
     }
 }
 
+/// The message id in the header of frame `c` (its version `v2`); 0 if `c` is shorter than the
+/// header (never, for a frame [`FrameReader`] has measured). Indexing through `get`, as the rest
+/// of the reader's header reads, keeps panic branches out of the per-frame path (flash).
+fn msg_id_of(c: &[u8], v2: bool) -> u32 {
+    if v2 {
+        c.get(7..10).map_or(0, |b| u32::from(b[0]) | u32::from(b[1]) << 8 | u32::from(b[2]) << 16)
+    } else {
+        c.get(5).map_or(0, |&b| u32::from(b))
+    }
+}
+
 /// Length of `payload` with its trailing zeros truncated (MAVLink 2 keeps at least one byte).
 fn truncated_len(payload: &[u8]) -> usize {
     let mut len = payload.len();
-    while len > 1 && payload[len - 1] == 0 {
+    while len > 1 && payload.get(len - 1) == Some(&0) {
         len -= 1;
     }
     len
