@@ -490,7 +490,7 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
         target("M4 image flash bytes", z50["flash"], TARGET_FLASH_BYTES, "B",
                why="the image holds the whole autopilot (MAVLink endpoint with the common dialect's decode "
                    "and encode of the messages it handles, navigator, board tick), the flight core and the benchmark "
-                   "harness; built fat LTO, opt-level \"z\" with plumb-firmware's own code at 3 and plumb-mavlink's "
+                   "harness, with a vector table of the MPS2 boards' 32 external interrupts; built fat LTO, opt-level \"z\" with plumb-firmware's own code at 3 and plumb-mavlink's "
                    "at \"s\", inline threshold 40 (100 for #[inline] callees, which LLVM ignores in \"z\" code), "
                    "no tail duplication in block placement, opt-level \"z\" for the cold crates (the dialect's "
                    "generated code, heapless, semihosting) and \"s\" for libm; every generic instance (the flight "

@@ -541,6 +541,19 @@ fn panic(info: &core::panic::PanicInfo) -> ! {
     }
 }
 
+unsafe extern "C" {
+    // cortex-m-rt's default handler (an endless loop), what every unused vector points at.
+    fn DefaultHandler();
+}
+
+/// The external interrupt vectors of the MPS2 boards (32, the CMSDK peripherals'), all to the
+/// default handler: the harness enables no interrupt (the profile samples with SysTick, an
+/// exception). cortex-m-rt's generic table, without its `device` feature, has 240 entries:
+/// 832 bytes more of a vector table that no board of this image has.
+#[unsafe(link_section = ".vector_table.interrupts")]
+#[unsafe(no_mangle)]
+pub static __INTERRUPTS: [unsafe extern "C" fn(); 32] = [DefaultHandler; 32];
+
 #[exception]
 unsafe fn HardFault(ef: &ExceptionFrame) -> ! {
     let mut pc = [0u8; 10];
