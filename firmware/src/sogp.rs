@@ -136,7 +136,7 @@ pub trait Scalar:
     fn is_finite(self) -> bool;
     /// The bit pattern (determinism tests).
     fn bits(self) -> u64;
-    /// The O(N²) row loops ([`rows`], which documents them; the factor array `tri` flattened):
+    /// The O(N²) row loops (the module `sogp::rows`, which documents them; the factor array `tri` flattened):
     /// methods of each scalar's impl, so that their f32 instances are compiled in this crate,
     /// not in the image that instantiates `Sogp<N, ..>`.
     fn forward_rows(tri: &[Self], ld: &[Self], b: &[Self], from: usize, n: usize, w: &mut [Self]);
@@ -154,7 +154,7 @@ pub trait Scalar:
     }
 }
 
-/// The [`Scalar`] row-loop methods of one scalar type: calls of [`rows`], instantiated here.
+/// The [`Scalar`] row-loop methods of one scalar type: calls of `sogp::rows`, instantiated here.
 macro_rules! row_loops {
     () => {
         fn forward_rows(tri: &[Self], ld: &[Self], b: &[Self], from: usize, n: usize, w: &mut [Self]) {
