@@ -538,7 +538,7 @@ impl<const N: usize> FlightCore<N> {
         );
         let swing = *self.swing_obs.estimate();
         if g.swing.estimate_cable && airborne {
-            self.cable_est.step(&swing.q_meas, &a0.xy(), effective_gravity(a0.z), swing.gate, DT_S);
+            self.cable_est.step(&swing.q_rel, &a0.xy(), effective_gravity(a0.z), swing.gate, DT_S);
         }
         // The damper acts on the swing of now, not of the sample's time of validity.
         let age_s = age_us as f32 * 1e-6;

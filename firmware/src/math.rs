@@ -171,6 +171,9 @@ pub fn rsqrt(x: f32) -> f32 {
     y
 }
 
+/// The tested relative error bound of [`rsqrt`].
+pub const RSQRT_MAX_REL_ERR: f32 = 2e-7;
+
 /// `|v|`, as nalgebra's `norm()` computes it (`√` of `norm_squared()`, the same sum of squares)
 /// but with [`sqrt`]: the same bits (both square roots are correctly rounded), and on the
 /// Cortex-M4F `vsqrt.f32` instead of a call into libm's integer `sqrtf` (nalgebra's `norm()`
@@ -179,9 +182,6 @@ pub fn rsqrt(x: f32) -> f32 {
 pub fn norm<const D: usize>(v: &SVector<f32, D>) -> f32 {
     sqrt(v.norm_squared())
 }
-
-/// The tested relative error bound of [`rsqrt`].
-pub const RSQRT_MAX_REL_ERR: f32 = 2e-7;
 
 /// True if every component is finite. Not inlined: one copy for its thirty-odd call sites (flash;
 /// a call costs a few instructions).

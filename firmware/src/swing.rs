@@ -42,7 +42,7 @@
 
 use nalgebra::{Vector2, Vector3};
 
-use crate::math::{GRAVITY_M_S2, clamp, fmax, norm};
+use crate::math::{GRAVITY_M_S2, clamp, fmax, norm, sqrt};
 
 /// Below this downward pull y_z \[m/s²\] there is no payload to observe (≈ 0.5 kg under
 /// 17 kg): the swing terms are off. Full strength from [`Y_GATE_HI`].
@@ -107,7 +107,7 @@ impl ShaperKind {
             c += a * libm::cosf(phase);
             s += a * libm::sinf(phase);
         }
-        crate::math::sqrt(c * c + s * s)
+        sqrt(c * c + s * s)
     }
 }
 
@@ -165,7 +165,7 @@ impl SwingGains {
 
     /// ω₀ = √(g/L) \[rad/s\].
     pub fn omega0(&self) -> f32 {
-        crate::math::sqrt(GRAVITY_M_S2 / fmax(self.cable_m, 0.05))
+        sqrt(GRAVITY_M_S2 / fmax(self.cable_m, 0.05))
     }
 }
 
@@ -178,7 +178,7 @@ pub struct SwingEstimate {
     pub q_dot: Vector2<f32>,
     /// The measured cable direction this step, from the hold's steady residual: what the
     /// cable estimator reads \[-\].
-    pub q_meas: Vector2<f32>,
+    pub q_rel: Vector2<f32>,
     /// 0..1: how much a payload is seen (|y| between the gates).
     pub gate: f32,
     /// |y| this step: the cable's pull per unit vehicle mass, T_c/m_Q \[m/s²\].
@@ -218,7 +218,7 @@ impl SwingEstimate {
 
     /// The reference pendulum is at rest: the reference holds a point (no shaped move under way).
     pub fn holding(&self) -> bool {
-        norm(&self.q_ref) < REF_AT_REST && norm(&self.q_dot_ref) < REF_AT_REST
+        reference_at_rest(&self.q_ref, &self.q_dot_ref)
     }
 
     /// The swing the damper acts on: angle and rate apart from what the reference asks for
@@ -304,11 +304,11 @@ impl SwingObserver {
         // (3.8° of swing left instead of 0.8° in 8 m/s with 2 kg on 1.5 m). The observer keeps
         // y_h/|y| with |y| as the pull: its products with the pull are forces, exact either way.
         let t = (Vector2::new(residual.x, residual.y) - steady_h) / residual.z;
-        let q_rel = t / crate::math::sqrt(1.0 + t.norm_squared());
+        let q_rel = t / sqrt(1.0 + t.norm_squared());
         let l = fmax(g.cable_m, 0.05);
         // Effective gravity of the pendulum: the suspension point's vertical acceleration adds.
         let w0_sq = effective_gravity(acc.z) / l;
-        let w0 = crate::math::sqrt(w0_sq);
+        let w0 = sqrt(w0_sq);
         let wo = g.obs_factor * w0;
         // s² + l1 s + (ω₀² + l2) = s² + 2ζ ω_o s + ω_o², ζ = 0.7.
         let l1 = 1.4 * wo;
@@ -337,23 +337,14 @@ impl SwingObserver {
         let dev_slow = self.est.dev_slow + lp * (q - q_ref - self.est.dev_slow);
         // Learned only while the reference holds (its pendulum at rest): a move's trailing
         // angle is not a steady one.
-        let holding = SwingEstimate { q_ref, q_dot_ref, ..SwingEstimate::default() }.holding();
+        let holding = reference_at_rest(&q_ref, &q_dot_ref);
         let q_steady = if holding {
             self.est.q_steady + (q - self.est.q_steady) * (dt_s / (STEADY_ANGLE_S + dt_s))
         } else {
             self.est.q_steady
         };
-        let est = SwingEstimate {
-            q,
-            q_dot,
-            q_meas: q_rel,
-            gate,
-            pull_m_s2: norm,
-            q_ref,
-            q_dot_ref,
-            dev_slow,
-            q_steady,
-        };
+        let est =
+            SwingEstimate { q, q_dot, q_rel, gate, pull_m_s2: norm, q_ref, q_dot_ref, dev_slow, q_steady };
         if [q, q_dot, q_ref, q_dot_ref, dev_slow, q_steady].iter().all(|v| v.iter().all(|x| x.is_finite())) {
             self.est = est;
         } else {
@@ -367,6 +358,11 @@ impl SwingObserver {
 pub const STEADY_ANGLE_S: f32 = 5.0;
 /// The reference pendulum is at rest below this angle \[-\] and rate \[1/s\] (0.6°).
 const REF_AT_REST: f32 = 0.01;
+
+/// The reference pendulum's angle \[-\] and rate \[1/s\] are both below [`REF_AT_REST`].
+fn reference_at_rest(q_ref: &Vector2<f32>, q_dot_ref: &Vector2<f32>) -> bool {
+    norm(q_ref) < REF_AT_REST && norm(q_dot_ref) < REF_AT_REST
+}
 
 /// Natural frequency and damping of the state-variable filter of [`CableEstimator`] \[rad/s\]:
 /// above every pendulum it must see (√(g/0.1 m) = 9.9 rad/s), below the noise.
@@ -527,7 +523,7 @@ impl DragCorrection {
         if !n.is_finite() || n <= 0.0 {
             return *residual;
         }
-        let slope = crate::math::sqrt(drag_per_kg * n);
+        let slope = sqrt(drag_per_kg * n);
         let w = Vector3::new(self.y_bar.x / n, self.y_bar.y / n, 0.0);
         let dv = vel - self.v_bar;
         let c = residual + (dv + w * w.dot(&dv)) * slope;
@@ -657,7 +653,7 @@ impl RefShaper {
         let a_b = 0.9 * a_max;
         let k = g.ref_wn_rad_s;
         let d_lin = a_b / (k * k);
-        let speed = if d > d_lin { crate::math::sqrt(2.0 * a_b * (d - 0.5 * d_lin)) } else { k * d };
+        let speed = if d > d_lin { sqrt(2.0 * a_b * (d - 0.5 * d_lin)) } else { k * d };
         let toward = if d > 1e-9 { e * (speed.min(g.ref_vel_max_m_s) / d) } else { Vector2::zeros() };
         // The setpoint's own motion passes through; the approach rides on it. The velocity
         // follows at the rate 10k: near the one-period response a move wants, overdamped with
@@ -904,12 +900,12 @@ mod tests {
         let y = Vector3::new(drag + pull * th.sin(), 0.0, pull * th.cos());
         let mut obs = SwingObserver::new();
         obs.step(&y, &Vector2::new(drag, 0.0), &Vector3::zeros(), &Vector2::zeros(), &g, true, true, DT);
-        let q = obs.estimate().q_meas.x;
-        assert!((q - th.sin()).abs() < 1e-4, "q_meas {q}, sin θ {}", th.sin());
+        let q = obs.estimate().q_rel.x;
+        assert!((q - th.sin()).abs() < 1e-4, "q_rel {q}, sin θ {}", th.sin());
         // Without the steady residual it reads the drag as swing and the swing short.
         let mut bare = SwingObserver::new();
         bare.step(&y, &Vector2::zeros(), &Vector3::zeros(), &Vector2::zeros(), &g, true, true, DT);
-        assert!((bare.estimate().q_meas.x - th.sin()).abs() > 0.3, "{}", bare.estimate().q_meas.x);
+        assert!((bare.estimate().q_rel.x - th.sin()).abs() > 0.3, "{}", bare.estimate().q_rel.x);
     }
 
     /// The residual of a vehicle with quadratic drag `κ` in wind `w`, moving at `v`, under a
