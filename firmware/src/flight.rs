@@ -30,7 +30,7 @@ use crate::ibs::ibs_accel;
 use crate::math::{GRAVITY_M_S2, clamp, e3, euler_zyx, finite3};
 use crate::mixer::{Wrench, mix};
 use crate::params::{ParamError, ParamId, Params};
-use crate::pid::Pid;
+use crate::pid::{HoverThrustEstimate, Pid};
 use crate::pos_ibks::{PosEstimate, PosRef, PositionIbks};
 use crate::swing::{
     CableEstimator, DragCorrection, RefShaper, RefXy, ShaperKind, SwingEstimate, SwingGains, SwingObserver,
@@ -191,6 +191,7 @@ pub struct FlightCore<const N: usize = DEFAULT_GP_BUDGET> {
     swing_obs: SwingObserver,
     cable_est: CableEstimator,
     drag: DragCorrection,
+    hte: HoverThrustEstimate,
     wrench_hist: [Wrench; WRENCH_HISTORY],
     wrench_head: usize,
     shaper: RefShaper,
@@ -261,6 +262,7 @@ impl<const N: usize> FlightCore<N> {
             swing_obs: SwingObserver::new(),
             cable_est: CableEstimator::new(),
             drag: DragCorrection::new(),
+            hte: HoverThrustEstimate::new(),
             wrench_hist: [Wrench { thrust_n: 0.0, torque_frd_nm: Vector3::zeros() }; WRENCH_HISTORY],
             wrench_head: 0,
             shaper: RefShaper::new(&Vector2::zeros()),
@@ -578,10 +580,19 @@ impl<const N: usize> FlightCore<N> {
             }
             _ => Vector3::zeros(),
         };
+        // P-PID's hover-thrust estimate (`PLB_PID_HTE`): its Table 1 gains take ~8 s per e-fold
+        // to pick up an unknown payload (`pid` module docs). The Z command is scaled by the
+        // mass ratio; the GP's target is what the scaled model misses.
+        let ratio = self.hte.step(a0.z, at0.z, airborne && !predicted, DT_S);
+        let mass_scale = match (g.pid.hte, g.controller.law()) {
+            (true, PositionLaw::Pid) => ratio,
+            _ => 1.0,
+        };
+        let at0_gp = Vector3::new(at0.x, at0.y, at0.z / mass_scale);
         let a0_gp = a0_gp - steady_ff;
         if let (true, Some(gp)) = (g.controller.sogp(), self.gp.as_mut()) {
             match gp_target {
-                Some(GpTarget::Residual) => gp_corr = gp.residual_step(&features, &a0_gp, &at0, train),
+                Some(GpTarget::Residual) => gp_corr = gp.residual_step(&features, &a0_gp, &at0_gp, train),
                 Some(GpTarget::Effectiveness) => {
                     gp_eff = gp.effectiveness_step(&features, &a0_gp, &at0, train)
                 }
@@ -624,8 +635,9 @@ impl<const N: usize> FlightCore<N> {
                 // GP learns what remains, above).
                 (ibs_accel(&est_fb, &r, &g.ibs) - GRAVITY_M_S2 * e3() - steady_ff).component_mul(&eff_inv)
             }
-        } - gp_corr
-            + Vector3::new(swing_acc.x, swing_acc.y, 0.0);
+        } - gp_corr;
+        let f_d =
+            Vector3::new(f_d.x, f_d.y, f_d.z * mass_scale) + Vector3::new(swing_acc.x, swing_acc.y, 0.0);
 
         // 4. thrust and attitude command.
         let cmd = thrust_attitude(&f_d, self.setpoint.yaw_rad, r_e3_fb.z, &g.thrust);
@@ -716,6 +728,7 @@ impl<const N: usize> FlightCore<N> {
         self.swing_obs.reset();
         self.cable_est.reset();
         self.drag.reset();
+        self.hte.reset();
         self.ref_lag_s = self.gains.swing.ref_lag_bare_s;
         self.pid.reset();
         self.prev = None;

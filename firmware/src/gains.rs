@@ -233,6 +233,7 @@ impl Gains {
             kd_z: v(P::PLB_PID_D_Z),
             i_max_xy_m_s2: v(P::PLB_PID_IMAX_XY),
             i_max_z_m_s2: v(P::PLB_PID_IMAX_Z),
+            hte: v(P::PLB_PID_HTE) >= 0.5,
         };
         // (2.24): keep 10 % of the total thrust as attitude headroom.
         const THRUST_HEADROOM: f32 = 0.9;

@@ -235,6 +235,8 @@ params! {
     PLB_PID_IMAX_XY: Float = 2.0, unit "m/s^2", min 0.0, max 20.0, hover;
     /// Bound of the vertical integral term (anti-windup; 1 g covers a payload as heavy as m_hat: 15 kg under 17 kg needs 0.88 g).
     PLB_PID_IMAX_Z: Float = 1.0 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 30.0, hover;
+    /// P-PID's hover-thrust estimate: the mass the vehicle flies over PLB_MASS, read from the vertical acceleration its thrust gives (low-pass 0.3 s), scales the Z command, as PX4's hover-thrust estimator does. Table 1's gains alone take ~8 s per e-fold to pick up an unknown payload (15 kg: 0.36 m low 7 s after a step). 0 off (the paper's P-PID), 1 on.
+    PLB_PID_HTE: Int = 1.0, unit "", min 0.0, max 1.0, hover;
 
     /// SOGP training target: 0 auto (effectiveness for IBKS, residual otherwise), 1 acceleration residual, 2 control effectiveness.
     PLB_GP_TARGET: Int = 0.0, unit "", min 0.0, max 2.0, law;

@@ -42,17 +42,63 @@ fn iae(r: &Summary, axes: &[usize]) -> f64 {
     axes.iter().map(|&i| [&r.axes.x, &r.axes.y, &r.axes.z][i].iae_m_s).sum()
 }
 
+/// The paper's claim with the paper's laws: the SOGP lowers PID's and IBS's tracking error with
+/// the unknown payload (mostly on Z, the weight). PID's hover-thrust estimate (`PLB_PID_HTE`,
+/// off here) takes the weight out of the base PID too; with it on (the default) the claim left
+/// is the issue's: no SOGP configuration more than 2 % worse than its base in total, and lower
+/// on X–Y than its base on the spraying run.
 #[test]
 fn sogp_lowers_the_tracking_error_of_pid_and_ibs_with_the_payload_and_does_not_hurt_ibks() {
+    use plumb_firmware::params::ParamId;
     for (s, axes) in [(ScenarioName::PayloadStepZ, &[2][..]), (ScenarioName::Spraying, &[0, 1, 2][..])] {
-        let e = |c| iae(&summary(s, c), axes);
-        let (pid, pid_gp) = (e(Controller::Pid), e(Controller::PidSogp));
-        let (ibs, ibs_gp) = (e(Controller::Ibs), e(Controller::IbsSogp));
-        let (ibks, ibks_gp) = (e(Controller::Ibks), e(Controller::IbksSogp));
+        let e = |c, hte: f32| {
+            let mut spec = RunSpec::new(s, c);
+            spec.params.push((ParamId::PLB_PID_HTE, hte));
+            iae(&run(&spec).expect("run starts").summary, axes)
+        };
+        let (pid, pid_gp) = (e(Controller::Pid, 0.0), e(Controller::PidSogp, 0.0));
+        let (ibs, ibs_gp) = (e(Controller::Ibs, 0.0), e(Controller::IbsSogp, 0.0));
+        let (ibks, ibks_gp) = (e(Controller::Ibks, 0.0), e(Controller::IbksSogp, 0.0));
         assert!(pid_gp < pid, "{}: pid-sogp {pid_gp} vs pid {pid}", s.name());
         assert!(ibs_gp < ibs, "{}: ibs-sogp {ibs_gp} vs ibs {ibs}", s.name());
         assert!(ibks_gp <= 1.02 * ibks, "{}: ibks-sogp {ibks_gp} vs ibks {ibks}", s.name());
+        let (pid, pid_gp) = (e(Controller::Pid, 1.0), e(Controller::PidSogp, 1.0));
+        assert!(pid_gp <= 1.02 * pid, "{} (HTE): pid-sogp {pid_gp} vs pid {pid}", s.name());
     }
+    let xy = |c| iae(&summary(ScenarioName::Spraying, c), &[0, 1]);
+    for (base, gp) in [
+        (Controller::Pid, Controller::PidSogp),
+        (Controller::Ibs, Controller::IbsSogp),
+        (Controller::Ibks, Controller::IbksSogp),
+    ] {
+        let (b, g) = (xy(base), xy(gp));
+        assert!(g <= b, "spraying X-Y: {gp:?} {g} vs {base:?} {b}");
+    }
+}
+
+/// PID's hover-thrust estimate (`PLB_PID_HTE`) against the heaviest payload of the ranges: 15 kg
+/// under the 17 kg the cascade assumes, on 1 m, the altitude step. Table 1's gains alone have a
+/// closed-loop pole at −0.124 1/s (firmware `pid` docs) and end the run more than 0.2 m off the
+/// altitude; with the mass ratio estimated (32/17) the vertical loop has its design gain and
+/// ends within 0.2 m, and the sag when the payload is picked up is under half the law's own.
+#[test]
+fn pid_holds_its_altitude_under_a_heavy_unknown_payload_with_the_hover_thrust_estimate() {
+    use plumb_firmware::params::ParamId;
+    let fly = |hte: f32| {
+        let mut spec = RunSpec::new(ScenarioName::PayloadStepZ, Controller::Pid);
+        spec.set_payload_kg(15.0);
+        spec.plant.cable_m = 1.0;
+        spec.params.push((ParamId::PLB_SW_L, 1.0));
+        spec.params.push((ParamId::PLB_PID_HTE, hte));
+        let out = run(&spec).unwrap();
+        let sag = out.rows.iter().filter(|r| r.t_s < 1.0).map(|r| r.pos_ned_m[2]).fold(0.0, f64::max);
+        (out.summary.final_pos_error_m.vertical, sag)
+    };
+    let (paper_end, paper_sag) = fly(0.0);
+    let (end, sag) = fly(1.0);
+    assert!(paper_end > 0.2, "the paper's P-PID ends {paper_end} m off");
+    assert!(end <= 0.2, "with the estimate: {end} m off");
+    assert!(sag < 0.5 * paper_sag, "sag {sag} m vs {paper_sag} m");
 }
 
 #[test]
