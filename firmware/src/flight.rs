@@ -175,6 +175,12 @@ pub const REF_LAG_SLEW_S_PER_S: f32 = 0.2;
 /// as a stale sample is tolerated ([`NAV_TIMEOUT_US`]); past that the commands are held.
 pub const MAX_PREDICTED: u8 = (NAV_TIMEOUT_US / PERIOD_US) as u8;
 
+/// Periods after engaging in which the effectiveness GP does not train: the engage transient
+/// (the trim, a payload's weight and the wind taking hold) changes the disturbance within the
+/// ratio's span, and its ratio read as effectiveness (0.72 on North from one sample, kept for
+/// the rest of the run: nothing later on that axis corrects it).
+pub const EFF_WARMUP_PERIODS: u16 = 100;
+
 /// The flight core, with SOGP budget `N` per axis.
 #[derive(Debug, Clone)]
 pub struct FlightCore<const N: usize = DEFAULT_GP_BUDGET> {
@@ -200,6 +206,8 @@ pub struct FlightCore<const N: usize = DEFAULT_GP_BUDGET> {
     last_t_valid: Option<Instant>,
     /// Predicted periods in a row (reset by a received sample).
     predicted_run: u8,
+    /// Periods since the cascade engaged (saturating).
+    engaged_periods: u16,
     /// The shaper's reference lag in force \[s\]: follows the payload gate (see
     /// [`REF_LAG_SLEW_S_PER_S`]).
     ref_lag_s: f32,
@@ -270,6 +278,7 @@ impl<const N: usize> FlightCore<N> {
             prev: None,
             last_t_valid: None,
             predicted_run: 0,
+            engaged_periods: 0,
             ref_lag_s: 0.0,
             limited: false,
             on_ground: false,
@@ -594,11 +603,13 @@ impl<const N: usize> FlightCore<N> {
             match gp_target {
                 Some(GpTarget::Residual) => gp_corr = gp.residual_step(&features, &a0_gp, &at0_gp, train),
                 Some(GpTarget::Effectiveness) => {
-                    gp_eff = gp.effectiveness_step(&features, &a0_gp, &at0, train)
+                    let settled = self.engaged_periods >= EFF_WARMUP_PERIODS;
+                    gp_eff = gp.effectiveness_step(&features, &a0_gp, &at0, train && settled)
                 }
                 None => {}
             }
         }
+        self.engaged_periods = self.engaged_periods.saturating_add(1);
         let gp_stats = self.gp.as_ref().map(|gp| gp.stats()).unwrap_or_default();
         let eff_inv = Vector3::repeat(1.0).component_div(&gp_eff);
         let f_d = match g.controller.law() {
@@ -731,6 +742,7 @@ impl<const N: usize> FlightCore<N> {
         self.hte.reset();
         self.ref_lag_s = self.gains.swing.ref_lag_bare_s;
         self.pid.reset();
+        self.engaged_periods = 0;
         self.prev = None;
         self.limited = false;
         self.engaged = true;

@@ -270,3 +270,33 @@ fn a_run_of_repeated_samples_is_predicted_as_long_as_a_sample_may_be_old_then_he
     let st = core.stats();
     assert_eq!((st.nav_repeated, st.nav_predicted), (5, MAX_PREDICTED as u32));
 }
+
+/// The effectiveness GP (`ibks-sogp`) does not train in the first [`EFF_WARMUP_PERIODS`] after
+/// engaging (the engage transient is not effectiveness), then does on the step's increments; the
+/// residual GP (`pid-sogp`) trains from the start.
+#[test]
+fn the_effectiveness_gp_waits_out_the_engage_transient_and_the_residual_gp_does_not() {
+    use crate::flight::EFF_WARMUP_PERIODS;
+    let updates_by = |c: Controller| {
+        let mut core = core_for(c);
+        let mut quad = Quad::hover();
+        core.arm_in_hover();
+        let target = Vector3::new(5.0, 0.0, -1.0);
+        core.set_setpoint(Setpoint { pos: PosRef { pos_ned_m: target, ..Default::default() }, yaw_rad: 0.0 })
+            .unwrap();
+        let mut by = std::vec::Vec::new();
+        for k in 0..400u64 {
+            let now = Instant::from_micros(k * PERIOD_US);
+            let out = core.step(&Inputs { nav: quad.sample(now) }, now);
+            quad.advance(&out.motors);
+            by.push(out.telemetry.gp.updates);
+        }
+        by
+    };
+    let w = usize::from(EFF_WARMUP_PERIODS);
+    let eff = updates_by(Controller::IbksSogp);
+    assert_eq!(eff[w - 1], 0, "trained during the warm-up");
+    assert!(eff[399] > 0, "never trained after it");
+    let res = updates_by(Controller::PidSogp);
+    assert!(res[w - 1] > 0, "the residual GP waited");
+}
