@@ -194,6 +194,9 @@ pub struct SwingEstimate {
     /// The steady angle: `q` through a low-pass of [`STEADY_ANGLE_S`], too slow to hold any
     /// swing (a payload hanging off the vertical in wind), learned while the reference holds.
     pub q_steady: Vector2<f32>,
+    /// The reference pendulum swings (amplitude at or above [`REF_AT_REST`]): a shaped move is
+    /// under way or its swing has not died out. False at rest and with no payload seen.
+    pub ref_swinging: bool,
 }
 
 impl SwingEstimate {
@@ -218,7 +221,7 @@ impl SwingEstimate {
 
     /// The reference pendulum is at rest: the reference holds a point (no shaped move under way).
     pub fn holding(&self) -> bool {
-        reference_at_rest(&self.q_ref, &self.q_dot_ref)
+        !self.ref_swinging
     }
 
     /// The swing the damper acts on: angle and rate apart from what the reference asks for
@@ -337,14 +340,24 @@ impl SwingObserver {
         let dev_slow = self.est.dev_slow + lp * (q - q_ref - self.est.dev_slow);
         // Learned only while the reference holds (its pendulum at rest): a move's trailing
         // angle is not a steady one.
-        let holding = reference_at_rest(&q_ref, &q_dot_ref);
+        let holding = reference_at_rest(&q_ref, &q_dot_ref, wr);
         let q_steady = if holding {
             self.est.q_steady + (q - self.est.q_steady) * (dt_s / (STEADY_ANGLE_S + dt_s))
         } else {
             self.est.q_steady
         };
-        let est =
-            SwingEstimate { q, q_dot, q_rel, gate, pull_m_s2: norm, q_ref, q_dot_ref, dev_slow, q_steady };
+        let est = SwingEstimate {
+            q,
+            q_dot,
+            q_rel,
+            gate,
+            pull_m_s2: norm,
+            q_ref,
+            q_dot_ref,
+            dev_slow,
+            q_steady,
+            ref_swinging: !holding,
+        };
         if [q, q_dot, q_ref, q_dot_ref, dev_slow, q_steady].iter().all(|v| v.iter().all(|x| x.is_finite())) {
             self.est = est;
         } else {
@@ -356,12 +369,19 @@ impl SwingObserver {
 /// Time constant of [`SwingEstimate::q_steady`] \[s\]: above the longest pendulum period
 /// the core flies (3.6 s at 3.2 m), so a swing barely shows in it.
 pub const STEADY_ANGLE_S: f32 = 5.0;
-/// The reference pendulum is at rest below this angle \[-\] and rate \[1/s\] (0.6°).
-const REF_AT_REST: f32 = 0.01;
+/// The reference pendulum is at rest below this amplitude \[-\] (1.1°), `√(|q|² + |q̇/ω|²)`.
+/// A shaped 5 m move leaves it ringing at ~0.015 (0.9°, the shaper's residual at the
+/// reference pendulum's damping, decaying over seconds); with the angle and the rate each held
+/// below 0.01 (the rate in 1/s, ω times the amplitude) it was "moving" through whole holds, the
+/// steady angle in wind was never learned, and IBKS sat 0.16 m off its point with 10 kg on 1 m in
+/// 8 m/s (the increment left the unlearned steady pull uncancelled). A ringing that small averages
+/// out of the 5 s steady angle; a move's trailing angle (0.2 rad on a 5 m step) does not.
+const REF_AT_REST: f32 = 0.02;
 
-/// The reference pendulum's angle \[-\] and rate \[1/s\] are both below [`REF_AT_REST`].
-fn reference_at_rest(q_ref: &Vector2<f32>, q_dot_ref: &Vector2<f32>) -> bool {
-    norm(q_ref) < REF_AT_REST && norm(q_dot_ref) < REF_AT_REST
+/// The reference pendulum's amplitude at `w` \[rad/s\] is below [`REF_AT_REST`].
+fn reference_at_rest(q_ref: &Vector2<f32>, q_dot_ref: &Vector2<f32>, w: f32) -> bool {
+    let r = q_dot_ref / fmax(w, 0.1);
+    q_ref.norm_squared() + r.norm_squared() < REF_AT_REST * REF_AT_REST
 }
 
 /// Natural frequency and damping of the state-variable filter of [`CableEstimator`] \[rad/s\]:
@@ -1169,5 +1189,17 @@ mod tests {
             let acc_max = if k <= 10 { 1.0 } else { 0.05 };
             assert!(r.acc.norm() < acc_max, "t {t}: {:?}", r.acc);
         }
+    }
+
+    #[test]
+    fn the_reference_pendulum_is_at_rest_by_its_amplitude() {
+        let w = 3.13; // 1 m
+        // A shaped move's leftover ringing (0.015 amplitude), seen at its zero crossing (all
+        // rate, 0.047 1/s) and at its turning point: at rest either way.
+        assert!(reference_at_rest(&Vector2::zeros(), &Vector2::new(0.015 * w, 0.0), w));
+        assert!(reference_at_rest(&Vector2::new(0.0, 0.015), &Vector2::zeros(), w));
+        // A move's trailing angle, or the same ringing at 0.025: not at rest.
+        assert!(!reference_at_rest(&Vector2::new(0.2, 0.0), &Vector2::zeros(), w));
+        assert!(!reference_at_rest(&Vector2::new(0.015, 0.0), &Vector2::new(0.0, 0.02 * w), w));
     }
 }

@@ -205,3 +205,20 @@ fn ibks_cancels_the_steady_pull_of_a_payload_hanging_in_wind() {
         );
     }
 }
+
+/// The same after a shaped move: 10 kg on 1 m in 8 m/s from 45°, ideal sensors, the 5 m step
+/// on North and back. The steady angle is learned while the reference pendulum is at rest; the
+/// shaped move leaves it ringing at ~0.9°, and with its angle and rate each held below 0.01 it
+/// counted as moving through the whole hold: the steady pull went unlearned and IBKS ended
+/// 0.16 m off its point (firmware `swing::REF_AT_REST`, an amplitude now).
+#[test]
+fn ibks_cancels_the_steady_pull_in_wind_after_a_shaped_move() {
+    for controller in [Controller::Ibks, Controller::IbksSogp] {
+        let mut spec = RunSpec::new(ScenarioName::PayloadStepX, controller);
+        spec.plant.cable_m = 1.0;
+        spec.params.push((plumb_firmware::params::ParamId::PLB_SW_L, 1.0));
+        spec.wind = plumb_sitl::wind::WindConfig::from_speed_dir(8.0, 45.0, 0.0);
+        let off = run(&spec).unwrap().summary.final_pos_error_m.horizontal;
+        assert!(off <= 0.1, "{controller:?}: {off} m off its point");
+    }
+}
