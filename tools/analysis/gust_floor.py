@@ -74,12 +74,13 @@ def attitude_floor(payload_kg, wind=(5.657, 5.657), sigma=1.0, windows=400):
 
 if __name__ == "__main__":
     print("8 m/s wind, 1 m/s RMS gusts, 2 s windows (p10 / median / p90)")
-    for kg in (2.0, 5.0, 10.0, 15.0):
+    # 1 kg: where `spraying` ends with the 2 and 5 kg levels (the tank empties to its 1 kg residual).
+    for kg in (1.0, 2.0, 5.0, 10.0, 15.0):
         xs = swing_floor(kg)
         q = quantiles(xs)
         print(f"  swing floor, {kg:4.1f} kg payload: {q[0]:.2f} / {q[1]:.2f} / {q[2]:.2f} deg; "
               f"over 3 deg in {100 * sum(x > 3 for x in xs) / len(xs):.0f} % of windows")
-    for kg in (0.0, 2.0, 5.0, 10.0, 15.0):
+    for kg in (0.0, 1.0, 2.0, 5.0, 10.0, 15.0):
         xs = attitude_floor(kg)
         q = quantiles(xs)
         print(f"  attitude floor, {kg:4.1f} kg payload: {q[0]:.2f} / {q[1]:.2f} / {q[2]:.2f} deg p-p; "
