@@ -300,6 +300,11 @@ def load_m4(raw_dir):
                         sz["tick_stack_bytes"] = max(t["stack_bytes"] for t in ticks)
                         sz["board_ram"] = d["autopilot_bytes"] + sz["tick_stack_bytes"]
                     rec["size"] = sz
+                elif k == "size_micro":
+                    # The micro image (bench/m4 --features micro): the measurements outside a flight.
+                    sz = dict(d)
+                    sz["flash"] = d["vector_table"] + d["text"] + d["rodata"] + d["data"]
+                    rec["size_micro"] = sz
             m[f"{cpu}-n{n}"] = rec
     return m
 
@@ -487,8 +492,13 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
         target("FlightCore<50> bytes", z50["core_bytes"], TARGET_CORE_BYTES, "B",
                why="three SOGPs of N² + N(D + 6) scalars each")
         harness = sum(v for k, v in syms.items() if k.startswith("benchmark") or k.startswith("core::fmt"))
+        zm = m50.get("size_micro", {})
+        micro = (f"; the measurements outside a flight (the SOGP alone at its worst case with the search for it, "
+                 f"single flops with f64 in software, signing, the geofence check at its budget, the FPU square "
+                 f"root's check) are a second image, bench/m4 --features micro, of {fmt(zm['flash'])} B flash, "
+                 f"not counted here" if zm else "")
         target("M4 image flash bytes", z50["flash"], TARGET_FLASH_BYTES, "B",
-               why="the image holds the whole autopilot (MAVLink endpoint with the common dialect's decode "
+               why="the flight image holds the whole autopilot (MAVLink endpoint with the common dialect's decode "
                    "and encode of the messages it handles, navigator, board tick), the flight core and the benchmark "
                    "harness, with a vector table of the MPS2 boards' 32 external interrupts; built fat LTO, opt-level \"z\" with plumb-firmware's own code at 3 and plumb-mavlink's "
                    "at \"s\", inline threshold 40 (100 for #[inline] callees, which LLVM ignores in \"z\" code), "
@@ -505,8 +515,9 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
                    "bench/m4/.cargo/config.toml); "
                    "code and data by crate (bytes): "
                    + ", ".join(f"{k} {fmt(v)}" for k, v in syms.items())
-                   + f"; without the benchmark harness and its semihosting output a board image would be about "
-                     f"{(z50['flash'] - harness) / 1024:.0f} KiB")
+                   + f"; without the benchmark harness (the canned flight model, the counting and its "
+                     f"semihosting output) a board image would be about {(z50['flash'] - harness) / 1024:.0f} KiB"
+                   + micro)
     target("cascade alone (ibks) mean (M4 instructions)", cascade["mean"], TARGET_CASCADE, "instructions",
            why=why_cascade)
     target("cascade alone (ibks) worst (M4 instructions)", cascade["worst"], TARGET_CASCADE, "instructions",
@@ -972,11 +983,15 @@ def markdown(r, scenarios):
     f.append("")
     z = m50["size"]
     f.append("## Image size\n")
-    f.append(f"M4 image, N = 50: flash {fmt(z['flash'])} B (vector table {fmt(z['vector_table'])}, .text "
+    zm = m50.get("size_micro")
+    f.append(f"M4 flight image, N = 50: flash {fmt(z['flash'])} B (vector table {fmt(z['vector_table'])}, .text "
              f"{fmt(z['text'])}, .rodata {fmt(z['rodata'])}, .data {fmt(z['data'])}); static RAM {fmt(z['ram_static'])} B, "
              f"of which `FlightCore<50>` {fmt(z['core_bytes'])} B (one `Sogp<50, 5>` {fmt(z['sogp_bytes'])} B) and the "
              f"benchmark's own buffers {fmt(z['bench_statics_bytes'])} B. Code and data by crate (bytes): "
-             + ", ".join(f"{k} {fmt(v)}" for k, v in r["m4_image_code_by_crate"].items()) + ".\n")
+             + ", ".join(f"{k} {fmt(v)}" for k, v in r["m4_image_code_by_crate"].items()) + "."
+             + (f" The micro image (the SOGP alone, flops, signing, fence, sqrt check; bench/m4 --features micro): "
+                f"flash {fmt(zm['flash'])} B (.text {fmt(zm['text'])}, .rodata {fmt(zm['rodata'])})." if zm else "")
+             + "\n")
     fits = [(n, m4[f"m4-n{n}"]["size"]["core_bytes"] + m4[f"m4-n{n}"]["steps"]["ibks-sogp"]["stack_bytes"])
             for n in BUDGETS if f"m4-n{n}" in m4]
     ok = [(n, b) for n, b in fits if b <= 192 * 1024]

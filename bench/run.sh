@@ -11,8 +11,9 @@
 #                                 counts against bench/baseline/host-icount.json (+10 % fails)
 #   bench/run.sh --update-baseline  rewrite that baseline from the current counts
 #   bench/run.sh --gate           the deterministic M4 gate of tests/run.sh: the N = 50 Cortex-M4F
-#                                 image under QEMU; fails if any configuration's worst flight-core
-#                                 step exceeds 126,000 instructions (7.5 % of the 10 ms period) or
+#                                 flight image under QEMU (and the micro image's self-checks: the
+#                                 FPU square root, signing); fails if any configuration's worst
+#                                 flight-core step exceeds 126,000 instructions (7.5 % of the 10 ms period) or
 #                                 its worst whole autopilot tick (BoardLoop::tick with the MAVLink
 #                                 autopilot, bench/m4/src/tick.rs) exceeds 200,000
 #
@@ -214,6 +215,14 @@ if [ "$GATE" = 1 ]; then
     echo "bench/run.sh: the M4 gate image did not finish" >&2
     exit 1
   }
+  # The micro image's self-checks (the FPU square root against libm's, the signing verdicts).
+  elf=$(m4_build m4 micro)
+  qemu mps2-an386 "$elf" >"$RAW/m4/gate-m4-n50-micro.jsonl"
+  grep -q '"kind":"end"' "$RAW/m4/gate-m4-n50-micro.jsonl" || {
+    echo "bench/run.sh: the M4 gate's micro image did not finish" >&2
+    exit 1
+  }
+  grep -v '"kind":"\(meta\|end\)"' "$RAW/m4/gate-m4-n50-micro.jsonl" >>"$RAW/m4/gate-m4-n50.jsonl"
   python3 bench/report.py gate "$RAW/m4/gate-m4-n50.jsonl" "$GATE_WORST" "$GATE_TICK_WORST"
   exit 0
 fi
@@ -259,11 +268,21 @@ if runs 3; then
       elf=$(m4_build "$cpu" "$features")
       cp "$elf" "$RAW/m4/$cpu-n$n.elf"
       echo "--- $cpu ($machine), N = $n"
-      qemu "$machine" "$RAW/m4/$cpu-n$n.elf" | tee "$RAW/m4/$cpu-n$n.jsonl" | grep -E '"kind":"(step|tick|sogp|panic)"' || true
+      qemu "$machine" "$RAW/m4/$cpu-n$n.elf" | tee "$RAW/m4/$cpu-n$n.jsonl" | grep -E '"kind":"(step|tick|panic)"' || true
       grep -q '"kind":"end"' "$RAW/m4/$cpu-n$n.jsonl" || {
         echo "bench/run.sh: the $cpu N = $n image did not finish" >&2
         exit 1
       }
+      # The micro image (the SOGP alone, flops, signing, fence, the sqrt check): its lines join
+      # the flight image's, its size as "size_micro".
+      elf=$(m4_build "$cpu" "${features:+$features,}micro")
+      cp "$elf" "$RAW/m4/$cpu-n$n-micro.elf"
+      qemu "$machine" "$RAW/m4/$cpu-n$n-micro.elf" | tee "$RAW/m4/$cpu-n$n-micro.jsonl" | grep -E '"kind":"(sogp|panic)"' || true
+      grep -q '"kind":"end"' "$RAW/m4/$cpu-n$n-micro.jsonl" || {
+        echo "bench/run.sh: the $cpu N = $n micro image did not finish" >&2
+        exit 1
+      }
+      grep -v '"kind":"\(meta\|end\)"' "$RAW/m4/$cpu-n$n-micro.jsonl" >>"$RAW/m4/$cpu-n$n.jsonl"
     done
   done
   echo "--- instruction profile (PC sampling), Cortex-M4, N = 50"

@@ -16,13 +16,23 @@
 //! cost of reading the timer is subtracted. These are instructions, not cycles: a real M4 takes
 //! about 1–1.5 cycles per instruction on this code (more with flash wait states).
 //!
-//! Output: one JSON object per line (`"kind"`: meta, step, tick, sogp, signing, flop, sqrt_check, size, end), which
-//! `bench/run.sh` collects. With the `profile` feature it samples the program counter instead
-//! (see [`profile`]) and prints the samples.
+//! Two images: the flight image (the default) flies the canned flight through the flight core and
+//! through the whole autopilot tick, what a board runs every 10 ms, and its flash is the figure of
+//! issue 10; the `micro` image (`--features micro`) holds the measurements that are not part of a
+//! flight: the SOGP alone at its worst case (with the search for it), the single-flop costs (f64 in
+//! software), MAVLink signing, the geofence check at its budget and the FPU square root's check
+//! against libm. Keeping them out of the flight image keeps their code (~8 KB: soft-float f64
+//! division, libm's f64 `sqrt` and `exp`, the SOGP fill and search, sign) out of its flash.
+//!
+//! Output: one JSON object per line (`"kind"`: meta, step, tick, size, end; the micro image: meta,
+//! sogp, signing, flop, fence, sqrt_check, size_micro, end), which `bench/run.sh` collects. With
+//! the `profile` feature it samples the program counter instead (see [`profile`]) and prints the
+//! samples.
 #![no_std]
 #![no_main]
-// The profile image uses only part of the counting image.
-#![cfg_attr(feature = "profile", allow(dead_code))]
+// The profile and micro images use only part of the flight image's code, and the flight image
+// none of the micro image's.
+#![allow(dead_code)]
 
 use core::hint::black_box;
 use core::mem::{MaybeUninit, size_of};
@@ -51,6 +61,9 @@ use out::Line;
     all(feature = "budget-32", feature = "budget-100")
 ))]
 compile_error!("choose at most one budget-* feature");
+
+#[cfg(all(feature = "micro", feature = "profile"))]
+compile_error!("the micro image does not sample: choose one of micro and profile");
 
 /// The SOGP budget of this image.
 #[cfg(feature = "budget-16")]
@@ -371,7 +384,9 @@ fn fence(meter: &Meter) {
         ok &= f.push_polygon(FenceKind::Exclusion, &hole).is_ok();
     }
     for k in 0..4 {
-        ok &= f.push_circle(FenceKind::Exclusion, Vector2::new(-200.0 + 100.0 * k as f32, -200.0), 20.0).is_ok();
+        ok &= f
+            .push_circle(FenceKind::Exclusion, Vector2::new(-200.0 + 100.0 * k as f32, -200.0), 20.0)
+            .is_ok();
     }
     let cfg = FenceConfig { action: FenceAction::Hold, max_hor_m: Some(800.0), max_ver_m: Some(120.0) };
     let home = Vector3::zeros();
@@ -447,7 +462,9 @@ fn signing(meter: &Meter) {
         .end();
 }
 
-fn sizes() {
+/// The image's sections, and the sizes of what a board holds; `bench_statics` is the bytes of the
+/// harness's own statics in this image (not the board's).
+fn sizes(kind: &str, bench_statics: usize) {
     let span = |a: *const u32, b: *const u32| addr(b) - addr(a);
     let text = span(addr_of!(__stext), addr_of!(__etext));
     let rodata = span(addr_of!(__srodata), addr_of!(__erodata));
@@ -455,7 +472,7 @@ fn sizes() {
     let bss = span(addr_of!(__sbss), addr_of!(__ebss));
     let uninit = span(addr_of!(__suninit), addr_of!(__euninit));
     let ram = span(addr_of!(__sdata), addr_of!(_stack_start));
-    Line::new("size")
+    Line::new(kind)
         .u("n", N as u64)
         .u("vector_table", addr(addr_of!(__stext)) as u64)
         .u("text", text as u64)
@@ -467,13 +484,7 @@ fn sizes() {
         .u("core_bytes", size_of::<FlightCore<N>>() as u64)
         .u("sogp_bytes", size_of::<Sogp<N, GP_INPUTS>>() as u64)
         .u("autopilot_bytes", tick::autopilot_bytes() as u64)
-        .u(
-            "bench_statics_bytes",
-            (size_of::<canned::FullSogp<N>>()
-                + size_of::<Sogp<N, GP_INPUTS>>()
-                + size_of::<[u32; canned::STEPS]>()
-                + tick::harness_bytes()) as u64,
-        )
+        .u("bench_statics_bytes", bench_statics as u64)
         .end();
 }
 
@@ -497,7 +508,7 @@ fn main() -> ! {
         .end();
     #[cfg(feature = "profile")]
     profile::run();
-    #[cfg(not(feature = "profile"))]
+    #[cfg(not(any(feature = "profile", feature = "micro")))]
     {
         for c in Controller::ALL {
             fly(&meter, c);
@@ -505,12 +516,16 @@ fn main() -> ! {
         for c in Controller::ALL {
             tick::fly(&meter, c);
         }
+        sizes("size", size_of::<[u32; canned::STEPS]>() + tick::harness_bytes());
+    }
+    #[cfg(feature = "micro")]
+    {
         sogp(&meter);
         signing(&meter);
         flops(&meter);
         fence(&meter);
         sqrt_check();
-        sizes();
+        sizes("size_micro", size_of::<canned::FullSogp<N>>() + size_of::<Sogp<N, GP_INPUTS>>());
     }
     Line::new("end").end();
     debug::exit(debug::EXIT_SUCCESS);
