@@ -145,8 +145,7 @@ impl Endpoint {
         if let Some(msg_id) = follow_up {
             // After the ACK, from compid 1, on the asking link (MAVSDK matches msgid + compid).
             let snap = self.snapshot(now, vehicle);
-            let l = self.link_mut(link);
-            streams::build(msg_id, &snap, &mut |e| l.emit(e));
+            streams::build(msg_id, &snap, self.link_mut(link));
         }
     }
 

@@ -277,14 +277,16 @@ const SORTED: [(u32, u8); COUNT] = {
     t
 };
 
-/// The message ids, ascending.
+/// The message ids, ascending. 16 bits each (the common dialect's largest id is 12,920; the build
+/// fails if one does not fit): half the table of 24-bit ids held in u32s (issue 10).
 // Evaluated at compile time: an index out of range fails the build, it cannot panic.
 #[allow(clippy::indexing_slicing)]
-static IDS: [u32; COUNT] = {
-    let mut a = [0u32; COUNT];
+static IDS: [u16; COUNT] = {
+    let mut a = [0u16; COUNT];
     let mut i = 0;
     while i < COUNT {
-        a[i] = SORTED[i].0;
+        assert!(SORTED[i].0 <= u16::MAX as u32, "a message id above 16 bits");
+        a[i] = SORTED[i].0 as u16;
         i += 1;
     }
     a
@@ -305,7 +307,7 @@ static CRCS: [u8; COUNT] = {
 
 /// CRC_EXTRA of a message id of the common dialect, or `None` if the dialect does not know it.
 pub(crate) fn extra_crc(msg_id: u32) -> Option<u8> {
-    let i = IDS.binary_search(&msg_id).ok()?;
+    let i = IDS.binary_search(&u16::try_from(msg_id).ok()?).ok()?;
     CRCS.get(i).copied()
 }
 

@@ -385,7 +385,7 @@ impl LinkState {
                 due = now.add_micros(u64::from(interval));
             }
             slot.due = due;
-            streams::build(def.msg_id, snap, &mut |e| self.emit(e));
+            streams::build(def.msg_id, snap, self);
         }
     }
 }

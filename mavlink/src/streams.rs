@@ -114,11 +114,15 @@ pub(crate) fn can_build(msg_id: u32) -> bool {
         || msg_id == PROTOCOL_VERSION_DATA::ID
 }
 
-/// Build message `msg_id` from `s`, passing each message (one, or three for
-/// NAMED_VALUE_FLOAT) to `emit`. Emits nothing for unknown ids, or when home is needed but
+/// Build message `msg_id` from `s`, queueing each message (one, or three for
+/// NAMED_VALUE_FLOAT) on `out`. Queues nothing for unknown ids, or when home is needed but
 /// unknown.
+///
+/// Not generic and not inlined: the streams' pacing and a command's follow-up (REQUEST_MESSAGE)
+/// share one copy (issue 10: inlined into both, the M4 image held two, 1 KB each).
 #[allow(deprecated)] // PROTOCOL_VERSION, see can_build
-pub(crate) fn build(msg_id: u32, s: &Snapshot, emit: &mut impl FnMut(Emit<'_>)) {
+#[inline(never)]
+pub(crate) fn build(msg_id: u32, s: &Snapshot, out: &mut crate::endpoint::LinkState) {
     let t = &s.telem;
     let msg = match msg_id {
         HEARTBEAT_DATA::ID => heartbeat(&s.status),
@@ -183,7 +187,7 @@ pub(crate) fn build(msg_id: u32, s: &Snapshot, emit: &mut impl FnMut(Emit<'_>)) 
         VFR_HUD_DATA::ID => vfr_hud(t),
         MISSION_CURRENT_DATA::ID => {
             let payload = mission_current(t.mission_current, s.mission_count, t.mission_state, &s.status);
-            return emit(Emit::Raw {
+            return out.emit(Emit::Raw {
                 msg_id: MISSION_CURRENT_DATA::ID,
                 extra_crc: MISSION_CURRENT_DATA::EXTRA_CRC,
                 payload: &payload,
@@ -196,7 +200,7 @@ pub(crate) fn build(msg_id: u32, s: &Snapshot, emit: &mut impl FnMut(Emit<'_>)) 
                 (NAME_SWING_BETA, p.swing_beta_rad),
                 (NAME_PAYLOAD_MASS, p.mass_kg),
             ] {
-                emit(Emit::Msg(&MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
+                out.emit(Emit::Msg(&MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
                     time_boot_ms: s.time_boot_ms(),
                     value,
                     name: name.into(),
@@ -215,7 +219,7 @@ pub(crate) fn build(msg_id: u32, s: &Snapshot, emit: &mut impl FnMut(Emit<'_>)) 
         }),
         _ => return,
     };
-    emit(Emit::Msg(&msg));
+    out.emit(Emit::Msg(&msg));
 }
 
 /// The capabilities advertised in AUTOPILOT_VERSION: only what is implemented. MISSION_INT is
