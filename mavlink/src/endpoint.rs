@@ -991,6 +991,12 @@ impl Endpoint {
                     self.count_ignored(link);
                 }
             }
+            wire::MISSION_ITEM_ID => match wire::mission_item_legacy(frame.payload()) {
+                Some((target_system, target_component)) => {
+                    self.on_mission_item_legacy(link, src, target_system, target_component)
+                }
+                None => bump(&mut self.link_mut(link).stats.parse_errors),
+            },
             wire::MISSION_ITEM_INT_ID => {
                 let item = wire::mission_item_int(frame);
                 if self.for_us(item.target_system, item.target_component) {
@@ -1061,7 +1067,6 @@ impl Endpoint {
                 self.on_mission_request_int(link, src, m, mission_type, vehicle)
             }
             MavMessage::MISSION_REQUEST(m) => self.on_mission_request_legacy(link, src, m, mission_type),
-            MavMessage::MISSION_ITEM(m) => self.on_mission_item_legacy(link, src, m),
             MavMessage::MISSION_ACK(m) => self.on_mission_ack(link, src, m),
             MavMessage::MISSION_CLEAR_ALL(m) => {
                 self.on_mission_clear_all(link, src, m, mission_type, vehicle)

@@ -461,8 +461,14 @@ impl Endpoint {
     }
 
     /// Legacy MISSION_ITEM during an upload: end it as UNSUPPORTED.
-    pub(crate) fn on_mission_item_legacy(&mut self, link: Link, src: Peer, m: &mav::MISSION_ITEM_DATA) {
-        if self.for_us(m.target_system, m.target_component) && self.is_uploader(link, src) {
+    pub(crate) fn on_mission_item_legacy(
+        &mut self,
+        link: Link,
+        src: Peer,
+        target_system: u8,
+        target_component: u8,
+    ) {
+        if self.for_us(target_system, target_component) && self.is_uploader(link, src) {
             self.abort_upload(MissionError::Unsupported);
         } else {
             self.count_ignored(link);

@@ -111,7 +111,8 @@ pub(crate) fn decode_handled(frame: &Frame) -> Option<Result<mav::MavMessage, Pa
             }
         };
     }
-    #[allow(deprecated)] // PING, MISSION_REQUEST, MISSION_ITEM, MISSION_SET_CURRENT: still in use
+    #[allow(deprecated)]
+    // PING, MISSION_REQUEST, MISSION_SET_CURRENT: still in use (MISSION_ITEM: raw, mission_item_legacy)
     let decoded = decode!(
         HEARTBEAT_DATA => HEARTBEAT,
         PING_DATA => PING,
@@ -122,7 +123,6 @@ pub(crate) fn decode_handled(frame: &Frame) -> Option<Result<mav::MavMessage, Pa
         MISSION_REQUEST_LIST_DATA => MISSION_REQUEST_LIST,
         MISSION_REQUEST_INT_DATA => MISSION_REQUEST_INT,
         MISSION_REQUEST_DATA => MISSION_REQUEST,
-        MISSION_ITEM_DATA => MISSION_ITEM,
         MISSION_ACK_DATA => MISSION_ACK,
         MISSION_CLEAR_ALL_DATA => MISSION_CLEAR_ALL,
         MISSION_SET_CURRENT_DATA => MISSION_SET_CURRENT,
@@ -131,6 +131,42 @@ pub(crate) fn decode_handled(frame: &Frame) -> Option<Result<mav::MavMessage, Pa
     );
     decoded
 }
+
+/// MISSION_ITEM (the legacy float-coordinate item) message id.
+#[allow(deprecated)] // still sent by old ground stations
+pub(crate) const MISSION_ITEM_ID: u32 = mav::MISSION_ITEM_DATA::ID;
+
+/// The target of a legacy MISSION_ITEM's payload (target sys/comp at 32, 33), or `None` where
+/// the dialect's decoder refuses it: a command (30) that is not a `MavCmd` of the common dialect
+/// or a frame (34) that is not a `MavFrame`. The only fields the endpoint reads (it ends an
+/// upload that sends one as UNSUPPORTED), decoded raw: the dialect's decoder validates the
+/// command through `MavCmd::from_u16`, a match over every command id (1.8 KB of the M4 image,
+/// issue 10), where [`MAV_CMDS`] is 342 bytes. The tests check both against the dialect's decoder.
+pub(crate) fn mission_item_legacy(payload: &[u8]) -> Option<(u8, u8)> {
+    // Zero-extended to the message's 37 bytes (v2 truncation), longer payloads cut.
+    let mut p = [0u8; 37];
+    for (d, s) in p.iter_mut().zip(payload) {
+        *d = *s;
+    }
+    let known = MAV_CMDS.binary_search(&u16_at(&p, 30)).is_ok() && p[34] <= MAV_FRAME_MAX;
+    known.then_some((p[32], p[33]))
+}
+
+/// The largest `MavFrame` of the common dialect (its frames are 0 to this, every one).
+const MAV_FRAME_MAX: u8 = mav::MavFrame::MAV_FRAME_LOCAL_FLU as u8;
+
+/// The command ids of the common dialect's `MavCmd`, ascending.
+const MAV_CMDS: [u16; 171] = [
+    16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 30, 31, 32, 33, 34, 35, 36, 80, 81, 82, 84, 85, 92, 93, 94, 95,
+    112, 113, 114, 115, 159, 176, 177, 178, 179, 180, 181, 182, 183, 184, 185, 186, 187, 188, 189, 190, 191,
+    192, 193, 194, 195, 196, 197, 198, 200, 201, 202, 203, 204, 205, 206, 207, 208, 209, 210, 211, 212, 213,
+    214, 220, 221, 222, 223, 224, 240, 241, 242, 243, 245, 246, 252, 260, 262, 300, 310, 311, 400, 401, 405,
+    406, 410, 420, 500, 510, 511, 512, 519, 520, 521, 522, 525, 526, 527, 528, 529, 530, 531, 532, 533, 534,
+    600, 601, 611, 1000, 1001, 2000, 2001, 2002, 2003, 2004, 2005, 2010, 2500, 2501, 2502, 2503, 2504, 2505,
+    2510, 2511, 2520, 2600, 2800, 3000, 3001, 4000, 4001, 4501, 5000, 5001, 5002, 5003, 5004, 5100, 5200,
+    5300, 10001, 30001, 30002, 31000, 31001, 31002, 31003, 31004, 31005, 31006, 31007, 31008, 31009, 31010,
+    31011, 31012, 31013, 31014, 32000, 42006, 42600, 43000, 43001, 43002, 43003,
+];
 
 /// A command with its addressing.
 pub(crate) struct RawCommand {
@@ -285,5 +321,64 @@ pub(crate) fn param_set(frame: &Frame) -> RawParamSet {
         target_component: p[5],
         param_id: bytes_at::<16>(&p, 6).into(),
         param_type: p[22],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::MavlinkVersion;
+
+    /// A legacy MISSION_ITEM payload with `command` and `frame`, the other bytes arbitrary.
+    fn legacy_item(command: u16, frame: u8) -> [u8; 38] {
+        let mut p = [0u8; 38];
+        for (i, b) in p.iter_mut().enumerate() {
+            *b = (i as u8).wrapping_mul(37).wrapping_add(11);
+        }
+        p[30..32].copy_from_slice(&command.to_le_bytes());
+        p[34] = frame;
+        p
+    }
+
+    #[allow(deprecated)]
+    fn typed(p: &[u8]) -> Option<(u8, u8)> {
+        mav::MISSION_ITEM_DATA::deser(MavlinkVersion::V2, p)
+            .ok()
+            .map(|m| (m.target_system, m.target_component))
+    }
+
+    /// Every command id and every frame: known to the table exactly when the dialect's decoder
+    /// accepts it.
+    #[test]
+    fn the_command_and_frame_tables_are_the_dialects() {
+        assert!(MAV_CMDS.windows(2).all(|w| w[0] < w[1]));
+        for v in 0..=u16::MAX {
+            assert_eq!(
+                MAV_CMDS.binary_search(&v).is_ok(),
+                typed(&legacy_item(v, 0)).is_some(),
+                "command {v}"
+            );
+        }
+        for v in 0..=u8::MAX {
+            assert_eq!(v <= MAV_FRAME_MAX, typed(&legacy_item(16, v)).is_some(), "frame {v}");
+        }
+    }
+
+    /// The raw decode of a legacy MISSION_ITEM accepts what the dialect's decoder accepts, with
+    /// the same target, over command ids, frames and truncated payloads.
+    #[test]
+    fn the_legacy_mission_item_decodes_as_the_dialect_does() {
+        for cmd in (0..=u16::MAX).step_by(7).chain(MAV_CMDS) {
+            for (fr, len) in
+                [(0u8, 37usize), (21, 38), (22, 37), (200, 36), (3, 33), (3, 31), (6, 20), (0, 0)]
+            {
+                let p = legacy_item(cmd, fr);
+                assert_eq!(
+                    mission_item_legacy(&p[..len]),
+                    typed(&p[..len]),
+                    "command {cmd}, frame {fr}, {len} bytes"
+                );
+            }
+        }
     }
 }
