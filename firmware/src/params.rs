@@ -26,8 +26,6 @@ pub struct ParamInfo {
     pub name: &'static str,
     /// Float or integer.
     pub kind: ParamKind,
-    /// Unit, SI or the PX4 convention for that name (e.g. `deg`).
-    pub unit: &'static str,
     /// Smallest accepted value.
     pub min: f32,
     /// Largest accepted value.
@@ -100,13 +98,18 @@ macro_rules! params {
         pub const PARAM_TABLE: &[ParamInfo] = &[ $( ParamInfo {
             name: stringify!($name),
             kind: ParamKind::$kind,
-            unit: $unit,
             min: $min,
             max: $max,
             default: $default,
             rebuilds_law: params!(@law $($law)?),
             change: params!(@when $($law)?),
         }, )+ ];
+
+        /// Each parameter's unit, SI or the PX4 convention for that name (e.g. `deg`), in
+        /// [`ParamId`] order ([`ParamId::unit`]). Not a [`ParamInfo`] field, for the same reason
+        /// as the descriptions: the firmware reads no unit, and in the table they were 1.1 KB of
+        /// the M4 image (issue 10).
+        pub const PARAM_UNITS: &[&str] = &[ $( $unit, )+ ];
 
         /// Each parameter's one-line description, in [`ParamId`] order ([`ParamId::description`]).
         /// Not a [`ParamInfo`] field: the firmware reads the table at run time, and the
@@ -412,6 +415,11 @@ impl ParamId {
     /// Index in the table.
     pub fn index(self) -> usize {
         self as usize
+    }
+
+    /// Unit, SI or the PX4 convention for that name (e.g. `deg`; host tools, as the description).
+    pub fn unit(self) -> &'static str {
+        PARAM_UNITS.get(self as usize).copied().unwrap_or("")
     }
 
     /// One-line description (host tools; an image that never calls it holds none of them).

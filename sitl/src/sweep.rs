@@ -101,7 +101,7 @@ pub fn check_param(id: ParamId, value: f32) -> Result<(), String> {
     info.check(value).map_err(|e| {
         let why = match e {
             ParamError::OutOfRange => {
-                format!("outside [{}, {}] {}", info.min, info.max, info.unit).trim_end().to_string()
+                format!("outside [{}, {}] {}", info.min, info.max, id.unit()).trim_end().to_string()
             }
             ParamError::NotInteger => "must be an integer".into(),
             ParamError::NotFinite => "must be finite".into(),
