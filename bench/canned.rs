@@ -185,16 +185,16 @@ impl CannedFlight {
             let stretch_rate = (self.load_vel_ned_m_s - self.vel_ned_m_s).dot(&u);
             let tension_n = (k_cable * (l - CABLE_M) + CABLE_DAMPING_N_S_M * stretch_rate).max(0.0);
             let thrust_ned = rot * (-w.thrust_n * e3());
-            let f_vehicle = thrust_ned + tension_n * u - DRAG_N_S_M * self.vel_ned_m_s;
+            let f_vehicle = thrust_ned + scaled(tension_n, u) - scaled(DRAG_N_S_M, self.vel_ned_m_s);
             let mut acc = f_vehicle / m + GRAVITY_M_S2 * e3();
-            self.vel_ned_m_s += h * acc;
-            self.pos_ned_m += h * self.vel_ned_m_s;
-            let f_load = -tension_n * u - DRAG_N_S_M * self.load_vel_ned_m_s;
-            self.load_vel_ned_m_s += h * (f_load / PAYLOAD_KG + GRAVITY_M_S2 * e3());
-            self.load_pos_ned_m += h * self.load_vel_ned_m_s;
+            self.vel_ned_m_s += scaled(h, acc);
+            self.pos_ned_m += scaled(h, self.vel_ned_m_s);
+            let f_load = scaled(-tension_n, u) - scaled(DRAG_N_S_M, self.load_vel_ned_m_s);
+            self.load_vel_ned_m_s += scaled(h, f_load / PAYLOAD_KG + GRAVITY_M_S2 * e3());
+            self.load_pos_ned_m += scaled(h, self.load_vel_ned_m_s);
             let om = self.omega_frd_rad_s;
             let omega_dot = (w.torque_frd_nm - om.cross(&j.component_mul(&om))).component_div(&j);
-            self.omega_frd_rad_s += h * omega_dot;
+            self.omega_frd_rad_s += scaled(h, omega_dot);
             // The ground holds what would sink into it, without sliding or tipping.
             if self.ground && self.pos_ned_m.z >= 0.0 {
                 self.pos_ned_m.z = 0.0;
@@ -206,7 +206,7 @@ impl CannedFlight {
                 self.load_pos_ned_m.z = 0.0;
                 self.load_vel_ned_m_s = Vector3::zeros();
             }
-            self.q_frd_to_ned *= UnitQuaternion::from_scaled_axis(h * self.omega_frd_rad_s);
+            self.q_frd_to_ned *= UnitQuaternion::from_scaled_axis(scaled(h, self.omega_frd_rad_s));
             self.q_frd_to_ned.renormalize();
             // The accelerometer reads the specific force, R^T (a − g e3).
             self.accel_frd_m_s2 = rot.transpose() * (acc - GRAVITY_M_S2 * e3());
@@ -218,6 +218,14 @@ impl CannedFlight {
     pub fn pos_ned_m(&self) -> Vector3<f32> {
         self.pos_ned_m
     }
+}
+
+/// `k v`, the same bits as nalgebra's `k * v`, in one copy: the model's integration scales a
+/// vector a dozen times a sub-step, and at the M4 image's opt-level "z" each inlined product is a
+/// rolled loop of its own (0.5 KB of the flight image's harness, issue 10).
+#[inline(never)]
+fn scaled(k: f32, v: Vector3<f32>) -> Vector3<f32> {
+    k * v
 }
 
 /// xorshift64*: deterministic pseudo-random inputs without a rand crate.

@@ -49,6 +49,7 @@ fn finite(v: f32) -> Option<f32> {
 }
 
 /// A parameter holding a small non-negative integer (a mode number).
+#[inline(never)]
 fn u8_param(v: f32) -> Option<u8> {
     (v.is_finite() && (0.0..=255.0).contains(&v)).then_some(v as u8)
 }
@@ -78,10 +79,9 @@ impl Endpoint {
         let outcome = match cmd.command {
             CMD_COMPONENT_ARM_DISARM => {
                 let force = p[1] == ARM_FORCE_MAGIC;
-                if p[0] == 1.0 {
-                    vehicle.arm(true, force)
-                } else if p[0] == 0.0 {
-                    vehicle.arm(false, force)
+                // One call for both (the vehicle's arm and disarm are inlined here).
+                if p[0] == 1.0 || p[0] == 0.0 {
+                    vehicle.arm(p[0] == 1.0, force)
                 } else {
                     Outcome::denied("Arm: param1 must be 0 or 1")
                 }

@@ -918,6 +918,8 @@ impl Endpoint {
     }
 
     /// Messages addressed to us: our system (or broadcast) and our component (or broadcast).
+    // Not inlined: sixteen handlers ask (0.4 KB of the M4 image inlined, issue 10).
+    #[inline(never)]
     pub(crate) fn for_us(&self, target_system: u8, target_component: u8) -> bool {
         (target_system == 0 || target_system == self.cfg.system_id)
             && (target_component == 0 || target_component == COMP_ID)

@@ -81,6 +81,8 @@ fn delay_us(s: f32) -> Option<u64> {
 }
 
 /// Seconds to microseconds, saturating (the table keeps `s` finite and small).
+// Not inlined: NavConfig::from_params, a cold function, converts five times (issue 10).
+#[inline(never)]
 pub(super) fn secs_to_us(s: f32) -> u64 {
     let us = libm::roundf(s.max(0.0) * 1.0e6);
     if us.is_finite() { us as u64 } else { 0 }
