@@ -138,8 +138,24 @@ fn error_msg(to: Peer, param_id: CharArray<16>, param_index: i16, e: ParamSetErr
 fn lookup(vehicle: &impl Vehicle, index: i16, name: &CharArray<16>) -> Option<u16> {
     match u16::try_from(index) {
         Ok(i) => (i < vehicle.param_count()).then_some(i),
-        Err(_) => name.to_str().ok().and_then(|n| vehicle.param_index(n)),
+        Err(_) => param_named(vehicle, name),
     }
+}
+
+/// The bytes of a `param_id` that the dialect's `CharArray::to_str` reads: up to its first
+/// zero byte.
+fn name_bytes(id: &CharArray<16>) -> &[u8] {
+    let data: &[u8; 16] = id;
+    let len = data.iter().position(|&b| b == 0).unwrap_or(data.len());
+    data.get(..len).unwrap_or(&[])
+}
+
+/// The parameter named `id`, as [`Vehicle::param_index`] finds it by `id.to_str()`, compared
+/// as bytes: the names are ASCII, so a `param_id` that is not UTF-8 names none either way, and
+/// the image needs no UTF-8 validation (`to_str` and its table, 0.65 KB of the M4 image, issue 10).
+fn param_named(vehicle: &impl Vehicle, id: &CharArray<16>) -> Option<u16> {
+    let name = name_bytes(id);
+    (0..vehicle.param_count()).find(|&i| vehicle.param(i).is_some_and(|p| p.name.as_bytes() == name))
 }
 
 impl Endpoint {
@@ -204,14 +220,15 @@ impl Endpoint {
         m: &RawParamSet,
         vehicle: &mut impl Vehicle,
     ) {
-        let name = m.param_id.to_str().ok();
-        let found = name.and_then(|n| vehicle.param_index(n));
+        let found = param_named(vehicle, &m.param_id);
         let Some((index, kind)) = found.and_then(|i| vehicle.param(i).map(|p| (i, p.kind))) else {
             self.queue(link, &error_msg(src, m.param_id, -1, ParamSetError::DoesNotExist));
             return;
         };
         // The signing policy itself changes only from an authenticated sender while it is on.
-        let guard = if name == Some(crate::signing::SIGN_CFG_NAME) && !self.may_change_signing() {
+        let guard = if name_bytes(&m.param_id) == crate::signing::SIGN_CFG_NAME.as_bytes()
+            && !self.may_change_signing()
+        {
             let text = "Signing: MAV_SIGN_CFG changes only over a signed link";
             self.queue_text_all(&crate::vehicle::StatusText::new(crate::vehicle::Severity::Warning, text));
             Err(ParamSetError::PermissionDenied)
@@ -266,6 +283,19 @@ impl Endpoint {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    proptest! {
+        /// The bytes compared are those `CharArray::to_str` gives, for any 16 bytes.
+        #[test]
+        fn name_bytes_are_what_to_str_reads(raw in proptest::array::uniform16(prop_oneof![Just(0u8), Just(b'A'), Just(0xC3u8), Just(0xA9u8), any::<u8>()])) {
+            let id = CharArray::<16>::from(raw);
+            if let Ok(s) = id.to_str() {
+                prop_assert_eq!(name_bytes(&id), s.as_bytes());
+            } else {
+                prop_assert!(core::str::from_utf8(name_bytes(&id)).is_err());
+            }
+        }
+    }
 
     #[test]
     fn bytewise_ints_match_the_wire_observations() {
