@@ -168,6 +168,8 @@ impl NavPrediction {
     }
 }
 
+// Not inlined: six filters (issue 10).
+#[inline(never)]
 fn filter(wn_rad_s: f32, zeta: f32, mag_limit: f32, rate_limit: f32) -> FilterConfig {
     FilterConfig {
         wn_rad_s,

@@ -663,7 +663,7 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
             mean += self.kernel(&self.bv[i], &xt) * self.alpha[i];
         }
         if self.pending {
-            mean += self.kernel(&self.extra.bv, &xt) * self.extra.alpha;
+            mean += self.kernel_extra(&xt) * self.extra.alpha;
         }
         if mean.is_finite() { Ok(mean) } else { Err(Reject::Numerical) }
     }
@@ -1025,6 +1025,15 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
         self.kstar * (d2 * self.inv_two_l2).exp_neg()
     }
 
+    /// [`Sogp::kernel`] against the pending extra vector: the same function, not inlined. One
+    /// vector, only while a deletion is pending, so the call costs nothing that shows, and each
+    /// caller (the moments, the mean prediction) holds one inlined kernel instead of two
+    /// (0.5 KB of the M4 image, issue 10).
+    #[inline(never)]
+    fn kernel_extra(&self, xt: &[S; D]) -> S {
+        self.kernel(&self.extra.bv, xt)
+    }
+
     /// (3.3): fill `k`, `w = L⁻¹k`, `ê = L⁻ᵀw`, `u = Mᵀê` and return `m`, `γ`, `σ²`; `None` if a
     /// sum is not finite (the clamps below would otherwise hide a NaN).
     fn moments(&self, xt: &[S; D], wk: &mut Work<N, S>) -> Option<Moments<S>> {
@@ -1038,7 +1047,7 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
             mean += wk.k[i] * self.alpha[i];
         }
         if self.pending {
-            wk.k_x = self.kernel(&self.extra.bv, xt);
+            wk.k_x = self.kernel_extra(xt);
             mean += wk.k_x * self.extra.alpha;
         }
         wk.w_x = self.forward(&wk.k, wk.k_x, 0, &mut wk.w);

@@ -486,6 +486,8 @@ fn autopilot_version(cfg: &Config) -> MavMessage {
     })
 }
 
+// Not inlined: three callers (issue 10).
+#[inline(never)]
 pub(crate) fn status_text(t: &StatusText) -> MavMessage {
     MavMessage::STATUSTEXT(STATUSTEXT_DATA {
         severity: match t.severity {

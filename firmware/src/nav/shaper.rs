@@ -63,6 +63,8 @@ pub struct ShaperLimits {
 
 impl ShaperLimits {
     /// Limits with every non-finite or non-positive value replaced by a small safe one.
+    // Not inlined: two callers (issue 10).
+    #[inline(never)]
     fn sanitised(&self) -> ShaperLimits {
         let f = |x: f32| if x.is_finite() && x > 0.0 { x } else { 0.1 };
         ShaperLimits {

@@ -227,6 +227,8 @@ pub enum NavRefusal {
 
 impl NavRefusal {
     /// Short reason for STATUSTEXT (≤ 50 characters).
+    // Not inlined: two callers (issue 10).
+    #[inline(never)]
     pub const fn reason(self) -> &'static str {
         match self {
             NavRefusal::NoNavigation => "PreArm: no navigation",
