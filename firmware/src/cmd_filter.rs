@@ -236,6 +236,8 @@ impl CommandFilter3 {
     }
 
     /// Puts all three filters at rest at `x0` \[u\].
+    // Not inlined: five callers (the laws' engage and rebuild, the navigator's shaper; issue 10).
+    #[inline(never)]
     pub fn reset(&mut self, x0: Vector3<f32>) {
         for (f, &x) in self.axes.iter_mut().zip(x0.iter()) {
             f.reset(x);

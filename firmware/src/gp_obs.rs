@@ -165,6 +165,8 @@ fn input_offset(axis: usize) -> [f32; GP_INPUTS] {
 const INPUT_SCALE: [f32; GP_INPUTS] = [5.0, 5.0, 5.0, 5.0, 0.5];
 
 /// The SOGP hyperparameters of one axis.
+// Not inlined: cold, three callers (issue 10).
+#[inline(never)]
 fn sogp_config(cfg: &GpConfig, axis: usize) -> SogpConfig<GP_INPUTS> {
     let (sf2, sn2) = match cfg.target {
         GpTarget::Residual => (cfg.signal_var, cfg.noise_var),

@@ -591,6 +591,8 @@ impl<const N: usize, const D: usize, S: Scalar> Sogp<N, D, S> {
     }
 
     /// Empty the BV set (back to the prior). Keeps the config and the counters.
+    // Not inlined: cold, two callers (issue 10).
+    #[inline(never)]
     pub fn reset(&mut self) {
         self.bv = [[S::ZERO; D]; N];
         self.mu = [S::ZERO; N];

@@ -44,12 +44,14 @@ pub struct StatusText {
 impl StatusText {
     /// A text of `severity`; `text` is cut to [`STATUSTEXT_LEN`] bytes at a character boundary.
     pub fn new(severity: Severity, text: &str) -> Self {
-        let mut out = heapless::String::new();
-        for c in text.chars() {
-            if out.push(c).is_err() {
-                break;
-            }
+        // The longest prefix of whole characters that fits, in one piece (issue 10: not char by
+        // char, which decodes and re-encodes UTF-8: 0.3 KB of the M4 image).
+        let mut cut = text.len().min(STATUSTEXT_LEN);
+        while !text.is_char_boundary(cut) {
+            cut -= 1;
         }
+        let mut out = heapless::String::new();
+        let _ = out.push_str(text.get(..cut).unwrap_or(""));
         Self { severity, text: out }
     }
 }
@@ -68,6 +70,8 @@ impl<const CAP: usize> Text<CAP> {
     }
 
     /// Append `piece`.
+    // Not inlined: two dozen pieces in the status texts (issue 10).
+    #[inline(never)]
     pub(crate) fn s(&mut self, piece: &str) -> &mut Self {
         if !self.full && self.s.push_str(piece).is_err() {
             self.full = true;
@@ -92,8 +96,10 @@ impl<const CAP: usize> Text<CAP> {
             self.full = true;
             return self;
         }
+        // Each digit a one-digit piece (a char's push would encode UTF-8 in line); they fit.
+        const DIGITS: [&str; 10] = ["0", "1", "2", "3", "4", "5", "6", "7", "8", "9"];
         for &d in digits.iter().take(n).rev() {
-            let _ = self.s.push(char::from(d));
+            self.s(DIGITS.get(usize::from(d - b'0')).copied().unwrap_or(""));
         }
         self
     }
@@ -865,6 +871,31 @@ pub trait Vehicle {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The cut is the one of pushing whole characters until one does not fit.
+    #[test]
+    fn status_text_is_cut_at_the_last_whole_character_that_fits() {
+        let pieces = ["a", "é", "€", "😀", "Failsafe: data link lost, ", "ü€"];
+        let mut x = 7u32;
+        for _ in 0..5_000 {
+            let mut t = heapless::String::<96>::new();
+            while t.len() < 70 {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                if t.push_str(pieces[x as usize % pieces.len()]).is_err() {
+                    break;
+                }
+                let mut want = heapless::String::<STATUSTEXT_LEN>::new();
+                for c in t.chars() {
+                    if want.push(c).is_err() {
+                        break;
+                    }
+                }
+                assert_eq!(StatusText::new(Severity::Info, &t).text, want, "{t}");
+            }
+        }
+    }
 
     #[test]
     fn no_command_result_maps_to_7_8_or_9() {
