@@ -702,6 +702,8 @@ impl<const N: usize> FlightCore<N> {
     }
 
     /// The achieved wrench `now − t_valid` ago, to the nearest period (within the history).
+    // Not inlined: three callers, each with a 64-bit division (issue 10).
+    #[inline(never)]
     fn wrench_at(&self, t_valid: Instant, now: Instant) -> Option<Wrench> {
         let age = ((now.micros_since(t_valid) + PERIOD_US / 2) / PERIOD_US) as usize;
         let age = age.min(WRENCH_HISTORY - 1);

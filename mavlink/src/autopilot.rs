@@ -185,6 +185,14 @@ fn finite_or_none(v: f32) -> Option<f32> {
     v.is_finite().then_some(v)
 }
 
+/// An item's position \[m, NED about home\].
+// Not inlined: five item kinds have one (issue 10).
+#[inline(never)]
+fn item_pos(item: &mav::MissionItem, home: &Home) -> Result<Vector3<f32>, MissionError> {
+    check_lat_lon(item.lat_e7, item.lon_e7)?;
+    item.pos_ned_m(home).map(Vector3::from).ok_or(MissionError::UnsupportedFrame)
+}
+
 /// The navigator's item for a MAVLink item (one to one, so sequence numbers agree).
 fn nav_item(
     item: &mav::MissionItem,
@@ -192,10 +200,7 @@ fn nav_item(
     sprayer: Sprayer,
 ) -> Result<nav::MissionItem, MissionError> {
     let p = item.params;
-    let pos = || -> Result<Vector3<f32>, MissionError> {
-        check_lat_lon(item.lat_e7, item.lon_e7)?;
-        item.pos_ned_m(home).map(Vector3::from).ok_or(MissionError::UnsupportedFrame)
-    };
+    let pos = || item_pos(item, home);
     let out = match item.command {
         MissionCommand::Waypoint => nav::MissionItem::Waypoint {
             pos_ned_m: pos()?,

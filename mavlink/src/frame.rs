@@ -38,30 +38,18 @@ pub const MAX_TX_FRAME_LEN: usize = V2_HEADER_LEN + MAX_PAYLOAD_LEN + CRC_LEN;
 pub type SignedParts<'a> =
     (&'a [u8; V2_HEADER_LEN], &'a [u8], [u8; CRC_LEN], Option<&'a [u8; SIGNATURE_LEN]>);
 
-/// The MAVLink checksum's table (CRC-16/MCRF4XX: X.25's polynomial 0x1021, reflected as
-/// 0x8408), built at compile time.
-const CRC_TABLE: [u16; 256] = {
-    let mut t = [0u16; 256];
-    let mut i = 0;
-    while i < 256 {
-        let mut c = i as u16;
-        let mut k = 0;
-        while k < 8 {
-            c = if c & 1 != 0 { (c >> 1) ^ 0x8408 } else { c >> 1 };
-            k += 1;
-        }
-        t[i] = c;
-        i += 1;
-    }
-    t
-};
-
 /// The MAVLink checksum of `data` (a frame from its length byte to the end of the payload)
-/// followed by the message's CRC_EXTRA: the same value as `mavlink::calculate_crc`, a table
-/// lookup per byte in a register loop (the crate's runs through its generic digest: a busy
-/// tick checks and signs ~1.5 KB, and this halves that part of it).
+/// followed by the message's CRC_EXTRA: the same value as `mavlink::calculate_crc`
+/// (CRC-16/MCRF4XX: X.25's polynomial 0x1021, reflected), in a register loop (the crate's
+/// runs through its generic digest: a busy tick checks and signs ~1.5 KB). Without a table:
+/// MAVLink's own `crc_accumulate`, a few shifts a byte, instead of a 512-byte table lookup
+/// (issue 10: the table was 0.5 KB of the M4 image, for ~3 instructions a byte).
 pub fn crc(data: &[u8], extra_crc: u8) -> u16 {
-    let step = |c: u16, b: u8| (c >> 8) ^ CRC_TABLE[usize::from(c as u8 ^ b)];
+    let step = |c: u16, b: u8| {
+        let t = b ^ c as u8;
+        let t = u16::from(t ^ (t << 4));
+        (c >> 8) ^ (t << 8) ^ (t << 3) ^ (t >> 4)
+    };
     step(data.iter().fold(0xFFFF, |c, &b| step(c, b)), extra_crc)
 }
 

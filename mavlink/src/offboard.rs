@@ -39,9 +39,7 @@ struct Fields {
 
 /// `None` if a field the mask uses is not finite (a malformed setpoint is dropped, not flown).
 fn build(f: &Fields, now: Instant) -> Option<OffboardSetpoint> {
-    let pick = |ignore: T, v: f32| -> Option<Option<f32>> {
-        if f.mask.contains(ignore) { Some(None) } else { v.is_finite().then_some(Some(v)) }
-    };
+    let pick = |ignore: T, v: f32| pick(f.mask, ignore, v);
     let v3 =
         |bits: [T; 3], v: [f32; 3]| Some([pick(bits[0], v[0])?, pick(bits[1], v[1])?, pick(bits[2], v[2])?]);
     Some(OffboardSetpoint {
@@ -54,6 +52,13 @@ fn build(f: &Fields, now: Instant) -> Option<OffboardSetpoint> {
         yaw_rad: pick(T::POSITION_TARGET_TYPEMASK_YAW_IGNORE, f.yaw)?,
         yaw_rate_rad_s: pick(T::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE, f.yaw_rate)?,
     })
+}
+
+/// One field: `Some(None)` if the mask ignores it, `None` if it is used and not finite.
+// Not inlined: eleven fields (issue 10).
+#[inline(never)]
+fn pick(mask: T, ignore: T, v: f32) -> Option<Option<f32>> {
+    if mask.contains(ignore) { Some(None) } else { v.is_finite().then_some(Some(v)) }
 }
 
 /// SET_POSITION_TARGET_LOCAL_NED; `None` for an unsupported frame or a bad value.
