@@ -110,6 +110,8 @@ const SPRAY_ON_PWM_US: f32 = 1500.0;
 const SPRAY_ON_ACTUATOR: f32 = 0.5;
 
 /// A whole, non-negative number in a float parameter (DO_JUMP's target and count).
+// Not inlined: several callers (issue 10).
+#[inline(never)]
 fn whole(v: f32) -> Option<u16> {
     (v.is_finite() && v >= 0.0 && v <= f32::from(u16::MAX) && libm::truncf(v) == v).then_some(v as u16)
 }

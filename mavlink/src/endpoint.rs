@@ -993,6 +993,15 @@ impl Endpoint {
                     self.count_ignored(link);
                 }
             }
+            wire::HEARTBEAT_ID => match wire::heartbeat_type(frame.payload()) {
+                Some(mavtype) => {
+                    self.link_mut(link).peer = Some((src, now));
+                    if mavtype == wire::MAV_TYPE_GCS {
+                        self.gcs_heartbeat = Some(now);
+                    }
+                }
+                None => bump(&mut self.link_mut(link).stats.parse_errors),
+            },
             wire::MISSION_ITEM_ID => match wire::mission_item_legacy(frame.payload()) {
                 Some((target_system, target_component)) => {
                     self.on_mission_item_legacy(link, src, target_system, target_component)
@@ -1027,12 +1036,6 @@ impl Endpoint {
         vehicle: &mut impl Vehicle,
     ) {
         match msg {
-            MavMessage::HEARTBEAT(h) => {
-                self.link_mut(link).peer = Some((src, now));
-                if h.mavtype == mav::MavType::MAV_TYPE_GCS {
-                    self.gcs_heartbeat = Some(now);
-                }
-            }
             MavMessage::PING(p) => {
                 // A request targets 0/0; a PING with a target is a reply to someone's request.
                 if p.target_system == 0 && p.target_component == 0 {

@@ -114,7 +114,6 @@ pub(crate) fn decode_handled(frame: &Frame) -> Option<Result<mav::MavMessage, Pa
     #[allow(deprecated)]
     // PING, MISSION_REQUEST, MISSION_SET_CURRENT: still in use (MISSION_ITEM: raw, mission_item_legacy)
     let decoded = decode!(
-        HEARTBEAT_DATA => HEARTBEAT,
         PING_DATA => PING,
         PARAM_REQUEST_LIST_DATA => PARAM_REQUEST_LIST,
         PARAM_REQUEST_READ_DATA => PARAM_REQUEST_READ,
@@ -131,6 +130,27 @@ pub(crate) fn decode_handled(frame: &Frame) -> Option<Result<mav::MavMessage, Pa
     );
     decoded
 }
+
+/// HEARTBEAT message id.
+pub(crate) const HEARTBEAT_ID: u32 = mav::HEARTBEAT_DATA::ID;
+
+/// The sender's MAV_TYPE of a HEARTBEAT's payload (at 4), or `None` where the dialect's decoder
+/// refuses it: a type (4), autopilot (5) or system status (7) the common dialect does not know
+/// (each enum is 0 to its last value, every one; the tests check all three against the decoder).
+/// Decoded raw, as the only field the endpoint reads (issue 10: the dialect's decoder builds the
+/// whole message).
+pub(crate) fn heartbeat_type(payload: &[u8]) -> Option<u8> {
+    let at = |i: usize| payload.get(i).copied().unwrap_or(0);
+    (at(4) <= MAV_TYPE_MAX && at(5) <= MAV_AUTOPILOT_MAX && at(7) <= MAV_STATE_MAX).then_some(at(4))
+}
+
+/// The largest MAV_TYPE, MAV_AUTOPILOT and MAV_STATE of the common dialect.
+const MAV_TYPE_MAX: u8 = 49;
+const MAV_AUTOPILOT_MAX: u8 = 20;
+const MAV_STATE_MAX: u8 = 8;
+
+/// MAV_TYPE_GCS.
+pub(crate) const MAV_TYPE_GCS: u8 = mav::MavType::MAV_TYPE_GCS as u8;
 
 /// MISSION_ITEM (the legacy float-coordinate item) message id.
 #[allow(deprecated)] // still sent by old ground stations
@@ -345,6 +365,28 @@ mod tests {
         mav::MISSION_ITEM_DATA::deser(MavlinkVersion::V2, p)
             .ok()
             .map(|m| (m.target_system, m.target_component))
+    }
+
+    /// A HEARTBEAT decodes raw exactly when the dialect's decoder accepts it, with its type, for
+    /// every value of each checked field and truncated payloads.
+    #[test]
+    fn the_heartbeat_decodes_as_the_dialect_does() {
+        let typed =
+            |p: &[u8]| mav::HEARTBEAT_DATA::deser(MavlinkVersion::V2, p).ok().map(|h| h.mavtype as u8);
+        let base = [7u8, 1, 0, 0, 6, 12, 0x81, 4, 3];
+        for field in [4, 5, 6, 7, 8] {
+            for v in 0..=u8::MAX {
+                let mut p = base;
+                p[field] = v;
+                for len in [9, 8, 7, 5, 4, 0] {
+                    assert_eq!(
+                        heartbeat_type(&p[..len]),
+                        typed(&p[..len]),
+                        "byte {field} = {v}, {len} bytes"
+                    );
+                }
+            }
+        }
     }
 
     /// Every command id and every frame: known to the table exactly when the dialect's decoder
