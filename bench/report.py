@@ -325,6 +325,49 @@ def criterion_medians(root="target/criterion", pattern=""):
     return dict(sorted(out.items()))
 
 
+def whole_update_growth(m4, gr):
+    """The growth per doubling of N of the SOGP's whole update, said in words: what it measures, the
+    factors against the issue's 3.5-4.5, and the fit that says why."""
+    g = {(x["from"], x["to"]): x["per_doubling"] for x in gr if x["kind"] == "update_worst"}
+    if not g:
+        return ""
+    lo, hi = TARGET_GROWTH
+    pairs = "; ".join(f"{a}→{b} × {v:.2f}" for (a, b), v in sorted(g.items()))
+    inside = [k for k, v in g.items() if lo <= v <= hi]
+    below = [k for k, v in g.items() if v < lo]
+    verdict = ("inside the issue's × 3.5–4.5 for every pair" if len(inside) == len(g) else
+               "below the issue's × 3.5–4.5 for every pair" if len(below) == len(g) else
+               "outside the issue's × 3.5–4.5 for every pair" if not inside else
+               "inside the issue's × 3.5–4.5 only for " + ", ".join(f"{a}→{b}" for a, b in inside))
+    slots = ", ".join(f"{m4[f'm4-n{n}']['sogp'].get('deleted_slot', '?')} at N = {n}" for n in BUDGETS
+                      if f"m4-n{n}" in m4 and "sogp" in m4[f"m4-n{n}"])
+    pts = [(n, m4[f"m4-n{n}"]["sogp"]["update_worst"]) for n in BUDGETS
+           if n >= 32 and f"m4-n{n}" in m4 and "sogp" in m4[f"m4-n{n}"]]
+    fit = ""
+    if len(pts) >= 2:
+        s11 = sum(n ** 4 for n, _ in pts)
+        s12 = sum(n ** 3 for n, _ in pts)
+        s22 = sum(n ** 2 for n, _ in pts)
+        t1 = sum(n ** 2 * v for n, v in pts)
+        t2 = sum(n * v for n, v in pts)
+        det = s11 * s22 - s12 * s12
+        a = (t1 * s22 - t2 * s12) / det
+        b = (s11 * t2 - s12 * t1) / det
+        share = b * 50 / (a * 2500 + b * 50)
+        fit = (f" A least-squares fit over N = 32–100 gives {a:.1f} N² + {b:.0f} N instructions: {100 * share:.0f} % of "
+               f"the update at N = 50 is the O(N) part (the kernel vector, one exp per basis vector; one rsqrt per "
+               f"rotation; each row loop's set-up), so a doubling costs less than the × 4 of the N² term alone (in "
+               f"this fit the factor tends to 4 from below as N grows). The worst case's deletion slot is the "
+               f"lowest one the search finds at each N ({slots}), and a deletion at slot j rotates N − j rows, "
+               f"which moves the factors by a few percent"
+               + (" (why 32→50 comes out below 16→32)." if g.get((32, 50), 9) < g.get((16, 32), 0) else "."))
+    return ("**SOGP whole update against N.** `update worst` is one `Sogp::update` at its worst case, counted "
+            "alone (the micro image): the budget full, the sample added and another basis vector deleted at the "
+            "lowest slot found, i.e. the O(N²) training work of one sample with both halves in one call (the "
+            "flight core splits it over two steps). Growth per doubling of N (M4; 32→50 and 50→100 as "
+            f"(c₂/c₁)^(1/log₂(N₂/N₁))): {pairs}: {verdict}.{fit}\n")
+
+
 def growth(a, b, na, nb):
     """Cost factor per doubling of N between budgets na < nb."""
     return (b / a) ** (1.0 / math.log2(nb / na))
@@ -848,6 +891,7 @@ def markdown(r, scenarios):
                  "*step sogp part*: the SOGP's own share of the flight-core step, the mean step of each SOGP "
                  "configuration minus the mean step of the same law without it (the N-independent cascade), "
                  "averaged over the three laws.\n")
+        s.append(whole_update_growth(m4, gr))
     s.append("**The M4 against the M7** (mps2-an500, `-C target-cpu=cortex-m7`). The SOGP runs in f32 on both "
              "(`Sogp<N, D, f32>`; the f64 oracle is `Sogp<N, D, f64>`, or the `sogp-f64` feature for the flight core). "
              "For reference, the M4's FPU is single precision, so each f64 operation is a call into "
