@@ -803,17 +803,20 @@ def tick_tables(m4):
         s.append("")
         if not (g.get("verify_ok") and g.get("replay_refused")):
             s.append("**The signing case did not verify as it should** (accepted frame, refused replay): see the raw output.\n")
-    s.append("Memory of the image (M4F; static RAM: `.data` + `.bss`, the benchmark's own buffers included; a board "
-             "holds the autopilot and the tick's stack):\n")
-    s.append("| N | flash | static RAM of the image | `Autopilot<N>` | `FlightCore<N>` | tick stack | core step stack "
-             "| autopilot + tick stack |")
-    s.append("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    s.append("Memory of the image (M4F; flash: the flight image, vector table + `.text` + `.rodata` + `.data`, the "
+             "harness's canned model and counting included; the micro image beside it holds the measurements outside "
+             "a flight (the SOGP alone, flops, signing, fence, sqrt check); static RAM: `.data` + `.bss`, the "
+             "benchmark's own buffers included; a board holds the autopilot and the tick's stack):\n")
+    s.append("| N | flash | micro image flash | static RAM of the image | `Autopilot<N>` | `FlightCore<N>` | tick stack "
+             "| core step stack | autopilot + tick stack |")
+    s.append("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for n in BUDGETS:
         z = m4.get(f"m4-n{n}", {}).get("size")
         if not z or "autopilot_bytes" not in z:
             continue
         st = m4[f"m4-n{n}"]["steps"]["ibks-sogp"]["stack_bytes"]
-        s.append(f"| {n} | {z['flash'] / 1024:.1f} KiB | {z['ram_static'] / 1024:.1f} KiB | "
+        zm = m4[f"m4-n{n}"].get("size_micro")
+        s.append(f"| {n} | {fmt(z['flash'])} B | {fmt(zm['flash']) + ' B' if zm else '–'} | {z['ram_static'] / 1024:.1f} KiB | "
                  f"{z['autopilot_bytes'] / 1024:.1f} KiB | {z['core_bytes'] / 1024:.1f} KiB | "
                  f"{z['tick_stack_bytes'] / 1024:.1f} KiB | {st / 1024:.1f} KiB | {z['board_ram'] / 1024:.1f} KiB |")
     s.append("")
