@@ -135,6 +135,8 @@ impl NavConfig {
     }
 
     /// Path limits of auto flight at horizontal speed `xy_m_s` (cruise or a speed change).
+    // Not inlined: six callers in the navigator (issue 10).
+    #[inline(never)]
     pub fn auto_limits(&self, xy_m_s: f32) -> ShaperLimits {
         ShaperLimits {
             xy_m_s,

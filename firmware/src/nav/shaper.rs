@@ -61,12 +61,19 @@ pub struct ShaperLimits {
     pub acc_dn_m_s2: f32,
 }
 
+/// `x` if finite and positive, else 0.1 (a small safe limit).
+// Not inlined: six limits (issue 10).
+#[inline(never)]
+fn positive_or_small(x: f32) -> f32 {
+    if x.is_finite() && x > 0.0 { x } else { 0.1 }
+}
+
 impl ShaperLimits {
     /// Limits with every non-finite or non-positive value replaced by a small safe one.
     // Not inlined: two callers (issue 10).
     #[inline(never)]
     fn sanitised(&self) -> ShaperLimits {
-        let f = |x: f32| if x.is_finite() && x > 0.0 { x } else { 0.1 };
+        let f = positive_or_small;
         ShaperLimits {
             xy_m_s: f(self.xy_m_s),
             up_m_s: f(self.up_m_s),
