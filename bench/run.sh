@@ -193,14 +193,22 @@ qemu() {
 
 m4_build() {
   # $1: cpu (m4|m7), $2: cargo features ("" for N = 50); prints the image's path
-  local cpu=$1 features=$2 dir=bench/m4
+  local cpu=$1 features=$2 dir=bench/m4 remap d
+  # Source paths in the image (the panic locations' file names) without the checkout's and the
+  # registry's directories, as a reproducible firmware build has them: the image's flash does
+  # not then depend on where the repository or ~/.cargo is (issue 10: ~0.2 KB of .rodata here).
+  # --config appends to the rustflags of bench/m4/.cargo/config.toml (RUSTFLAGS would replace them).
+  remap="\"--remap-path-prefix=$PWD/=\""
+  for d in "${CARGO_HOME:-$HOME/.cargo}"/registry/src/*/; do
+    [ -d "$d" ] && remap+=", \"--remap-path-prefix=$d=\""
+  done
   if [ "$cpu" = m7 ]; then
-    # --config appends to the rustflags of bench/m4/.cargo/config.toml (RUSTFLAGS would replace them).
-    (cd "$dir" && cargo build --config 'target.thumbv7em-none-eabihf.rustflags = ["-C", "target-cpu=cortex-m7"]' \
+    (cd "$dir" && cargo build --config "target.$MCU_TARGET.rustflags = [\"-C\", \"target-cpu=cortex-m7\", $remap]" \
       --locked --release --quiet --target-dir "$M4_TARGET_DIR/m7" ${features:+--features "$features"})
     echo "$M4_TARGET_DIR/m7/$MCU_TARGET/release/plumb-bench-m4"
   else
-    (cd "$dir" && cargo build --locked --release --quiet --target-dir "$M4_TARGET_DIR" ${features:+--features "$features"})
+    (cd "$dir" && cargo build --config "target.$MCU_TARGET.rustflags = [$remap]" \
+      --locked --release --quiet --target-dir "$M4_TARGET_DIR" ${features:+--features "$features"})
     echo "$M4_TARGET_DIR/$MCU_TARGET/release/plumb-bench-m4"
   fi
 }
