@@ -298,10 +298,17 @@ pub enum ConfigError {
     ZeroBudget,
 }
 
+/// `v` finite and positive.
+// Not inlined: four hyperparameters, each an f64 comparison in software on the M4 (issue 10).
+#[inline(never)]
+fn positive(v: f64) -> bool {
+    v.is_finite() && v > 0.0
+}
+
 impl<const D: usize> SogpConfig<D> {
     /// Check every hyperparameter; `Ok` means [`Sogp::new`] accepts the config (for `N ≥ 1`).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let pos = |v: f64| v.is_finite() && v > 0.0;
+        let pos = positive;
         if !pos(self.length_scale) || !pos(0.5 / (self.length_scale * self.length_scale)) {
             return Err(ConfigError::LengthScale);
         }
