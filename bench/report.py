@@ -711,10 +711,12 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
 
 def gate(jsonl, limit, tick_limit):
     """Exit 1 if a configuration's worst M4 step in JSONL (one image's output) exceeds LIMIT, or its
-    worst whole autopilot tick exceeds TICK_LIMIT; or if the image's self-checks failed (the FPU
+    worst whole autopilot tick exceeds TICK_LIMIT, or the flight image's flash exceeds
+    TARGET_FLASH_BYTES (issue 10's 128 KiB); or if the image's self-checks failed (the FPU
     square root against libm's, the signing case's verdicts)."""
     worst = {}
     tick = {}
+    flash = None
     for line in open(jsonl):
         line = line.strip()
         if line.startswith("{"):
@@ -723,6 +725,8 @@ def gate(jsonl, limit, tick_limit):
                 worst[d["controller"]] = d["worst"]
             elif d.get("kind") == "tick":
                 tick[d["controller"]] = d["worst"]
+            elif d.get("kind") == "size":
+                flash = d["vector_table"] + d["text"] + d["rodata"] + d["data"]
             elif d.get("kind") == "panic":
                 sys.exit(f"bench gate: the M4 image panicked: {d.get('msg')}")
             elif d.get("kind") == "sqrt_check" and d["mismatches"] != 0:
@@ -739,10 +743,17 @@ def gate(jsonl, limit, tick_limit):
     for c in CONTROLLERS:
         print(f"  {c:10s} flight core worst {worst[c]:>9,} instructions {'> ' if c in bad else '<='} {limit:,}; "
               f"whole tick worst {tick[c]:>9,} {'> ' if c in bad_tick else '<='} {tick_limit:,}")
-    if bad or bad_tick:
+    if flash is None:
+        sys.exit("bench gate: the flight image reported no size")
+    print(f"  flight image flash {flash:>9,} B {'> ' if flash > TARGET_FLASH_BYTES else '<='} {TARGET_FLASH_BYTES:,}")
+    if flash > TARGET_FLASH_BYTES:
+        bad_flash = [f"flight image flash {flash:,} B"]
+    else:
+        bad_flash = []
+    if bad or bad_tick or bad_flash:
         sys.exit("bench gate: over the limit: "
                  + ", ".join([f"{c} flight core {w:,}" for c, w in bad.items()]
-                             + [f"{c} whole tick {w:,}" for c, w in bad_tick.items()]))
+                             + [f"{c} whole tick {w:,}" for c, w in bad_tick.items()] + bad_flash))
     print("bench gate: passed")
 
 

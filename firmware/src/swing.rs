@@ -376,7 +376,7 @@ pub const STEADY_ANGLE_S: f32 = 5.0;
 /// steady angle in wind was never learned, and IBKS sat 0.16 m off its point with 10 kg on 1 m in
 /// 8 m/s (the increment left the unlearned steady pull uncancelled). A ringing that small averages
 /// out of the 5 s steady angle; a move's trailing angle (0.2 rad on a 5 m step) does not.
-const REF_AT_REST: f32 = 0.02;
+pub const REF_AT_REST: f32 = 0.02;
 
 /// The reference pendulum's amplitude at `w` \[rad/s\] is below [`REF_AT_REST`].
 fn reference_at_rest(q_ref: &Vector2<f32>, q_dot_ref: &Vector2<f32>, w: f32) -> bool {
