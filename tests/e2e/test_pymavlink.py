@@ -157,6 +157,25 @@ def test_arm_takeoff_hold_land_and_auto_disarm(vehicle_factory):
     assert disarmed is not None, "no auto-disarm after landing"
 
 
+def test_pid_takes_off_holds_and_lands_with_a_heavy_unknown_payload(vehicle_factory):
+    """The base PID with 15 kg under the 17 kg it assumes (PLB_MASS): its hover-thrust estimate
+    (PLB_PID_HTE) learns the mass in the air, not on the ground, so the takeoff reaches the
+    altitude, Hold keeps it within the tolerance, and the landing disarms. Table 1's gains alone
+    take about 8 s per e-fold to pick up the weight."""
+    link = Link(vehicle_factory("--controller", "pid", "--payload-kg", "15", "--cable-m", "1"))
+    wait_for(lambda: link.recv("SYS_STATUS", 1), 20, "SYS_STATUS")
+    arm_and_take_off(link)
+    for _ in range(5):
+        link.pump(link.v.wall_seconds(1))
+        alt = link.altitude_m()
+        assert abs(alt - TAKEOFF_ALT_M) < ALT_TOL_M, f"hold at {alt} m"
+    assert link.command(M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_ACCEPTED
+    ess = link.recv("EXTENDED_SYS_STATE", 90, cond=lambda e: e.landed_state == M.MAV_LANDED_STATE_ON_GROUND)
+    assert ess is not None, "never landed"
+    disarmed = link.recv("HEARTBEAT", 30, cond=lambda h: not h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+    assert disarmed is not None, "no auto-disarm after landing"
+
+
 def upload_mission(link, items):
     m = link.m
     m.mav.mission_count_send(link.v.sysid, 1, len(items), M.MAV_MISSION_TYPE_MISSION)
