@@ -63,6 +63,19 @@ README_BEGIN = "<!-- loop-timing:begin (bench/run.sh writes this section) -->"
 README_END = "<!-- loop-timing:end -->"
 
 
+def fit_n2_n(pts):
+    """Least-squares fit of cost = a N² + b N to the (N, cost) points: (a, b, the O(N) part's share at N = 50)."""
+    s11 = sum(n ** 4 for n, _ in pts)
+    s12 = sum(n ** 3 for n, _ in pts)
+    s22 = sum(n ** 2 for n, _ in pts)
+    t1 = sum(n ** 2 * v for n, v in pts)
+    t2 = sum(n * v for n, v in pts)
+    det = s11 * s22 - s12 * s12
+    a = (t1 * s22 - t2 * s12) / det
+    b = (s11 * t2 - s12 * t1) / det
+    return a, b, b * 50 / (a * 2500 + b * 50)
+
+
 def run(cmd):
     try:
         return subprocess.run(cmd, capture_output=True, text=True, check=False).stdout.strip()
@@ -345,15 +358,7 @@ def whole_update_growth(m4, gr):
            if n >= 32 and f"m4-n{n}" in m4 and "sogp" in m4[f"m4-n{n}"]]
     fit = ""
     if len(pts) >= 2:
-        s11 = sum(n ** 4 for n, _ in pts)
-        s12 = sum(n ** 3 for n, _ in pts)
-        s22 = sum(n ** 2 for n, _ in pts)
-        t1 = sum(n ** 2 * v for n, v in pts)
-        t2 = sum(n * v for n, v in pts)
-        det = s11 * s22 - s12 * s12
-        a = (t1 * s22 - t2 * s12) / det
-        b = (s11 * t2 - s12 * t1) / det
-        share = b * 50 / (a * 2500 + b * 50)
+        a, b, share = fit_n2_n(pts)
         fit = (f" A least-squares fit over N = 32–100 gives {a:.1f} N² + {b:.0f} N instructions: {100 * share:.0f} % of "
                f"the update at N = 50 is the O(N) part (the kernel vector, one exp per basis vector; one rsqrt per "
                f"rotation; each row loop's set-up), so a doubling costs less than the × 4 of the N² term alone (in "
@@ -579,15 +584,7 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
            if n >= 32 and f"m4-n{n}" in m4 and m4[f"m4-n{n}"]["sogp"].get("quantum_update")]
     linear_why = "the O(N) terms (kernel vector: one exp per basis vector; one rsqrt per rotation; the set-up of each row loop) still weigh"
     if len(pts) >= 2:
-        s11 = sum(n ** 4 for n, _ in pts)
-        s12 = sum(n ** 3 for n, _ in pts)
-        s22 = sum(n ** 2 for n, _ in pts)
-        t1 = sum(n ** 2 * v for n, v in pts)
-        t2 = sum(n * v for n, v in pts)
-        det = s11 * s22 - s12 * s12
-        a = (t1 * s22 - t2 * s12) / det
-        b = (s11 * t2 - s12 * t1) / det
-        share = b * 50 / (a * 2500 + b * 50)
+        a, b, share = fit_n2_n(pts)
         linear_why = (f"a linear term: the update quantum fits {a:.1f} N² + {b:.0f} N instructions (N = 32–100), so "
                       f"{100 * share:.0f} % of it at N = 50 is O(N): the kernel vector (one exp per basis vector), one "
                       f"rsqrt per rotation and the set-up of each of the seven O(N²) row loops; the cost is O(N²) with "

@@ -591,10 +591,10 @@ impl<const N: usize> FlightCore<N> {
         };
         // P-PID's hover-thrust estimate (`PLB_PID_HTE`): its Table 1 gains take ~8 s per e-fold
         // to pick up an unknown payload (`pid` module docs). The Z command is scaled by the
-        // mass ratio; the GP's target is what the scaled model misses.
-        let ratio = self.hte.step(a0.z, at0.z, airborne && !predicted, DT_S);
+        // mass ratio; the GP's target is what the scaled model misses. Only PID runs it: a law
+        // switch re-engages, which resets it.
         let mass_scale = match (g.pid.hte, g.controller.law()) {
-            (true, PositionLaw::Pid) => ratio,
+            (true, PositionLaw::Pid) => self.hte.step(a0.z, at0.z, airborne && !predicted, DT_S),
             _ => 1.0,
         };
         let at0_gp = Vector3::new(at0.x, at0.y, at0.z / mass_scale);

@@ -378,9 +378,13 @@ pub const STEADY_ANGLE_S: f32 = 5.0;
 /// out of the 5 s steady angle; a move's trailing angle (0.2 rad on a 5 m step) does not.
 pub const REF_AT_REST: f32 = 0.02;
 
+/// Floor of the frequency [`reference_at_rest`] scales the rate by \[rad/s\]: below every
+/// pendulum the `PLB_SW_L` range allows (√(g/3 m) = 1.8 rad/s), it only keeps the division finite.
+const REF_AT_REST_MIN_W: f32 = 0.1;
+
 /// The reference pendulum's amplitude at `w` \[rad/s\] is below [`REF_AT_REST`].
 fn reference_at_rest(q_ref: &Vector2<f32>, q_dot_ref: &Vector2<f32>, w: f32) -> bool {
-    let r = q_dot_ref / fmax(w, 0.1);
+    let r = q_dot_ref / fmax(w, REF_AT_REST_MIN_W);
     q_ref.norm_squared() + r.norm_squared() < REF_AT_REST * REF_AT_REST
 }
 

@@ -139,22 +139,25 @@ def test_unknown_command_is_unsupported(vehicle_factory):
     assert link.command(31000) == M.MAV_RESULT_UNSUPPORTED  # MAV_CMD_WAYPOINT_USER_1
 
 
-def test_arm_takeoff_hold_land_and_auto_disarm(vehicle_factory):
-    link = Link(vehicle_factory())
-    wait_for(lambda: link.recv("SYS_STATUS", 1), 20, "SYS_STATUS")
-    arm_and_take_off(link)
-    assert link.recv("HEARTBEAT", 5, cond=lambda h: h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
-    # Hold keeps it there.
+def hold_then_land_and_disarm(link):
+    """Hold keeps the takeoff altitude for 5 s; LAND touches down and the vehicle disarms itself."""
     for _ in range(5):
         link.pump(link.v.wall_seconds(1))
         alt = link.altitude_m()
         assert abs(alt - TAKEOFF_ALT_M) < ALT_TOL_M, f"hold at {alt} m"
-
     assert link.command(M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_ACCEPTED
     ess = link.recv("EXTENDED_SYS_STATE", 90, cond=lambda e: e.landed_state == M.MAV_LANDED_STATE_ON_GROUND)
     assert ess is not None, "never landed"
     disarmed = link.recv("HEARTBEAT", 30, cond=lambda h: not h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
     assert disarmed is not None, "no auto-disarm after landing"
+
+
+def test_arm_takeoff_hold_land_and_auto_disarm(vehicle_factory):
+    link = Link(vehicle_factory())
+    wait_for(lambda: link.recv("SYS_STATUS", 1), 20, "SYS_STATUS")
+    arm_and_take_off(link)
+    assert link.recv("HEARTBEAT", 5, cond=lambda h: h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+    hold_then_land_and_disarm(link)
 
 
 def test_pid_takes_off_holds_and_lands_with_a_heavy_unknown_payload(vehicle_factory):
@@ -165,15 +168,7 @@ def test_pid_takes_off_holds_and_lands_with_a_heavy_unknown_payload(vehicle_fact
     link = Link(vehicle_factory("--controller", "pid", "--payload-kg", "15", "--cable-m", "1"))
     wait_for(lambda: link.recv("SYS_STATUS", 1), 20, "SYS_STATUS")
     arm_and_take_off(link)
-    for _ in range(5):
-        link.pump(link.v.wall_seconds(1))
-        alt = link.altitude_m()
-        assert abs(alt - TAKEOFF_ALT_M) < ALT_TOL_M, f"hold at {alt} m"
-    assert link.command(M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_ACCEPTED
-    ess = link.recv("EXTENDED_SYS_STATE", 90, cond=lambda e: e.landed_state == M.MAV_LANDED_STATE_ON_GROUND)
-    assert ess is not None, "never landed"
-    disarmed = link.recv("HEARTBEAT", 30, cond=lambda h: not h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
-    assert disarmed is not None, "no auto-disarm after landing"
+    hold_then_land_and_disarm(link)
 
 
 def upload_mission(link, items):
