@@ -122,6 +122,9 @@ pub struct Telemetry {
     pub swing: SwingEstimate,
     /// Swing-damping acceleration added to f_d \[m/s², North, East\].
     pub swing_acc_m_s2: Vector2<f32>,
+    /// The cable length the swing part flies with \[m\]: `PLB_SW_L`, or its blend with the
+    /// online estimate (`PLB_SW_L_EST`).
+    pub swing_cable_m: f32,
 }
 
 /// What the core returns each period.
@@ -248,6 +251,7 @@ fn idle_telemetry(controller: Controller) -> Telemetry {
         ref_pos_ned_m: Vector3::zeros(),
         swing: SwingEstimate::default(),
         swing_acc_m_s2: Vector2::zeros(),
+        swing_cable_m: 0.0,
     }
 }
 
@@ -512,8 +516,9 @@ impl<const N: usize> FlightCore<N> {
         let residual = a0 - GRAVITY_M_S2 * e3() - at0;
         let airborne =
             w0.thrust_n >= GP_TRAIN_MIN_THRUST_FRACTION * g.mass_kg * GRAVITY_M_S2 && !self.on_ground;
+        let cable_setting_m = g.swing.cable_m;
         let sw = if g.swing.estimate_cable {
-            SwingGains { cable_m: self.cable_est.cable_m(g.swing.cable_m), ..g.swing }
+            SwingGains { cable_m: self.cable_est.cable_m(cable_setting_m), ..g.swing }
         } else {
             g.swing
         };
@@ -549,7 +554,7 @@ impl<const N: usize> FlightCore<N> {
         );
         let swing = *self.swing_obs.estimate();
         if g.swing.estimate_cable && airborne {
-            self.cable_est.step(&swing.q_rel, &a0.xy(), effective_gravity(a0.z), swing.gate, DT_S);
+            self.cable_est.step(&swing.q_rel, &a0.xy(), effective_gravity(a0.z), swing.gate);
         }
         // The damper acts on the swing of now, not of the sample's time of validity.
         let age_s = age_us as f32 * 1e-6;
@@ -696,6 +701,7 @@ impl<const N: usize> FlightCore<N> {
                 ref_pos_ned_m: r.pos_ned_m,
                 swing,
                 swing_acc_m_s2: swing_acc,
+                swing_cable_m: g.swing.cable_m,
             },
         };
         self.last

@@ -43,6 +43,7 @@
 use nalgebra::{Vector2, Vector3};
 
 use crate::math::{GRAVITY_M_S2, clamp, fmax, norm, sqrt};
+use crate::timing::DT_S;
 
 /// Below this downward pull y_z \[m/s²\] there is no payload to observe (≈ 0.5 kg under
 /// 17 kg): the swing terms are off. Full strength from [`Y_GATE_HI`].
@@ -390,7 +391,7 @@ fn reference_at_rest(q_ref: &Vector2<f32>, q_dot_ref: &Vector2<f32>, w: f32) -> 
 
 /// Natural frequency and damping of the state-variable filter of [`CableEstimator`] \[rad/s\]:
 /// above every pendulum it must see (√(g/0.1 m) = 9.9 rad/s), below the noise.
-const SVF_WN: f32 = 12.0;
+const SVF_WN: f32 = 10.0;
 const SVF_ZETA: f32 = 0.7;
 /// Memory of the cable-length estimate \[s\] (exponential forgetting).
 const CABLE_MEMORY_S: f32 = 20.0;
@@ -401,12 +402,96 @@ const CABLE_TRUST: f32 = 50.0;
 /// pendulum: 2π/√(g/3 m) = 3.5 s period).
 const HIGH_PASS_S: f32 = 3.0;
 
+/// The stationary moments of the estimator's filters (as [`CableEstimator::step`] runs them:
+/// the high-pass, then the semi-implicit Euler state-variable filter, at [`DT_S`]) driven by
+/// unit-variance white noise, one sample per period: `(E[x_f²], E[ẍ_f x_f])`, with `x_f` after
+/// the update and `ẍ_f` before it, as the sums take them. From the discrete Lyapunov equation
+/// `P = A P Aᵀ + B Bᵀ` of the state `(mean, x, ẋ)`, iterated at compile time. (The continuous
+/// `dt ω_n/(4ζ)` and `−dt ω_n³/(4ζ)` are off by 10 % in `E[ẍ x]`, as the noise sample of now
+/// reaches both, and by 5 % in `E[x²]`, as the high-pass takes the noise's low frequencies.)
+// Indexing in a const fn evaluated for a const: out of bounds would fail the build, not the loop.
+#[allow(clippy::indexing_slicing)]
+const fn svf_noise_moments(w: f32, zeta: f32, dt: f32, high_pass_s: f32) -> (f32, f32) {
+    let k = dt / (high_pass_s + dt);
+    // ẍ = c·s + c_n n; rows of A and B: mean, x (after ẋ), ẋ.
+    let c = [-w * w * (1.0 - k), -w * w, -2.0 * zeta * w];
+    let c_n = w * w * (1.0 - k);
+    let a2 = [dt * c[0], dt * c[1], 1.0 + dt * c[2]];
+    let a1 = [dt * a2[0], 1.0 + dt * a2[1], dt * a2[2]];
+    let a = [[1.0 - k, 0.0, 0.0], a1, a2];
+    let b = [k, dt * dt * c_n, dt * c_n];
+    let mut p = [[0.0f32; 3]; 3];
+    let mut it = 0;
+    while it < 6000 {
+        // P ← A P Aᵀ + B Bᵀ.
+        let mut ap = [[0.0f32; 3]; 3];
+        let mut next = [[0.0f32; 3]; 3];
+        let mut i = 0;
+        while i < 3 {
+            let mut j = 0;
+            while j < 3 {
+                let mut m = 0;
+                while m < 3 {
+                    ap[i][j] += a[i][m] * p[m][j];
+                    m += 1;
+                }
+                j += 1;
+            }
+            i += 1;
+        }
+        i = 0;
+        while i < 3 {
+            let mut j = 0;
+            while j < 3 {
+                next[i][j] = b[i] * b[j];
+                let mut m = 0;
+                while m < 3 {
+                    next[i][j] += ap[i][m] * a[j][m];
+                    m += 1;
+                }
+                j += 1;
+            }
+            i += 1;
+        }
+        p = next;
+        it += 1;
+    }
+    // E[x⁺²] = a1 P a1ᵀ + b1², E[ẍ x⁺] = c P a1ᵀ + c_n b1.
+    let (mut e_xx, mut e_ddx) = (b[1] * b[1], c_n * b[1]);
+    let mut i = 0;
+    while i < 3 {
+        let mut j = 0;
+        while j < 3 {
+            e_xx += a1[i] * p[i][j] * a1[j];
+            e_ddx += c[i] * p[i][j] * a1[j];
+            j += 1;
+        }
+        i += 1;
+    }
+    (e_xx, e_ddx)
+}
+
+/// [`svf_noise_moments`] of the estimator's filter.
+const SVF_NOISE: (f32, f32) = svf_noise_moments(SVF_WN, SVF_ZETA, DT_S, HIGH_PASS_S);
+
 /// The cable length from the swing itself: least squares on the pendulum `L q̈ = −u`,
-/// `u = g_eff q + a_h`, written as `q̈ = −θ u`, `θ = 1/L` (the noisy second derivative is the
-/// dependent variable, so its noise does not bias θ). Both sides pass the same state-variable
-/// filter (a linear filter commutes with the equation), which gives q̈ without differencing.
-/// The estimate is blended with the setting by how much swing has been seen, so a wrong
-/// `PLB_SW_L` is corrected by the first swing and a still payload keeps the setting.
+/// `u = g_eff q + a_h`, written as `q̈ = −θ u`, `θ = 1/L`. Both sides pass the same
+/// state-variable filter (a linear filter commutes with the equation), which gives q̈ without
+/// differencing.
+///
+/// The measured angle carries the accelerometer's noise over the cable's pull (0.09 rad per
+/// sample for 1 kg under 17 kg with the realistic preset), in the regressor `u` and, twice
+/// differentiated, in `q̈`. Plain least squares read that noise as a pendulum at the filter's
+/// own frequency (`g/ω_n²` = 0.07 m) and pulled a still 1.5 m payload's estimate to 0.5 m. So
+/// the sums are bias-compensated: the noise's variance and covariance per sample are read from
+/// the differences of consecutive samples (`E[Δn²] = 2σ²`; the swing moves q by ω q dt, far
+/// less), and what white noise of that size gives the filtered products is taken out: for the
+/// filter `ω_n²/(s² + 2ζω_n s + ω_n²)` driven at `dt`, `E[x_f²] = σ² dt ω_n/(4ζ)` and
+/// `E[ẍ_f x_f] = −E[ẋ_f²] = −σ² dt ω_n³/(4ζ)`.
+///
+/// The estimate is blended with the setting by how much swing has been seen (the compensated
+/// Σu_f²), so a wrong `PLB_SW_L` is corrected by the first swing and a still payload keeps the
+/// setting.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct CableEstimator {
     /// Per axis: filtered q and its rate.
@@ -417,9 +502,15 @@ pub struct CableEstimator {
     /// cable angles: not pendulum motion, and they would bias θ).
     q_mean: Vector2<f32>,
     a_mean: Vector2<f32>,
+    /// Last period's high-passed q and u per axis (for the differences).
+    last_q: Vector2<f32>,
+    last_u: Vector2<f32>,
     /// Σ −q̈_f u_f and Σ u_f², forgetting.
     num: f32,
     den: f32,
+    /// Σ Δq Δu / 2 and Σ Δu² / 2: the noise's covariance and variance, summed alike.
+    noise_qu: f32,
+    noise_uu: f32,
 }
 
 impl CableEstimator {
@@ -434,12 +525,13 @@ impl CableEstimator {
     }
 
     /// One period with the measured cable direction `q_meas` (horizontal), the vehicle's
-    /// horizontal acceleration and the pendulum's effective gravity; `gate` 0 holds it.
-    pub fn step(&mut self, q_meas: &Vector2<f32>, a_h: &Vector2<f32>, g_eff: f32, gate: f32, dt_s: f32) {
+    /// horizontal acceleration and the pendulum's effective gravity; `gate` 0 holds it. One
+    /// call per control period ([`DT_S`]: the noise compensation is computed for it).
+    pub fn step(&mut self, q_meas: &Vector2<f32>, a_h: &Vector2<f32>, g_eff: f32, gate: f32) {
         if gate <= 0.0 {
             return;
         }
-        let w = SVF_WN;
+        let (w, dt_s) = (SVF_WN, DT_S);
         let forget = 1.0 - dt_s / CABLE_MEMORY_S;
         // High-pass both sides alike (a linear filter keeps the equation): τ = HIGH_PASS_S.
         let k = dt_s / (HIGH_PASS_S + dt_s);
@@ -447,8 +539,10 @@ impl CableEstimator {
         self.a_mean += (a_h - self.a_mean) * k;
         let (q_meas, a_h) = (q_meas - self.q_mean, a_h - self.a_mean);
         let (mut num, mut den) = (self.num * forget, self.den * forget);
-        let axes = self.svf_q.iter_mut().zip(self.svf_u.iter_mut()).zip(q_meas.iter().zip(a_h.iter()));
-        for ((sq, su), (&qm, &ah)) in axes {
+        let (mut n_qu, mut n_uu) = (self.noise_qu * forget, self.noise_uu * forget);
+        let filters = self.svf_q.iter_mut().zip(self.svf_u.iter_mut());
+        let last = self.last_q.iter_mut().zip(self.last_u.iter_mut());
+        for (((sq, su), (lq, lu)), (&qm, &ah)) in filters.zip(last).zip(q_meas.iter().zip(a_h.iter())) {
             let u_in = g_eff * qm + ah;
             let q_dd = w * w * (qm - sq.x) - 2.0 * SVF_ZETA * w * sq.y;
             sq.y += dt_s * q_dd;
@@ -458,10 +552,16 @@ impl CableEstimator {
             su.x += dt_s * su.y;
             num -= gate * q_dd * su.x;
             den += gate * su.x * su.x;
+            let (dq, du) = (qm - *lq, u_in - *lu);
+            n_qu += gate * 0.5 * dq * du;
+            n_uu += gate * 0.5 * du * du;
+            (*lq, *lu) = (qm, u_in);
         }
-        if num.is_finite() && den.is_finite() {
+        if [num, den, n_qu, n_uu].iter().all(|v| v.is_finite()) {
             self.num = num;
             self.den = den;
+            self.noise_qu = n_qu;
+            self.noise_uu = n_uu;
         } else {
             self.reset();
         }
@@ -470,11 +570,14 @@ impl CableEstimator {
     /// The cable length to fly with \[m\]: the estimate weighed against `setting_m` by the
     /// excitation seen, within the parameter's range.
     pub fn cable_m(&self, setting_m: f32) -> f32 {
-        if !(self.den > 0.0 && self.num > 0.0) {
+        let (e_xx, e_ddx) = SVF_NOISE;
+        let num = self.num + self.noise_qu * e_ddx;
+        let den = self.den - self.noise_uu * e_xx;
+        if !(den > 0.0 && num > 0.0) {
             return setting_m;
         }
-        let l_hat = clamp(self.den / self.num, 0.1, 3.0);
-        let c = self.den / (self.den + CABLE_TRUST);
+        let l_hat = clamp(den / num, 0.1, 3.0);
+        let c = den / (den + CABLE_TRUST);
         let l = c * l_hat + (1.0 - c) * setting_m;
         if l.is_finite() { l } else { setting_m }
     }
@@ -904,11 +1007,81 @@ mod tests {
                 let a = 0.8 * (0.9 * t).sin();
                 (th, w) = pendulum_period(th, w, a, l);
                 let q = Vector2::new(th.sin() as f32, 0.0);
-                est.step(&q, &Vector2::new(a as f32, 0.0), GRAVITY_M_S2, 1.0, DT);
+                est.step(&q, &Vector2::new(a as f32, 0.0), GRAVITY_M_S2, 1.0);
             }
             let got = est.cable_m(setting);
             println!("L {l} m, setting {setting} m: estimate {got:.3} m");
             assert!((got as f64 - l).abs() < 0.08 * l, "L {l}: {got} (setting {setting})");
+        }
+    }
+
+    /// The estimate after 40 s of a light payload (1 kg under 17 kg: a 0.58 m/s² pull) on
+    /// `l` m, swinging from `theta0` under a vehicle weaving with `weave` m/s² at 0.9 rad/s,
+    /// measured through an accelerometer with `noise` m/s² of white noise per sample: the
+    /// angle is read as `y_h/|y|`, so the same noise sample enters it divided by the pull and
+    /// the acceleration as it is (the realistic preset: 0.05).
+    fn estimate_noisy(l: f64, setting: f32, theta0: f64, weave: f64, noise: f32, seed: u64) -> f32 {
+        let pull = (GRAVITY_M_S2 / 17.0) as f64;
+        let mut est = CableEstimator::new();
+        let mut normal = crate::test_noise::normal(seed);
+        let (mut th, mut w) = (theta0, 0.0f64);
+        for k in 0..4000 {
+            let a = weave * (0.9 * k as f64 * DT as f64).sin();
+            (th, w) = pendulum_period(th, w, a, l);
+            let n = noise * normal();
+            let q = Vector2::new(th.sin() as f32 + n / pull as f32, 0.0);
+            est.step(&q, &Vector2::new(a as f32 + n, 0.0), GRAVITY_M_S2, 1.0);
+        }
+        est.cable_m(setting)
+    }
+
+    #[test]
+    fn the_noise_compensation_takes_out_what_white_noise_alone_puts_in_the_sums() {
+        // Pure white noise as the measured angle (no pendulum, no motion): the filtered sums
+        // then hold only the noise's products, and the compensation computed from the filter's
+        // discrete moments (SVF_NOISE) must take them out. One 20 s memory of noise leaves
+        // ±12 % in the sums; the mean over 100 of them must be within 3 % of zero.
+        let mut est = CableEstimator::new();
+        let mut normal = crate::test_noise::normal(0x5851_f42d_4c95_7f2d);
+        let (e_xx, e_ddx) = SVF_NOISE;
+        let (mut num_rel, mut den_rel) = (0.0f64, 0.0f64);
+        for k in 1..=202_000 {
+            let q = Vector2::new(0.1 * normal(), 0.1 * normal());
+            est.step(&q, &Vector2::zeros(), 1.0, 1.0);
+            if k > 2000 && k % 2000 == 0 {
+                num_rel += ((est.num + est.noise_qu * e_ddx) / est.num) as f64 / 100.0;
+                den_rel += ((est.den - est.noise_uu * e_xx) / est.den) as f64 / 100.0;
+            }
+        }
+        println!("left of the noise's sums: num {num_rel:.4}, den {den_rel:.4}");
+        assert!(num_rel.abs() < 0.03 && den_rel.abs() < 0.03, "num {num_rel}, den {den_rel}");
+        // The moments are the discrete filter's, not the continuous formula's.
+        let (w, z) = (SVF_WN, SVF_ZETA);
+        assert!((e_xx - DT_S * w / (4.0 * z)).abs() > 0.02 * e_xx, "E[x²] {e_xx}");
+        assert!((e_ddx + DT_S * w * w * w / (4.0 * z)).abs() > 0.05 * e_ddx.abs(), "E[ẍx] {e_ddx}");
+    }
+
+    #[test]
+    fn the_cable_estimate_of_a_light_payload_is_not_pulled_by_the_accelerometers_noise() {
+        // The noise of the measured angle (0.05 / 0.58 = 0.09 rad per sample) sits in the
+        // regressor u = g q + a_h and, differentiated by the filter, in q̈: plain least squares
+        // read it as a pendulum at the filter's own frequency and pulled a 1.5 m payload's
+        // estimate to 0.76 m in 40 s (mean of the four, setting 0.75 m). Compensated, the
+        // estimate is unbiased: over four noise sequences its mean is within 8 % of the cable;
+        // each one is within 25 % (the spread 40 s of this noise leaves with a 5° swing).
+        let seeds =
+            [0x2545_f491_4f6c_dd1d, 0x9e37_79b9_7f4a_7c15, 0xd1b5_4a32_d192_ed03, 0x8cb9_2ba7_2f3d_8dd7];
+        for (l, setting) in [(1.5f64, 0.75f32), (1.5, 2.25), (2.0, 1.0), (0.5, 0.75), (0.3, 0.15)] {
+            let got = seeds.map(|seed| estimate_noisy(l, setting, 5f64.to_radians(), 0.3, 0.05, seed) as f64);
+            let mean = got.iter().sum::<f64>() / got.len() as f64;
+            println!("L {l} m, setting {setting} m, 5° swing: {got:.3?} (mean {mean:.3})");
+            assert!((mean - l).abs() < 0.08 * l, "L {l}: mean {mean} (setting {setting})");
+            assert!(got.iter().all(|g| (g - l).abs() < 0.25 * l), "L {l}: {got:?}");
+            // Still payload, still vehicle: noise only; the estimate stays with the setting.
+            for seed in seeds {
+                let still = estimate_noisy(l, setting, 0.0, 0.0, 0.05, seed);
+                assert!((still - setting).abs() < 0.1 * setting, "still, L {l}: {still} (setting {setting})");
+            }
         }
     }
 

@@ -48,6 +48,8 @@ pub struct Row {
     pub swing_q_ref: [f64; 2],
     /// The swing-damping acceleration added to the command \[m/s², North, East\].
     pub swing_acc_m_s2: [f64; 2],
+    /// The cable length the swing part flies with \[m\] (the setting or its online estimate).
+    pub swing_cable_m: f64,
 }
 
 /// Column names of [`Row`] in CSV order.
@@ -69,14 +71,14 @@ pub fn csv_header() -> String {
     cols.extend(v3("gp_eff", ["n", "e", "d"]));
     cols.extend(v3("gp_basis", ["n", "e", "d"]));
     cols.extend(["swing_q_n", "swing_q_e", "swing_qref_n", "swing_qref_e"].map(String::from));
-    cols.extend(["swing_acc_n_m_s2", "swing_acc_e_m_s2"].map(String::from));
+    cols.extend(["swing_acc_n_m_s2", "swing_acc_e_m_s2", "swing_cable_m"].map(String::from));
     cols.join(",")
 }
 
 impl Row {
     /// Every value of the row in [`csv_header`] order (the basis counts as floats).
     pub fn values(&self) -> Vec<f64> {
-        let mut f = Vec::with_capacity(57);
+        let mut f = Vec::with_capacity(58);
         f.push(self.t_s);
         f.extend(self.pos_ned_m);
         f.extend(self.vel_ned_m_s);
@@ -95,6 +97,7 @@ impl Row {
         f.extend(self.swing_q);
         f.extend(self.swing_q_ref);
         f.extend(self.swing_acc_m_s2);
+        f.push(self.swing_cable_m);
         f
     }
 
@@ -169,6 +172,6 @@ mod tests {
     fn header_and_line_have_the_same_number_of_columns() {
         let n = csv_header().split(',').count();
         assert_eq!(Row::default().csv_line().split(',').count(), n);
-        assert_eq!(n, 1 + 6 * 3 + 1 + 3 + 8 + 4 + 3 * 3 + 3 * 2);
+        assert_eq!(n, 1 + 6 * 3 + 1 + 3 + 8 + 4 + 3 * 3 + 3 * 2 + 1);
     }
 }

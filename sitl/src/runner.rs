@@ -343,6 +343,7 @@ pub fn log_row(
         swing_q: [tel.swing.q.x as f64, tel.swing.q.y as f64],
         swing_q_ref: [tel.swing.q_ref.x as f64, tel.swing.q_ref.y as f64],
         swing_acc_m_s2: [tel.swing_acc_m_s2.x as f64, tel.swing_acc_m_s2.y as f64],
+        swing_cable_m: tel.swing_cable_m as f64,
     }
 }
 
