@@ -393,14 +393,18 @@ fn reference_at_rest(q_ref: &Vector2<f32>, q_dot_ref: &Vector2<f32>, w: f32) -> 
 /// above every pendulum it must see (√(g/0.1 m) = 9.9 rad/s), below the noise.
 const SVF_WN: f32 = 10.0;
 const SVF_ZETA: f32 = 0.7;
-/// Memory of the cable-length estimate \[s\] (exponential forgetting).
-const CABLE_MEMORY_S: f32 = 20.0;
+/// Memory of the cable-length estimate \[s\] (exponential forgetting): a cable does not change
+/// length in flight, so long (20 s passed 7,587 of the ranges grid's 8,640, 40 s 7,598).
+const CABLE_MEMORY_S: f32 = 40.0;
 /// Excitation Σu² \[(m/s²)²\] at which the estimate and the setting weigh equally (about one
 /// period of a 4° swing); below it the setting `PLB_SW_L` dominates.
 const CABLE_TRUST: f32 = 50.0;
-/// Time constant of the high-pass in front of the estimator \[s\] (below the slowest
-/// pendulum: 2π/√(g/3 m) = 3.5 s period).
-const HIGH_PASS_S: f32 = 3.0;
+/// Time constant of the high-pass in front of the estimator \[s\]: its corner (1 rad/s) below the
+/// slowest pendulum (√(g/3 m) = 1.8 rad/s), above most of the gusts' power (Dryden, τ 2 s). The
+/// gusts' drag on the vehicle reads as a slow made-up swing that no pendulum explains and that
+/// pulled the estimate long: 3 s passed 7,541 of the ranges grid's 8,640, 1 s 7,587 (0.5 s 7,578;
+/// a second stage 7,599 with 40 s of memory, against 7,598 without).
+const HIGH_PASS_S: f32 = 1.0;
 
 /// The stationary moments of the estimator's filters (as [`CableEstimator::step`] runs them:
 /// the high-pass, then the semi-implicit Euler state-variable filter, at [`DT_S`]) driven by
@@ -408,7 +412,8 @@ const HIGH_PASS_S: f32 = 3.0;
 /// the update and `ẍ_f` before it, as the sums take them. From the discrete Lyapunov equation
 /// `P = A P Aᵀ + B Bᵀ` of the state `(mean, x, ẋ)`, iterated at compile time. (The continuous
 /// `dt ω_n/(4ζ)` and `−dt ω_n³/(4ζ)` are off by 10 % in `E[ẍ x]`, as the noise sample of now
-/// reaches both, and by 5 % in `E[x²]`, as the high-pass takes the noise's low frequencies.)
+/// reaches both, and by 14 % in `E[x²]` behind the 1 s high-pass, which takes the noise's low
+/// frequencies.)
 // Indexing in a const fn evaluated for a const: out of bounds would fail the build, not the loop.
 #[allow(clippy::indexing_slicing)]
 const fn svf_noise_moments(w: f32, zeta: f32, dt: f32, high_pass_s: f32) -> (f32, f32) {
@@ -1077,10 +1082,16 @@ mod tests {
             println!("L {l} m, setting {setting} m, 5° swing: {got:.3?} (mean {mean:.3})");
             assert!((mean - l).abs() < 0.08 * l, "L {l}: mean {mean} (setting {setting})");
             assert!(got.iter().all(|g| (g - l).abs() < 0.25 * l), "L {l}: {got:?}");
-            // Still payload, still vehicle: noise only; the estimate stays with the setting.
+            // Still payload, still vehicle: noise only; the estimate stays near the setting (the
+            // compensated sums of pure noise are zero-mean, not zero: what is left of them earns
+            // a little trust, up to 11 % here over 40 s).
             for seed in seeds {
                 let still = estimate_noisy(l, setting, 0.0, 0.0, 0.05, seed);
-                assert!((still - setting).abs() < 0.1 * setting, "still, L {l}: {still} (setting {setting})");
+                println!("  still, seed {seed:x}: {still:.3} m");
+                assert!(
+                    (still - setting).abs() < 0.15 * setting,
+                    "still, L {l}: {still} (setting {setting})"
+                );
             }
         }
     }
