@@ -281,7 +281,7 @@ params! {
     /// Swing angle gain k_q: moves the vehicle toward the payload's offset.
     PLB_SW_KQ: Float = 0.6, unit "", min -1.0, max 2.0, hover;
     /// Swing rate gain k_r (twice the damping ratio given to an ideal acceleration source).
-    PLB_SW_KR: Float = 0.1, unit "", min 0.0, max 4.0, hover;
+    PLB_SW_KR: Float = 0.07, unit "", min 0.0, max 4.0, hover;
     /// The vehicle's quadratic drag coefficient c (drag force -c |v_air| v_air): the swing
     /// observer takes the change of the vehicle's own drag with its speed out of the residual
     /// (in wind it reads as swing: 9 deg per m/s with 2 kg at 8 m/s). 0 off. Default: the

@@ -19,11 +19,14 @@
 //!    horizontal specific-thrust command of every law. For a suspension point that follows its
 //!    acceleration command (`ẍ = a`), `L q̈ + g q = −a`: with `a ∋ g k_r q̇/ω₀` the pendulum gets
 //!    the damping ratio `k_r/2` (at `ω₀`). The position loop and the actuator lag shift it. The
-//!    defaults (`k_q` 0.6, `k_r` 0.1) are chosen over the ranges grid (`sitl/grids/ranges.toml`,
+//!    defaults (`k_q` 0.6, `k_r` 0.07) are chosen over the ranges grid (`sitl/grids/ranges.toml`,
 //!    8,640 runs: 0.7/0.2 passed 6,998, 0.6/0.1 7,267; a larger `k_r` turns the noise of the
 //!    rate estimate and the gusts' forcing into attitude oscillation, 0.4 passed 6,043 and 0.8
 //!    3,444, and 0 leaves long cables swinging, 6,951), with the nominal grid's arrival ≤ 4 s
-//!    holding (0.5/0.1 passed 7,279 on the ranges but arrived in 4.03 s with `ibs-sogp`).
+//!    holding (0.5/0.1 passed 7,279 on the ranges but arrived in 4.03 s with `ibs-sogp`). With
+//!    the cable estimate unbiased (noise and gusts, [`CableEstimator`]) the rate term was
+//!    scanned again: 0.1 passed 7,598, 0.07 7,635, 0.05 7,645 and 0.15 7,489; `k_q` 0.5 or 0.55
+//!    with 0.07 passed more (7,675, 7,657) but arrived late on 2–4 nominal steps, 0.05 on one.
 //!    `k_q > 0` moves the vehicle toward the payload's offset (ArduPilot's idea), which keeps
 //!    long cables damped when the pendulum and the position loop share a frequency.
 //! 3. [`RefShaper`], the reference the laws track on X–Y: a rate- and acceleration-limited

@@ -73,8 +73,8 @@ fn decay_rate_with(
 fn the_damping_takes_energy_out_of_the_pendulum_for_every_law() {
     // Stated rate: the swing energy falls by e at least every 2.2 pendulum periods (0.45 per
     // period; amplitude halves in about 3.1 periods) with damping, over 0.3–2 m cables and
-    // 2–15 kg. With the ranges-grid gains (PLB_SW_KQ 0.6, PLB_SW_KR 0.1) the slowest is IBKS on
-    // 0.3 m with 2 kg (0.54 per period; 0.48 with k_q 0.5): there IBKS alone damps the fast
+    // 2–15 kg. With the ranges-grid gains (PLB_SW_KQ 0.6, PLB_SW_KR 0.07) the slowest is IBKS on
+    // 0.3 m with 2 kg (0.56 per period; 0.54 with k_r 0.1): there IBKS alone damps the fast
     // pendulum faster (1.29 1/s without the damper, which stops its increment cancelling the
     // cable's pull), a case the damper gives away for the long cables it is needed on
     // (2 m: 1.9 per period against none). With 0.7/0.2 the slowest was IBKS on 2 m, 2 kg (0.47).
