@@ -95,11 +95,14 @@ def texts(link, wall_s):
 
 def reposition(link, home, north_m, east_m, alt_m):
     lat, lon = offset(home, north_m, east_m)
-    link.m.mav.command_int_send(link.v.sysid, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION,
-                                0, 0, -1, 1, 0, float("nan"), lat, lon, alt_m)
-    ack = link.recv("COMMAND_ACK", 5, cond=lambda a: a.command == M.MAV_CMD_DO_REPOSITION)
-    assert ack is not None, "no COMMAND_ACK for DO_REPOSITION"
-    return ack.result
+    # Resent when no COMMAND_ACK comes, as the command protocol's senders do (Link.command).
+    for _ in range(3):
+        link.m.mav.command_int_send(link.v.sysid, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION,
+                                    0, 0, -1, 1, 0, float("nan"), lat, lon, alt_m)
+        ack = link.recv("COMMAND_ACK", 5, cond=lambda a: a.command == M.MAV_CMD_DO_REPOSITION)
+        if ack is not None:
+            return ack.result
+    raise AssertionError("no COMMAND_ACK for DO_REPOSITION in 3 attempts")
 
 
 def fenced_vehicle(vehicle_factory):

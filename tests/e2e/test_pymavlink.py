@@ -44,12 +44,17 @@ class Link:
                 return msg
         return None
 
-    def command(self, cmd, *params, timeout_s=5.0):
+    def command(self, cmd, *params, timeout_s=5.0, attempts=3):
+        """COMMAND_LONG as the command protocol sends it: resent (confirmation 1, 2) when no
+        COMMAND_ACK comes within `timeout_s`, as QGC and MAVSDK do (a reply can be lost on a
+        busy link: the vehicle drops what does not fit a tick's queue and counts it)."""
         p = list(params) + [0.0] * (7 - len(params))
-        self.m.mav.command_long_send(self.v.sysid, 1, cmd, 0, *p)
-        ack = self.recv("COMMAND_ACK", timeout_s, cond=lambda a: a.command == cmd)
-        assert ack is not None, f"no COMMAND_ACK for {cmd}"
-        return ack.result
+        for confirmation in range(attempts):
+            self.m.mav.command_long_send(self.v.sysid, 1, cmd, confirmation, *p)
+            ack = self.recv("COMMAND_ACK", timeout_s, cond=lambda a: a.command == cmd)
+            if ack is not None:
+                return ack.result
+        raise AssertionError(f"no COMMAND_ACK for {cmd} in {attempts} attempts")
 
     def pump(self, wall_s):
         """Keep reading for `wall_s` (sleeping instead would let the socket buffer overflow)."""
