@@ -222,3 +222,31 @@ fn ibks_cancels_the_steady_pull_in_wind_after_a_shaped_move() {
         assert!(off <= 0.1, "{controller:?}: {off} m off its point");
     }
 }
+
+/// A light payload on a long cable with realistic sensors and the cable setting 50 % long: the
+/// spraying run with 2 kg on 1.5 m (`PLB_SW_L` 2.25), the tank emptying to its 1 kg residual.
+/// The measured cable angle is then mostly accelerometer noise (0.09 rad per sample for 1 kg),
+/// which plain least squares read as a short pendulum: with that estimate the shaper and the
+/// damper flew the wrong pendulum and this run ended with 3.5° (PID) and 5.6° (IBKS) swinging
+/// over its last 2 s (the limit: 3°; 1.2° each with the estimator off). With the
+/// estimate compensated for the noise (firmware `swing::CableEstimator`) it comes out within a
+/// fifth of the cable and the swing under the limit.
+#[test]
+fn a_light_payload_on_a_long_cable_is_not_left_swinging_through_the_cable_estimate() {
+    for controller in [Controller::Pid, Controller::Ibks] {
+        let mut spec = RunSpec {
+            seed: 4,
+            sensors: SensorConfig::realistic(),
+            ..RunSpec::new(ScenarioName::Spraying, controller)
+        };
+        spec.set_payload_kg(2.0);
+        spec.plant.cable_m = 1.5;
+        spec.params.push((plumb_firmware::params::ParamId::PLB_SW_L, 2.25));
+        let out = run(&spec).unwrap();
+        let l = out.rows.last().unwrap().swing_cable_m;
+        let residual = out.summary.swing.residual_deg;
+        println!("{controller:?}: cable flown {l:.2} m (1.5 m), residual swing {residual:.2}°");
+        assert!((l - 1.5).abs() < 0.3, "{controller:?}: cable estimate {l} m");
+        assert!(residual < 3.0, "{controller:?}: {residual}° of residual swing");
+    }
+}
