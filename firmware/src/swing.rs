@@ -402,6 +402,13 @@ const CABLE_MEMORY_S: f32 = 40.0;
 /// Excitation Σu² \[(m/s²)²\] at which the estimate and the setting weigh equally (about one
 /// period of a 4° swing); below it the setting `PLB_SW_L` dominates.
 const CABLE_TRUST: f32 = 50.0;
+/// Weight of the noise's share of `Σ u_f²` against the estimate \[-\]: the compensation removes
+/// white noise's bias, not what the closed loop makes of that noise (the vehicle moving on its
+/// noisy measurements correlates them with `a_h`), so an estimate mostly made of noise is trusted
+/// less. 1 kg on 1.2 m, realistic sensors, the setting right: the estimate drifted to 0.82 m and
+/// left 3.6° swinging with 0 (2.2° with 3, 0.9° with 10); ranges grid 7,635 / 7,646 / 7,643 of
+/// 8,640 with 0 / 3 / 10, and 10 corrects a wrong setting too slowly with a light payload.
+const CABLE_NOISE_DISTRUST: f32 = 3.0;
 /// Time constant of the high-pass in front of the estimator \[s\]: its corner (1 rad/s) below the
 /// slowest pendulum (√(g/3 m) = 1.8 rad/s), above most of the gusts' power (Dryden, τ 2 s). The
 /// gusts' drag on the vehicle reads as a slow made-up swing that no pendulum explains and that
@@ -575,17 +582,27 @@ impl CableEstimator {
         }
     }
 
-    /// The cable length to fly with \[m\]: the estimate weighed against `setting_m` by the
-    /// excitation seen, within the parameter's range.
-    pub fn cable_m(&self, setting_m: f32) -> f32 {
+    /// The noise-compensated sums `(Σ −q̈_f u_f, Σ u_f²)` and the noise's share of the second.
+    fn compensated(&self) -> (f32, f32, f32) {
         let (e_xx, e_ddx) = SVF_NOISE;
-        let num = self.num + self.noise_qu * e_ddx;
-        let den = self.den - self.noise_uu * e_xx;
-        if !(den > 0.0 && num > 0.0) {
-            return setting_m;
-        }
-        let l_hat = clamp(den / num, 0.1, 3.0);
-        let c = den / (den + CABLE_TRUST);
+        let noise = self.noise_uu * e_xx;
+        (self.num + self.noise_qu * e_ddx, self.den - noise, noise)
+    }
+
+    /// The cable length the swing shows \[m\], within the parameter's range; `None` before any
+    /// swing has been seen.
+    pub fn estimate_m(&self) -> Option<f32> {
+        let (num, den, _) = self.compensated();
+        (den > 0.0 && num > 0.0).then(|| clamp(den / num, 0.1, 3.0))
+    }
+
+    /// The cable length to fly with \[m\]: the estimate weighed against `setting_m` by the
+    /// excitation seen (`CABLE_TRUST`) and by how much of the sums the noise was
+    /// (`CABLE_NOISE_DISTRUST`).
+    pub fn cable_m(&self, setting_m: f32) -> f32 {
+        let Some(l_hat) = self.estimate_m() else { return setting_m };
+        let (_, den, noise) = self.compensated();
+        let c = den / (den + CABLE_TRUST + CABLE_NOISE_DISTRUST * noise);
         let l = c * l_hat + (1.0 - c) * setting_m;
         if l.is_finite() { l } else { setting_m }
     }
@@ -1028,7 +1045,8 @@ mod tests {
     /// measured through an accelerometer with `noise` m/s² of white noise per sample: the
     /// angle is read as `y_h/|y|`, so the same noise sample enters it divided by the pull and
     /// the acceleration as it is (the realistic preset: 0.05).
-    fn estimate_noisy(l: f64, setting: f32, theta0: f64, weave: f64, noise: f32, seed: u64) -> f32 {
+    /// Returns `(the estimate, the length flown)`.
+    fn estimate_noisy(l: f64, setting: f32, theta0: f64, weave: f64, noise: f32, seed: u64) -> (f32, f32) {
         let pull = (GRAVITY_M_S2 / 17.0) as f64;
         let mut est = CableEstimator::new();
         let mut normal = crate::test_noise::normal(seed);
@@ -1040,7 +1058,7 @@ mod tests {
             let q = Vector2::new(th.sin() as f32 + n / pull as f32, 0.0);
             est.step(&q, &Vector2::new(a as f32 + n, 0.0), GRAVITY_M_S2, 1.0);
         }
-        est.cable_m(setting)
+        (est.estimate_m().unwrap_or(setting), est.cable_m(setting))
     }
 
     #[test]
@@ -1074,22 +1092,28 @@ mod tests {
         // The noise of the measured angle (0.05 / 0.58 = 0.09 rad per sample) sits in the
         // regressor u = g q + a_h and, differentiated by the filter, in q̈: plain least squares
         // read it as a pendulum at the filter's own frequency and pulled a 1.5 m payload's
-        // estimate to 0.76 m in 40 s (mean of the four, setting 0.75 m). Compensated, the
+        // estimate to 0.72 m in 40 s (mean of the four). Compensated, the
         // estimate is unbiased: over four noise sequences its mean is within 8 % of the cable;
         // each one is within 25 % (the spread 40 s of this noise leaves with a 5° swing).
         let seeds =
             [0x2545_f491_4f6c_dd1d, 0x9e37_79b9_7f4a_7c15, 0xd1b5_4a32_d192_ed03, 0x8cb9_2ba7_2f3d_8dd7];
         for (l, setting) in [(1.5f64, 0.75f32), (1.5, 2.25), (2.0, 1.0), (0.5, 0.75), (0.3, 0.15)] {
-            let got = seeds.map(|seed| estimate_noisy(l, setting, 5f64.to_radians(), 0.3, 0.05, seed) as f64);
+            let runs = seeds.map(|seed| estimate_noisy(l, setting, 5f64.to_radians(), 0.3, 0.05, seed));
+            let got = runs.map(|(raw, _)| raw as f64);
             let mean = got.iter().sum::<f64>() / got.len() as f64;
             println!("L {l} m, setting {setting} m, 5° swing: {got:.3?} (mean {mean:.3})");
             assert!((mean - l).abs() < 0.08 * l, "L {l}: mean {mean} (setting {setting})");
             assert!(got.iter().all(|g| (g - l).abs() < 0.25 * l), "L {l}: {got:?}");
+            // What it flies with has moved from the setting at least half-way to the cable.
+            for (_, flown) in runs {
+                let (flown, set) = (flown as f64, setting as f64);
+                assert!((flown - l).abs() < 0.5 * (set - l).abs(), "L {l}: flies {flown} (setting {set})");
+            }
             // Still payload, still vehicle: noise only; the estimate stays near the setting (the
             // compensated sums of pure noise are zero-mean, not zero: what is left of them earns
             // a little trust, up to 11 % here over 40 s).
             for seed in seeds {
-                let still = estimate_noisy(l, setting, 0.0, 0.0, 0.05, seed);
+                let (_, still) = estimate_noisy(l, setting, 0.0, 0.0, 0.05, seed);
                 println!("  still, seed {seed:x}: {still:.3} m");
                 assert!(
                     (still - setting).abs() < 0.15 * setting,
