@@ -393,7 +393,9 @@ fn reference_at_rest(q_ref: &Vector2<f32>, q_dot_ref: &Vector2<f32>, w: f32) -> 
 }
 
 /// Natural frequency and damping of the state-variable filter of [`CableEstimator`] \[rad/s\]:
-/// above every pendulum it must see (√(g/0.1 m) = 9.9 rad/s), below the noise.
+/// above every pendulum it must see (√(g/0.1 m) = 9.9 rad/s), and as low as that allows, for the
+/// noise of `q̈_f` grows as `ω_n^2.5` (12 rad/s before the noise compensation; with it, 8 and 10
+/// passed 7,530 and 7,540 of the ranges grid's 8,640, 6 7,501).
 const SVF_WN: f32 = 10.0;
 const SVF_ZETA: f32 = 0.7;
 /// Memory of the cable-length estimate \[s\] (exponential forgetting): a cable does not change
