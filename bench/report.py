@@ -63,6 +63,12 @@ README_BEGIN = "<!-- loop-timing:begin (bench/run.sh writes this section) -->"
 README_END = "<!-- loop-timing:end -->"
 
 
+def sogp_points(m4, key):
+    """(N, the SOGP's `key`) for the budgets from 32 up that have it: the points fit_n2_n fits."""
+    return [(n, m4[f"m4-n{n}"]["sogp"][key]) for n in BUDGETS
+            if n >= 32 and m4.get(f"m4-n{n}", {}).get("sogp", {}).get(key)]
+
+
 def fit_n2_n(pts):
     """Least-squares fit of cost = a N² + b N to the (N, cost) points: (a, b, the O(N) part's share at N = 50)."""
     s11 = sum(n ** 4 for n, _ in pts)
@@ -354,8 +360,7 @@ def whole_update_growth(m4, gr):
                "inside the issue's × 3.5–4.5 only for " + ", ".join(f"{a}→{b}" for a, b in inside))
     slots = ", ".join(f"{m4[f'm4-n{n}']['sogp'].get('deleted_slot', '?')} at N = {n}" for n in BUDGETS
                       if f"m4-n{n}" in m4 and "sogp" in m4[f"m4-n{n}"])
-    pts = [(n, m4[f"m4-n{n}"]["sogp"]["update_worst"]) for n in BUDGETS
-           if n >= 32 and f"m4-n{n}" in m4 and "sogp" in m4[f"m4-n{n}"]]
+    pts = sogp_points(m4, "update_worst")
     fit = ""
     if len(pts) >= 2:
         a, b, share = fit_n2_n(pts)
@@ -580,8 +585,7 @@ def assemble(raw_dir, results_dir, readme, full, steps=None, crit_filter=""):
     gr = []
     # Least-squares fit of the update quantum, a N² + b N, over the budgets from 32 up: the linear
     # term is what pulls the growth per doubling below 4.
-    pts = [(n, m4[f"m4-n{n}"]["sogp"].get("quantum_update")) for n in BUDGETS
-           if n >= 32 and f"m4-n{n}" in m4 and m4[f"m4-n{n}"]["sogp"].get("quantum_update")]
+    pts = sogp_points(m4, "quantum_update")
     linear_why = "the O(N) terms (kernel vector: one exp per basis vector; one rsqrt per rotation; the set-up of each row loop) still weigh"
     if len(pts) >= 2:
         a, b, share = fit_n2_n(pts)

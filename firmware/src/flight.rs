@@ -516,9 +516,8 @@ impl<const N: usize> FlightCore<N> {
         let residual = a0 - GRAVITY_M_S2 * e3() - at0;
         let airborne =
             w0.thrust_n >= GP_TRAIN_MIN_THRUST_FRACTION * g.mass_kg * GRAVITY_M_S2 && !self.on_ground;
-        let cable_setting_m = g.swing.cable_m;
         let sw = if g.swing.estimate_cable {
-            SwingGains { cable_m: self.cable_est.cable_m(cable_setting_m), ..g.swing }
+            SwingGains { cable_m: self.cable_est.cable_m(g.swing.cable_m), ..g.swing }
         } else {
             g.swing
         };

@@ -440,32 +440,13 @@ const fn svf_noise_moments(w: f32, zeta: f32, dt: f32, high_pass_s: f32) -> (f32
     let mut p = [[0.0f32; 3]; 3];
     let mut it = 0;
     while it < 6000 {
-        // P ← A P Aᵀ + B Bᵀ.
-        let mut ap = [[0.0f32; 3]; 3];
+        // P ← A P Aᵀ + B Bᵀ (row i of A P Aᵀ, column j: a_i P a_jᵀ).
         let mut next = [[0.0f32; 3]; 3];
         let mut i = 0;
         while i < 3 {
             let mut j = 0;
             while j < 3 {
-                let mut m = 0;
-                while m < 3 {
-                    ap[i][j] += a[i][m] * p[m][j];
-                    m += 1;
-                }
-                j += 1;
-            }
-            i += 1;
-        }
-        i = 0;
-        while i < 3 {
-            let mut j = 0;
-            while j < 3 {
-                next[i][j] = b[i] * b[j];
-                let mut m = 0;
-                while m < 3 {
-                    next[i][j] += ap[i][m] * a[j][m];
-                    m += 1;
-                }
+                next[i][j] = quad3(b[i] * b[j], &a[i], &p, &a[j]);
                 j += 1;
             }
             i += 1;
@@ -473,7 +454,8 @@ const fn svf_noise_moments(w: f32, zeta: f32, dt: f32, high_pass_s: f32) -> (f32
         p = next;
         it += 1;
     }
-    // E[x⁺²] = a1 P a1ᵀ + b1², E[ẍ x⁺] = c P a1ᵀ + c_n b1.
+    // E[x⁺²] = a1 P a1ᵀ + b1², E[ẍ x⁺] = c P a1ᵀ + c_n b1 (summed element by element, in the
+    // order the tuned constants were computed in).
     let (mut e_xx, mut e_ddx) = (b[1] * b[1], c_n * b[1]);
     let mut i = 0;
     while i < 3 {
@@ -488,6 +470,25 @@ const fn svf_noise_moments(w: f32, zeta: f32, dt: f32, high_pass_s: f32) -> (f32
     (e_xx, e_ddx)
 }
 
+/// `init + u P vᵀ` for 3-vectors and a 3 × 3 matrix, summed as `Σ_m (Σ_k u_k P_km) v_m` (const:
+/// [`svf_noise_moments`] runs at build time).
+#[allow(clippy::indexing_slicing)]
+const fn quad3(init: f32, u: &[f32; 3], p: &[[f32; 3]; 3], v: &[f32; 3]) -> f32 {
+    let mut sum = init;
+    let mut m = 0;
+    while m < 3 {
+        let mut up = 0.0;
+        let mut k = 0;
+        while k < 3 {
+            up += u[k] * p[k][m];
+            k += 1;
+        }
+        sum += up * v[m];
+        m += 1;
+    }
+    sum
+}
+
 /// [`svf_noise_moments`] of the estimator's filter.
 const SVF_NOISE: (f32, f32) = svf_noise_moments(SVF_WN, SVF_ZETA, DT_S, HIGH_PASS_S);
 
@@ -499,16 +500,14 @@ const SVF_NOISE: (f32, f32) = svf_noise_moments(SVF_WN, SVF_ZETA, DT_S, HIGH_PAS
 /// The measured angle carries the accelerometer's noise over the cable's pull (0.09 rad per
 /// sample for 1 kg under 17 kg with the realistic preset), in the regressor `u` and, twice
 /// differentiated, in `q̈`. Plain least squares read that noise as a pendulum at the filter's
-/// own frequency (`g/ω_n²` = 0.07 m) and pulled a still 1.5 m payload's estimate to 0.5 m. So
-/// the sums are bias-compensated: the noise's variance and covariance per sample are read from
-/// the differences of consecutive samples (`E[Δn²] = 2σ²`; the swing moves q by ω q dt, far
-/// less), and what white noise of that size gives the filtered products is taken out: for the
-/// filter `ω_n²/(s² + 2ζω_n s + ω_n²)` driven at `dt`, `E[x_f²] = σ² dt ω_n/(4ζ)` and
-/// `E[ẍ_f x_f] = −E[ẋ_f²] = −σ² dt ω_n³/(4ζ)`.
+/// own frequency (`g/ω_n²`) and pulled a swinging 1.5 m payload's estimate to 0.72 m. So the
+/// sums are bias-compensated: the noise's variance and covariance per sample are read from the
+/// differences of consecutive samples (`E[Δn²] = 2σ²`; the swing moves q by ω q dt, far less),
+/// and what white noise of that size gives the filtered products (`SVF_NOISE`) is taken out.
 ///
 /// The estimate is blended with the setting by how much swing has been seen (the compensated
-/// Σu_f²), so a wrong `PLB_SW_L` is corrected by the first swing and a still payload keeps the
-/// setting.
+/// Σu_f²) and by how much of it was noise, so a wrong `PLB_SW_L` is corrected by the first swing
+/// and a still payload keeps the setting.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct CableEstimator {
     /// Per axis: filtered q and its rate.
@@ -595,6 +594,11 @@ impl CableEstimator {
     /// swing has been seen.
     pub fn estimate_m(&self) -> Option<f32> {
         let (num, den, _) = self.compensated();
+        Self::length(num, den)
+    }
+
+    /// `L̂ = Σu_f² / Σ −q̈_f u_f` from the compensated sums, if both are positive.
+    fn length(num: f32, den: f32) -> Option<f32> {
         (den > 0.0 && num > 0.0).then(|| clamp(den / num, 0.1, 3.0))
     }
 
@@ -602,8 +606,8 @@ impl CableEstimator {
     /// excitation seen (`CABLE_TRUST`) and by how much of the sums the noise was
     /// (`CABLE_NOISE_DISTRUST`).
     pub fn cable_m(&self, setting_m: f32) -> f32 {
-        let Some(l_hat) = self.estimate_m() else { return setting_m };
-        let (_, den, noise) = self.compensated();
+        let (num, den, noise) = self.compensated();
+        let Some(l_hat) = Self::length(num, den) else { return setting_m };
         let c = den / (den + CABLE_TRUST + CABLE_NOISE_DISTRUST * noise);
         let l = c * l_hat + (1.0 - c) * setting_m;
         if l.is_finite() { l } else { setting_m }
