@@ -248,7 +248,7 @@ params! {
     /// SOGP signal variance sigma_f^2 of the residual target.
     PLB_GP_SF2: Float = 4.0, unit "m^2/s^4", min 1e-4, max 1000.0, law;
     /// SOGP noise variance sigma_0^2 of the residual target.
-    PLB_GP_SN2: Float = 0.04, unit "m^2/s^4", min 1e-6, max 100.0, law;
+    PLB_GP_SN2: Float = 1.0, unit "m^2/s^4", min 1e-6, max 100.0, law;
     /// SOGP signal variance of the effectiveness target (the deviation of zeta from nominal, eq. 52).
     PLB_GP_ESF2: Float = 0.25, unit "", min 1e-4, max 100.0, law;
     /// SOGP noise variance of the effectiveness target.
@@ -256,7 +256,7 @@ params! {
     /// SOGP novelty tolerance epsilon_tol, relative to sigma_f^2.
     PLB_GP_EPS: Float = 0.02, unit "", min 1e-6, max 0.9, law;
     /// Horizontal gain k_xy of the residual correction (0: vertical only, see sheet 3.5).
-    PLB_GP_KXY: Float = 0.5, unit "", min 0.0, max 1.0, law;
+    PLB_GP_KXY: Float = 0.4, unit "", min 0.0, max 1.0, law;
     /// Bound of the horizontal GP correction.
     PLB_GP_YMAX_XY: Float = 0.3 * GRAVITY_M_S2, unit "m/s^2", min 0.0, max 20.0, law;
     /// Bound of the vertical GP correction.
