@@ -100,7 +100,32 @@ fn the_committed_grids_load() {
 
 #[test]
 fn the_ranges_design_balances_every_factor_and_covers_every_pair_of_levels() {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/grids/ranges.toml")).unwrap();
+    balanced_with_every_pair(concat!(env!("CARGO_MANIFEST_DIR"), "/grids/ranges.toml"));
+}
+
+/// The hold-out grid: the same design rules, at levels the ranges grid never flies, and the same
+/// limits (what is tuned on one is checked on the other).
+#[test]
+fn the_holdout_grid_is_balanced_flies_other_levels_and_keeps_the_ranges_limits() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/grids/");
+    balanced_with_every_pair(&format!("{dir}holdout.toml"));
+    let read = |name: &str| -> Grid {
+        toml::from_str(&std::fs::read_to_string(format!("{dir}{name}")).unwrap()).unwrap()
+    };
+    let (ranges, holdout) = (read("ranges.toml"), read("holdout.toml"));
+    assert_eq!(format!("{:?}", ranges.limits), format!("{:?}", holdout.limits));
+    assert_eq!(
+        Plan::from_toml(&std::fs::read_to_string(format!("{dir}holdout.toml")).unwrap()).unwrap().cases.len(),
+        360 * 4 * 6
+    );
+    let (r, h) = (&ranges.matrix, &holdout.matrix);
+    assert!(h.payload_kg.iter().all(|x| !r.payload_kg.contains(x)), "payloads");
+    assert!(h.cable_m.iter().all(|x| !r.cable_m.contains(x)), "cables");
+    assert!(h.seeds.iter().all(|x| !r.seeds.contains(x)), "seeds");
+}
+
+fn balanced_with_every_pair(path: &str) {
+    let text = std::fs::read_to_string(path).unwrap();
     let grid: Grid = toml::from_str(&text).unwrap();
     let m = &grid.matrix;
     let levels = m.levels();
