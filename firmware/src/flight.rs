@@ -201,6 +201,8 @@ pub struct FlightCore<const N: usize = DEFAULT_GP_BUDGET> {
     cable_est: CableEstimator,
     drag: DragCorrection,
     hte: HoverThrustEstimate,
+    /// The attitude increment's low-passed pair (measured ω̇, achieved torque), `PLB_ATT_LPF_TAU`.
+    att_lp: (Vector3<f32>, Vector3<f32>),
     wrench_hist: [Wrench; WRENCH_HISTORY],
     wrench_head: usize,
     shaper: RefShaper,
@@ -275,6 +277,7 @@ impl<const N: usize> FlightCore<N> {
             cable_est: CableEstimator::new(),
             drag: DragCorrection::new(),
             hte: HoverThrustEstimate::new(),
+            att_lp: (Vector3::zeros(), Vector3::zeros()),
             wrench_hist: [Wrench { thrust_n: 0.0, torque_frd_nm: Vector3::zeros() }; WRENCH_HISTORY],
             wrench_head: 0,
             shaper: RefShaper::new(&Vector2::zeros()),
@@ -658,11 +661,21 @@ impl<const N: usize> FlightCore<N> {
         let cmd = thrust_attitude(&f_d, self.setpoint.yaw_rad, r_e3_fb.z, &g.thrust);
 
         // 5. attitude loop and mixer.
+        let k = g.att_lpf_k;
+        let lp = &mut self.att_lp;
+        lp.0 += (omega_dot - lp.0) * k;
+        lp.1 += (torque_0 - lp.1) * k;
+        // The torque is the model's (finite: the mixer's clamped thrusts); the rate change a
+        // difference of validated samples, which only an overflow could make non-finite.
+        if !finite3(&lp.0) {
+            lp.0 = omega_dot;
+        }
+        let (omega_dot_i, torque_0_i) = *lp;
         let att_est = AttEstimate {
             euler_rad: eta_fb,
             omega_frd_rad_s: fb.gyro_frd_rad_s,
-            omega_dot_frd_rad_s2: omega_dot,
-            torque_0_frd_nm: torque_0,
+            omega_dot_frd_rad_s2: omega_dot_i,
+            torque_0_frd_nm: torque_0_i,
             omega_0_frd_rad_s: omega_0,
         };
         let att = self.att.step(&att_est, &cmd.euler_rad, &g.att, DT_S);
@@ -747,6 +760,8 @@ impl<const N: usize> FlightCore<N> {
         self.cable_est.reset();
         self.drag.reset();
         self.hte.reset();
+        // What the first step differences: no rate change yet, the torque of now.
+        self.att_lp = (Vector3::zeros(), *torque_0);
         self.ref_lag_s = self.gains.swing.ref_lag_bare_s;
         self.pid.reset();
         self.engaged_periods = 0;

@@ -142,6 +142,8 @@ pub struct Gains {
     pub gp: GpConfig,
     /// Payload-swing observer, damping and reference shaping.
     pub swing: SwingGains,
+    /// Gain per period of the attitude increment's paired low-pass (`PLB_ATT_LPF_TAU`; 1: off).
+    pub att_lpf_k: f32,
 }
 
 /// What the core does with lost and delayed navigation samples (`PLB_NAV_PRED`).
@@ -299,6 +301,8 @@ impl Gains {
             thrust,
             gp,
             swing,
+            // First order at DT_S per period (τ 0: k 1, off).
+            att_lpf_k: DT_S / (v(P::PLB_ATT_LPF_TAU) + DT_S),
         }
     }
 }

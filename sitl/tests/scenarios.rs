@@ -250,3 +250,30 @@ fn a_light_payload_on_a_long_cable_is_not_left_swinging_through_the_cable_estima
         assert!(residual < 3.0, "{controller:?}: {residual}° of residual swing");
     }
 }
+
+/// With realistic sensors the bare vehicle holds its altitude with every law, IBKS included.
+/// The attitude increment differences the gyro (0.005 rad/s of noise: 0.7 rad/s² per sample):
+/// fed back unfiltered, that jittered the motor commands by 0.14 of full speed, and the
+/// motors' lag and square law turned the jitter into 6.6 % less thrust than commanded, which
+/// the position IBKS, having no integrator, answered with a steady sag of 0.11 m (PID's
+/// integrator hid it: 0.03 m). With the paired low-pass (`PLB_ATT_LPF_TAU`, 10 Hz) the sag is
+/// what the position noise leaves; the limit is a quarter of the ranges' 0.2 m.
+#[test]
+fn with_realistic_sensors_ibks_holds_its_altitude_without_a_sag() {
+    for controller in [Controller::Ibks, Controller::Pid] {
+        let spec = RunSpec {
+            seed: 11,
+            sensors: SensorConfig::realistic(),
+            ..RunSpec::new(ScenarioName::StepZ, controller)
+        };
+        let v = run(&spec).unwrap().summary.final_pos_error_m.vertical;
+        let mut off = spec.clone();
+        off.params.push((plumb_firmware::params::ParamId::PLB_ATT_LPF_TAU, 0.0));
+        let v_off = run(&off).unwrap().summary.final_pos_error_m.vertical;
+        println!("{controller:?}: altitude error {v:.3} m ({v_off:.3} m unfiltered)");
+        assert!(v < 0.05, "{controller:?}: {v} m low");
+        if controller == Controller::Ibks {
+            assert!(v_off > 0.08, "unfiltered, the sag this test is about: {v_off} m");
+        }
+    }
+}
