@@ -176,8 +176,6 @@ params! {
     PLB_ATT_RATE_Y: Float = 45.0, unit "deg/s", min 5.0, max 720.0, hover;
     /// Body-rate command filter natural frequency.
     PLB_RATE_WN: Float = 50.0, unit "rad/s", min 1.0, max 150.0, hover;
-    /// Attitude IBKS: time constant of the first-order low-pass on the measured angular acceleration and, alike, on the achieved torque it is paired with (0: off; 0.016 s is a 10 Hz cutoff). Unfiltered, the differenced gyro's noise (0.7 rad/s^2 per sample with the realistic preset) jittered the motor commands by 0.14 of full speed, and the motors' lag and square law turned that into 6.6 % less thrust than commanded.
-    PLB_ATT_LPF_TAU: Float = 0.016, unit "s", min 0.0, max 0.1, hover;
     /// Body-rate command filter damping ratio.
     PLB_RATE_ZETA: Float = 0.9, unit "", min 0.3, max 2.0, hover;
     /// Body-rate command limit, roll and pitch.
@@ -188,6 +186,8 @@ params! {
     PLB_RACC_MAX_RP: Float = 20.0, unit "rad/s^2", min 0.5, max 500.0, hover;
     /// Body angular acceleration limit of the rate command filter, yaw.
     PLB_RACC_MAX_Y: Float = 5.0, unit "rad/s^2", min 0.5, max 500.0, hover;
+    /// Attitude IBKS: time constant of the first-order low-pass on the measured angular acceleration and, alike, on the achieved torque it is paired with (0: off; 0.016 s is a 10 Hz cutoff). Unfiltered, the differenced gyro's noise (0.7 rad/s^2 per sample with the realistic preset) jittered the motor commands by 0.14 of full speed, and the motors' lag and square law turned that into 6.6 % less thrust than commanded.
+    PLB_ATT_LPF_TAU: Float = 0.016, unit "s", min 0.0, max 0.1, hover;
 
     /// Position IBKS position gain K_p, horizontal.
     PLB_IBKS_KP_XY: Float = 1.0, unit "1/s", min 0.05, max 20.0, hover;

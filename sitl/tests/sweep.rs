@@ -91,10 +91,12 @@ fn the_committed_grids_load() {
     assert_eq!(nominal.cases.len(), 4 * 6);
     let tune = Plan::load(&Path::new(grids).join("tune-pid.toml")).unwrap();
     assert_eq!(tune.cases.len(), 1, "tools/ray/tune.py's grid: one configuration, one case");
-    let ranges = Plan::load(&Path::new(grids).join("ranges.toml"));
-    match ParamId::from_name("PLB_SW_L") {
-        Some(_) => assert_eq!(ranges.unwrap().cases.len(), 360 * 4 * 6),
-        None => assert!(ranges.unwrap_err().contains("PLB_SW_L")),
+    for name in ["ranges.toml", "holdout.toml"] {
+        let plan = Plan::load(&Path::new(grids).join(name));
+        match ParamId::from_name("PLB_SW_L") {
+            Some(_) => assert_eq!(plan.unwrap().cases.len(), 360 * 4 * 6, "{name}"),
+            None => assert!(plan.unwrap_err().contains("PLB_SW_L"), "{name}"),
+        }
     }
 }
 
@@ -113,11 +115,7 @@ fn the_holdout_grid_is_balanced_flies_other_levels_and_keeps_the_ranges_limits()
         toml::from_str(&std::fs::read_to_string(format!("{dir}{name}")).unwrap()).unwrap()
     };
     let (ranges, holdout) = (read("ranges.toml"), read("holdout.toml"));
-    assert_eq!(format!("{:?}", ranges.limits), format!("{:?}", holdout.limits));
-    assert_eq!(
-        Plan::from_toml(&std::fs::read_to_string(format!("{dir}holdout.toml")).unwrap()).unwrap().cases.len(),
-        360 * 4 * 6
-    );
+    assert_eq!(ranges.limits, holdout.limits);
     let (r, h) = (&ranges.matrix, &holdout.matrix);
     assert!(h.payload_kg.iter().all(|x| !r.payload_kg.contains(x)), "payloads");
     assert!(h.cable_m.iter().all(|x| !r.cable_m.contains(x)), "cables");
