@@ -408,9 +408,15 @@ const CABLE_TRUST: f32 = 50.0;
 /// white noise's bias, not what the closed loop makes of that noise (the vehicle moving on its
 /// noisy measurements correlates them with `a_h`), so an estimate mostly made of noise is trusted
 /// less. 1 kg on 1.2 m, realistic sensors, the setting right: the estimate drifted to 0.82 m and
-/// left 3.6° swinging with 0 (2.2° with 3, 0.9° with 10); ranges grid 7,635 / 7,646 / 7,643 of
-/// 8,640 with 0 / 3 / 10, and 10 corrects a wrong setting too slowly with a light payload.
-const CABLE_NOISE_DISTRUST: f32 = 3.0;
+/// left 3.6° swinging with 0 (2.2° with 3, 0.9° with 10). Scanned again once the attitude
+/// increment was filtered (`PLB_ATT_LPF_TAU`), with the hold-out grid's 1 kg payloads: ranges /
+/// hold-out grids 7,739 / 7,583 of 8,640 each with 3, 7,738 / 7,627 with 10, 7,746 / 7,614 with
+/// 20, 7,756 / 7,606 with 30 (1 kg on 1.8 m, the setting right: 4.1° of residual swing with 3,
+/// 2.5° with 10, 1.9° with 30, 1.8° with the estimator off). What it costs: a light payload corrects a wrong
+/// setting more slowly (most of the hold-out's 1 kg fails in still air have it 40 % short; with
+/// 40 s of a 5° swing and 1 kg's noise the length flown moves 41-73 % of the way from a setting
+/// 50 % off to the cable at 10, 21 % at 30), which is why 10 and not 30.
+const CABLE_NOISE_DISTRUST: f32 = 10.0;
 /// Time constant of the high-pass in front of the estimator \[s\]: its corner (1 rad/s) below the
 /// slowest pendulum (√(g/3 m) = 1.8 rad/s), above most of the gusts' power (Dryden, τ 2 s). The
 /// gusts' drag on the vehicle reads as a slow made-up swing that no pendulum explains and that
@@ -1110,10 +1116,19 @@ mod tests {
             println!("L {l} m, setting {setting} m, 5° swing: {got:.3?} (mean {mean:.3})");
             assert!((mean - l).abs() < 0.08 * l, "L {l}: mean {mean} (setting {setting})");
             assert!(got.iter().all(|g| (g - l).abs() < 0.25 * l), "L {l}: {got:?}");
-            // What it flies with has moved from the setting at least half-way to the cable.
+            // What it flies with has moved from the setting at least a third of the way to the
+            // cable (41-73 % here; half-way or more when the noise weighed 3 instead of 10:
+            // `CABLE_NOISE_DISTRUST` trades this for the closed loop's short bias).
             for (_, flown) in runs {
                 let (flown, set) = (flown as f64, setting as f64);
-                assert!((flown - l).abs() < 0.5 * (set - l).abs(), "L {l}: flies {flown} (setting {set})");
+                println!(
+                    "  flies {flown:.3}, {:.0} % of the way",
+                    100.0 * (1.0 - (flown - l).abs() / (set - l).abs())
+                );
+                assert!(
+                    (flown - l).abs() < 2.0 / 3.0 * (set - l).abs(),
+                    "L {l}: flies {flown} (setting {set})"
+                );
             }
             // Still payload, still vehicle: noise only; the estimate stays near the setting (the
             // compensated sums of pure noise are zero-mean, not zero: what is left of them earns
