@@ -229,8 +229,12 @@ fn ibks_cancels_the_steady_pull_in_wind_after_a_shaped_move() {
 /// which plain least squares read as a short pendulum: with that estimate the shaper and the
 /// damper flew the wrong pendulum and this run ended with 3.5° (PID) and 5.6° (IBKS) swinging
 /// over its last 2 s (the limit: 3°; 1.2° each with the estimator off). With the
-/// estimate compensated for the noise (firmware `swing::CableEstimator`) it comes out within a
-/// fifth of the cable and the swing under the limit.
+/// estimate compensated for the noise (firmware `swing::CableEstimator`) the swing is under the
+/// limit and the length flown lies between the cable and the setting: it came out within a
+/// fifth of the cable while the noise's share weighed 3 in the estimate's trust; at 10 (the
+/// hold-out grid's 1 kg payloads, `CABLE_NOISE_DISTRUST`), the tank's last 1 kg is mostly noise
+/// and the blend leans back toward the setting (1.97 m PID, 1.91 m IBKS; 1.2° / 1.3° of swing).
+/// What must not come back is the short runaway.
 #[test]
 fn a_light_payload_on_a_long_cable_is_not_left_swinging_through_the_cable_estimate() {
     for controller in [Controller::Pid, Controller::Ibks] {
@@ -246,7 +250,7 @@ fn a_light_payload_on_a_long_cable_is_not_left_swinging_through_the_cable_estima
         let l = out.rows.last().unwrap().swing_cable_m;
         let residual = out.summary.swing.residual_deg;
         println!("{controller:?}: cable flown {l:.2} m (1.5 m), residual swing {residual:.2}°");
-        assert!((l - 1.5).abs() < 0.3, "{controller:?}: cable estimate {l} m");
+        assert!(l > 1.5 * 0.8 && l <= 2.25, "{controller:?}: cable flown {l} m");
         assert!(residual < 3.0, "{controller:?}: {residual}° of residual swing");
     }
 }
