@@ -233,7 +233,7 @@ fn ibks_cancels_the_steady_pull_in_wind_after_a_shaped_move() {
 /// limit and the length flown lies between the cable and the setting: it came out within a
 /// fifth of the cable while the noise's share weighed 3 in the estimate's trust; at 10 (the
 /// hold-out grid's 1 kg payloads, `CABLE_NOISE_DISTRUST`), the tank's last 1 kg is mostly noise
-/// and the blend leans back toward the setting (1.97 m PID, 1.91 m IBKS; 1.2° / 1.3° of swing).
+/// and the blend leans back toward the setting (1.97 m PID, 1.90 m IBKS; 1.3° / 1.2° of swing).
 /// What must not come back is the short runaway.
 #[test]
 fn a_light_payload_on_a_long_cable_is_not_left_swinging_through_the_cable_estimate() {
