@@ -16,9 +16,16 @@ quadratic in the air speed):
   the peak to peak over 2 s of that tilt (roll or pitch, whichever is larger).
 
 Random windows of the stationary process, 400 per mass. Run: python3 tools/analysis/gust_floor.py
+
+With a sweep's runs.csv (`python3 tools/analysis/gust_floor.py target/sweep-ranges/runs.csv`) it
+also prints, per payload, the share of that sweep's windy and gusty payload-step runs over each
+limit beside the floor's share (spraying is left out: its tank ends at the 1 kg residual; the
+attitude floor is computed with the wind from 45 deg, the ranges also fly it from 250 deg).
 """
+import csv
 import math
 import random
+import sys
 
 G = 9.80665
 TAU_S, DT_S, WINDOW_S = 2.0, 0.01, 2.0
@@ -72,7 +79,30 @@ def attitude_floor(payload_kg, wind=(5.657, 5.657), sigma=1.0, windows=400):
     return out
 
 
+def sweep_shares(path):
+    """Per payload: (runs, share over the attitude limit, share over the swing limit) of the
+    payload-step runs with 8 m/s of wind and 1 m/s RMS gusts in a sweep's runs.csv."""
+    rows = [r for r in csv.DictReader(open(path))
+            if r["scenario"].startswith("payload-step") and float(r["wind_m_s"]) == 8.0
+            and float(r["gust_m_s"]) == 1.0]
+    out = {}
+    for kg in sorted({float(r["payload_kg"] or 0) for r in rows}):
+        rs = [r for r in rows if float(r["payload_kg"] or 0) == kg]
+        over = lambda name: sum(name in r["failures"] for r in rs) / len(rs)
+        out[kg] = (len(rs), over("attitude_pp_deg_max"), over("residual_swing_deg_max"))
+    return out
+
+
 if __name__ == "__main__":
+    if len(sys.argv) > 1:
+        print(f"{sys.argv[1]}: payload steps in 8 m/s with 1 m/s RMS gusts, share over the limit")
+        print("  payload   runs   attitude > 2 deg (floor)   swing > 3 deg (floor)")
+        for kg, (n, att, sw) in sweep_shares(sys.argv[1]).items():
+            fa = sum(x > 2 for x in attitude_floor(kg)) / 400
+            fs = sum(x > 3 for x in swing_floor(kg)) / 400 if kg > 0 else 0.0
+            print(f"  {kg:5.1f} kg {n:6d}   {100 * att:5.0f} %  ({100 * fa:3.0f} %)"
+                  f"            {100 * sw:5.0f} %  ({100 * fs:3.0f} %)")
+        sys.exit(0)
     print("8 m/s wind, 1 m/s RMS gusts, 2 s windows (p10 / median / p90)")
     # 1 kg: where `spraying` ends with the 2 and 5 kg levels (the tank empties to its 1 kg residual).
     for kg in (1.0, 2.0, 5.0, 10.0, 15.0):
