@@ -412,10 +412,10 @@ const CABLE_TRUST: f32 = 50.0;
 /// increment was filtered (`PLB_ATT_LPF_TAU`), with the hold-out grid's 1 kg payloads: ranges /
 /// hold-out grids 7,739 / 7,583 of 8,640 each with 3, 7,738 / 7,627 with 10, 7,746 / 7,614 with
 /// 20, 7,756 / 7,606 with 30 (1 kg on 1.8 m, the setting right: 4.1° of residual swing with 3,
-/// 2.5° with 10, 1.9° with 30, 1.8° with the estimator off). What it costs: a light payload corrects a wrong
-/// setting more slowly (most of the hold-out's 1 kg fails in still air have it 40 % short; with
-/// 40 s of a 5° swing and 1 kg's noise the length flown moves 41-73 % of the way from a setting
-/// 50 % off to the cable at 10, 21 % at 30), which is why 10 and not 30.
+/// 2.5° with 10, 1.9° with 30, 1.8° with the estimator off). What it costs: a light payload
+/// corrects a wrong setting more slowly (most of the hold-out's 1 kg fails in still air have it
+/// 40 % short; with 40 s of a 5° swing and 1 kg's noise the length flown moves 41-73 % of the
+/// way from a setting 50 % off to the cable at 10, 21 % at 30), which is why 10 and not 30.
 const CABLE_NOISE_DISTRUST: f32 = 10.0;
 /// Time constant of the high-pass in front of the estimator \[s\]: its corner (1 rad/s) below the
 /// slowest pendulum (√(g/3 m) = 1.8 rad/s), above most of the gusts' power (Dryden, τ 2 s). The

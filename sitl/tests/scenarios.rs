@@ -237,6 +237,8 @@ fn ibks_cancels_the_steady_pull_in_wind_after_a_shaped_move() {
 /// What must not come back is the short runaway.
 #[test]
 fn a_light_payload_on_a_long_cable_is_not_left_swinging_through_the_cable_estimate() {
+    // The cable flown and the setting 50 % long [m].
+    let (cable_m, setting_m) = (1.5, 2.25);
     for controller in [Controller::Pid, Controller::Ibks] {
         let mut spec = RunSpec {
             seed: 4,
@@ -244,13 +246,13 @@ fn a_light_payload_on_a_long_cable_is_not_left_swinging_through_the_cable_estima
             ..RunSpec::new(ScenarioName::Spraying, controller)
         };
         spec.set_payload_kg(2.0);
-        spec.plant.cable_m = 1.5;
-        spec.params.push((plumb_firmware::params::ParamId::PLB_SW_L, 2.25));
+        spec.plant.cable_m = cable_m;
+        spec.params.push((plumb_firmware::params::ParamId::PLB_SW_L, setting_m as f32));
         let out = run(&spec).unwrap();
         let l = out.rows.last().unwrap().swing_cable_m;
         let residual = out.summary.swing.residual_deg;
-        println!("{controller:?}: cable flown {l:.2} m (1.5 m), residual swing {residual:.2}°");
-        assert!(l > 1.5 * 0.8 && l <= 2.25, "{controller:?}: cable flown {l} m");
+        println!("{controller:?}: cable flown {l:.2} m ({cable_m} m), residual swing {residual:.2}°");
+        assert!(l > 0.8 * cable_m && l <= setting_m, "{controller:?}: cable flown {l} m");
         assert!(residual < 3.0, "{controller:?}: {residual}° of residual swing");
     }
 }

@@ -98,8 +98,10 @@ if __name__ == "__main__":
         print(f"{sys.argv[1]}: payload steps in 8 m/s with 1 m/s RMS gusts, share over the limit")
         print("  payload   runs   attitude > 2 deg (floor)   swing > 3 deg (floor)")
         for kg, (n, att, sw) in sweep_shares(sys.argv[1]).items():
-            fa = sum(x > 2 for x in attitude_floor(kg)) / 400
-            fs = sum(x > 3 for x in swing_floor(kg)) / 400 if kg > 0 else 0.0
+            share = lambda xs, limit: sum(x > limit for x in xs) / len(xs)
+            fa = share(attitude_floor(kg), 2)
+            # No payload, no swing: the floor is zero.
+            fs = share(swing_floor(kg), 3) if kg > 0 else 0.0
             print(f"  {kg:5.1f} kg {n:6d}   {100 * att:5.0f} %  ({100 * fa:3.0f} %)"
                   f"            {100 * sw:5.0f} %  ({100 * fs:3.0f} %)")
         sys.exit(0)
